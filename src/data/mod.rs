@@ -1,0 +1,304 @@
+//! Loading real trajectories: one reader per file format behind one interface ([`load`]), all
+//! delivering [`Track`]s of `(t s, x m, y m, yaw rad)` on a fixed Δt grid.
+//!
+//! The pipeline is the same for every format: a reader turns lines into raw observations keyed by
+//! person ([`rows::FileRows`]); [`assemble`] groups them per person, refuses time going backwards,
+//! splits at gaps longer than `max_gap_steps`·Δt, resamples onto the grid and derives the heading
+//! from motion where the format has none.
+
+mod assemble;
+mod atc;
+mod eth_ucy;
+mod lcas_csv;
+mod rows;
+mod trajnet;
+mod user_csv;
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use crate::error::{Error, Result};
+use crate::track::Track;
+
+/// The file formats tpose reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Format {
+    /// `frame person x y`, whitespace-separated; 10 frames = 0.4 s (ETH/UCY, Social-GAN split).
+    EthUcy,
+    /// `time(unix s), person, x, y, speed, motion_angle` (ATC shopping centre).
+    Atc,
+    /// TrajNet++ ndjson: `{"scene": …}` and `{"track": {"f","p","x","y"}}` lines.
+    Trajnet,
+    /// The paper's L-CAS/STRANDS CSV: `frame, person, x, y, rot_z, rot_w, scene`.
+    LcasCsv,
+    /// A user's own tracker log with header `time,track_id,x,y[,yaw]` (seconds, metres, radians).
+    Csv,
+}
+
+impl Format {
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::EthUcy => "eth-ucy",
+            Format::Atc => "atc",
+            Format::Trajnet => "trajnet",
+            Format::LcasCsv => "lcas-csv",
+            Format::Csv => "csv",
+        }
+    }
+
+    /// Parses a format name as the CLI and config spell it.
+    pub fn parse(s: &str) -> Result<Format> {
+        [
+            Format::EthUcy,
+            Format::Atc,
+            Format::Trajnet,
+            Format::LcasCsv,
+            Format::Csv,
+        ]
+        .into_iter()
+        .find(|f| f.name() == s)
+        .ok_or_else(|| {
+            Error::Format(format!(
+                "unknown format `{s}`: expected eth-ucy, atc, trajnet, lcas-csv or csv"
+            ))
+        })
+    }
+
+    /// The native step of the format, used when no Δt is given.
+    pub fn native_dt(self, fps: Option<f64>) -> f64 {
+        match self {
+            Format::Atc => 1.0,
+            Format::EthUcy | Format::Csv => 0.4,
+            Format::Trajnet | Format::LcasCsv => 1.0 / fps.unwrap_or(2.5),
+        }
+    }
+}
+
+impl fmt::Display for Format {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// How raw files become tracks.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoadOptions {
+    /// Resampling step in seconds; `None`: the format's native step.
+    pub dt: Option<f64>,
+    /// Frame rate of frame-numbered formats (`trajnet` without a scene fps, `lcas-csv`); default 2.5.
+    pub fps: Option<f64>,
+    /// Below this speed (m/s) a person counts as standing and keeps the last heading.
+    pub standstill_speed: f64,
+    /// A gap longer than this many steps splits a track.
+    pub max_gap_steps: f64,
+}
+
+impl Default for LoadOptions {
+    fn default() -> Self {
+        LoadOptions {
+            dt: None,
+            fps: None,
+            standstill_speed: 0.2,
+            max_gap_steps: 2.0,
+        }
+    }
+}
+
+/// What loading did besides producing tracks: nothing is dropped without being counted here.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct LoadReport {
+    pub files: usize,
+    pub rows: usize,
+    /// Rows skipped, by reason.
+    pub skipped_rows: BTreeMap<String, usize>,
+    /// Tracks cut in two at a gap longer than `max_gap_steps`.
+    pub gap_splits: usize,
+    /// Track pieces dropped because they cover fewer than two grid points.
+    pub short_pieces: usize,
+}
+
+impl fmt::Display for LoadReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{} files, {} rows; {} gap splits; {} pieces under 2 steps dropped",
+            self.files, self.rows, self.gap_splits, self.short_pieces
+        )?;
+        for (why, n) in &self.skipped_rows {
+            write!(f, "; skipped {n} rows: {why}")?;
+        }
+        Ok(())
+    }
+}
+
+/// Tracks loaded from one file or folder.
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    pub name: String,
+    pub format: Format,
+    pub dt: f64,
+    /// Whether times are wall-clock (unix seconds), so that time-of-day features mean something.
+    pub absolute_time: bool,
+    pub tracks: Vec<Track>,
+    pub report: LoadReport,
+}
+
+/// Loads every data file at `path` (a file, or a folder searched recursively) in `format`, or in
+/// the format detected from each file when `None`.
+pub fn load(path: &Path, format: Option<Format>, opts: &LoadOptions) -> Result<Dataset> {
+    let files = data_files(path)?;
+    let format = match format {
+        Some(f) => f,
+        None => detect_all(&files)?,
+    };
+    let dt = opts.dt.unwrap_or_else(|| format.native_dt(opts.fps));
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(Error::InvalidArgument(format!(
+            "dt must be > 0 s, got {dt}"
+        )));
+    }
+    let mut report = LoadReport::default();
+    let mut tracks = Vec::new();
+    let mut absolute_time = true;
+    for file in &files {
+        let text = std::fs::read_to_string(file).map_err(|source| Error::Io {
+            path: file.clone(),
+            source,
+        })?;
+        let rows = match format {
+            Format::EthUcy => eth_ucy::read(file, &text)?,
+            Format::Atc => atc::read(file, &text)?,
+            Format::Trajnet => trajnet::read(file, &text, opts.fps)?,
+            Format::LcasCsv => lcas_csv::read(file, &text, opts.fps)?,
+            Format::Csv => user_csv::read(file, &text)?,
+        };
+        absolute_time &= rows.absolute_time;
+        report.files += 1;
+        assemble::assemble(rows, dt, opts, &mut report, &mut tracks)?;
+    }
+    Ok(Dataset {
+        name: dataset_name(path),
+        format,
+        dt,
+        absolute_time,
+        tracks,
+        report,
+    })
+}
+
+fn dataset_name(path: &Path) -> String {
+    path.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| path.display().to_string())
+}
+
+/// Files that hold data: `.txt`, `.csv`, `.ndjson`, `.json`, but not the licence, source or
+/// readme notes that travel with data sets.
+pub fn data_files(path: &Path) -> Result<Vec<PathBuf>> {
+    let meta = std::fs::metadata(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    if meta.is_file() {
+        return Ok(vec![path.to_path_buf()]);
+    }
+    let mut out = Vec::new();
+    let mut stack = vec![path.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        let entries = std::fs::read_dir(&dir).map_err(|source| Error::Io {
+            path: dir.clone(),
+            source,
+        })?;
+        for entry in entries {
+            let p = entry
+                .map_err(|source| Error::Io {
+                    path: dir.clone(),
+                    source,
+                })?
+                .path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if is_data_file(&p) {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    if out.is_empty() {
+        return Err(Error::Format(format!(
+            "{}: no data files (.txt, .csv, .ndjson) found",
+            path.display()
+        )));
+    }
+    Ok(out)
+}
+
+fn is_data_file(p: &Path) -> bool {
+    let name = p
+        .file_name()
+        .map(|n| n.to_string_lossy().to_ascii_uppercase())
+        .unwrap_or_default();
+    let note = ["README", "LICENSE", "SOURCE_COMMIT"]
+        .iter()
+        .any(|n| name.starts_with(n));
+    let ext = p.extension().and_then(|e| e.to_str()).unwrap_or("");
+    !note && matches!(ext, "txt" | "csv" | "ndjson" | "json")
+}
+
+fn detect_all(files: &[PathBuf]) -> Result<Format> {
+    let mut found: Option<(Format, &PathBuf)> = None;
+    for f in files {
+        let this = detect(f)?;
+        match found {
+            None => found = Some((this, f)),
+            Some((other, g)) if other != this => {
+                return Err(Error::Format(format!(
+                    "{} looks like {other} but {} like {this}: give --format",
+                    g.display(),
+                    f.display()
+                )));
+            }
+            Some(_) => {}
+        }
+    }
+    found
+        .map(|(f, _)| f)
+        .ok_or_else(|| Error::Format("no files".into()))
+}
+
+/// Tells a file's format from its extension and, for `.csv`, its first line.
+pub fn detect(path: &Path) -> Result<Format> {
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+    match ext {
+        "ndjson" | "json" => return Ok(Format::Trajnet),
+        "txt" => return Ok(Format::EthUcy),
+        "csv" => {}
+        _ => {
+            return Err(Error::Format(format!(
+                "{}: cannot tell the format from the extension `.{ext}`: give --format",
+                path.display()
+            )));
+        }
+    }
+    let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let first = text.lines().find(|l| !l.trim().is_empty()).unwrap_or("");
+    let fields: Vec<&str> = first.split(',').map(str::trim).collect();
+    let numeric = fields.iter().all(|f| f.parse::<f64>().is_ok());
+    match (fields.first().copied(), fields.len(), numeric) {
+        (Some("time"), _, _) => Ok(Format::Csv),
+        (_, 6, true) => Ok(Format::Atc),
+        (Some("frame"), 7, _) => Ok(Format::LcasCsv),
+        (_, 7, false) if fields[..6].iter().all(|f| f.parse::<f64>().is_ok()) => {
+            Ok(Format::LcasCsv)
+        }
+        _ => Err(Error::Format(format!(
+            "{}: cannot tell the format from its first line `{first}`: give --format",
+            path.display()
+        ))),
+    }
+}

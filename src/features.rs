@@ -1,0 +1,345 @@
+//! The one definition of the model's input features and of its per-step target, used by the
+//! trainer and by the server alike so that training and serving cannot drift apart.
+//!
+//! Feature spec version 1 (`FEATURE_SPEC_VERSION`), per observed pose o_t:
+//! - position: `absolute` (x, y in the world frame: the paper; the model learns one site) or
+//!   `relative` (x_t − x_{t−1}, y_t − y_{t−1}: what transfers between scenes);
+//! - `pose` and `tpose` add the yaw as a quaternion's z and w: (sin(yaw/2), cos(yaw/2));
+//! - `tpose` adds the time context of encoding `day-hours/1`: t_day = local day of week
+//!   (Monday 0 … Sunday 6) and t_hms = local hours since midnight (0 ≤ t_hms < 24), the paper's
+//!   calendar day and hour-minute-second, in the site's time zone (`utc_offset_s`);
+//! - each dimension normalised to N(0, 1) with statistics of the training data, which travel
+//!   with the model.
+//!
+//! The target of step t is o_{t+1} relative to o_t: (Δx, Δy) in metres and the quaternion (qz, qw)
+//! of o_{t+1}'s yaw. The model predicts a Gaussian of (Δx, Δy) in both position modes, so the
+//! predicted spread is in metres whatever the input.
+
+use crate::error::{Error, Result};
+use crate::pose::{Pose, yaw_to_quat};
+use crate::track::Track;
+
+/// Version of this feature definition; stored in every model and checked on load.
+pub const FEATURE_SPEC_VERSION: u32 = 1;
+/// Name of the time-context encoding of version 1.
+pub const TIME_ENCODING: &str = "day-hours/1";
+
+/// Which observation the model reads (the paper's Social-LSTM-without-pooling, Pose-LSTM and
+/// T-Pose-LSTM inputs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Variant {
+    #[serde(rename = "2d")]
+    TwoD,
+    #[serde(rename = "pose")]
+    Pose,
+    #[serde(rename = "tpose")]
+    TPose,
+}
+
+/// How positions enter the model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PositionMode {
+    Absolute,
+    Relative,
+}
+
+impl Variant {
+    pub fn parse(s: &str) -> Result<Variant> {
+        match s {
+            "2d" => Ok(Variant::TwoD),
+            "pose" => Ok(Variant::Pose),
+            "tpose" => Ok(Variant::TPose),
+            _ => Err(Error::InvalidArgument(format!(
+                "unknown variant `{s}`: expected 2d, pose or tpose"
+            ))),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::TwoD => "2d",
+            Variant::Pose => "pose",
+            Variant::TPose => "tpose",
+        }
+    }
+}
+
+impl PositionMode {
+    pub fn parse(s: &str) -> Result<PositionMode> {
+        match s {
+            "absolute" => Ok(PositionMode::Absolute),
+            "relative" => Ok(PositionMode::Relative),
+            _ => Err(Error::InvalidArgument(format!(
+                "unknown position mode `{s}`: expected absolute or relative"
+            ))),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            PositionMode::Absolute => "absolute",
+            PositionMode::Relative => "relative",
+        }
+    }
+}
+
+/// Everything needed to turn poses into model inputs; serialised into the model's metadata.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FeatureSpec {
+    pub version: u32,
+    pub variant: Variant,
+    pub position_mode: PositionMode,
+    pub time_encoding: String,
+    /// The site's local time minus UTC, in seconds (ATC, Osaka: 32400).
+    pub utc_offset_s: i32,
+    /// Normalisation: feature = (raw − mean) / std, per dimension.
+    pub mean: Vec<f64>,
+    pub std: Vec<f64>,
+}
+
+impl FeatureSpec {
+    /// A spec with identity normalisation; call [`FeatureSpec::fit`] on training tracks.
+    pub fn new(variant: Variant, position_mode: PositionMode, utc_offset_s: i32) -> Self {
+        let dim = dim_of(variant);
+        FeatureSpec {
+            version: FEATURE_SPEC_VERSION,
+            variant,
+            position_mode,
+            time_encoding: TIME_ENCODING.into(),
+            utc_offset_s,
+            mean: vec![0.0; dim],
+            std: vec![1.0; dim],
+        }
+    }
+
+    /// Length of one feature vector.
+    pub fn dim(&self) -> usize {
+        dim_of(self.variant)
+    }
+
+    /// Names of the feature dimensions, in order.
+    pub fn names(&self) -> Vec<&'static str> {
+        let pos = match self.position_mode {
+            PositionMode::Absolute => ["x", "y"],
+            PositionMode::Relative => ["dx", "dy"],
+        };
+        let mut n = pos.to_vec();
+        if self.variant != Variant::TwoD {
+            n.extend(["qz", "qw"]);
+        }
+        if self.variant == Variant::TPose {
+            n.extend(["t_day", "t_hms"]);
+        }
+        n
+    }
+
+    /// Poses needed before the first feature vector: relative positions need a previous pose.
+    pub fn min_history(&self) -> usize {
+        match self.position_mode {
+            PositionMode::Absolute => 1,
+            PositionMode::Relative => 2,
+        }
+    }
+
+    /// Unnormalised features of `cur`; `prev` is the pose one Δt before (needed in relative mode).
+    pub fn raw(&self, prev: Option<&Pose>, cur: &Pose) -> Option<Vec<f64>> {
+        let mut f = Vec::with_capacity(self.dim());
+        match self.position_mode {
+            PositionMode::Absolute => f.extend([cur.x, cur.y]),
+            PositionMode::Relative => {
+                let p = prev?;
+                f.extend([cur.x - p.x, cur.y - p.y]);
+            }
+        }
+        if self.variant != Variant::TwoD {
+            let (qz, qw) = yaw_to_quat(cur.yaw);
+            f.extend([qz, qw]);
+        }
+        if self.variant == Variant::TPose {
+            let (day, hours) = time_context(cur.t, self.utc_offset_s);
+            f.extend([day, hours]);
+        }
+        Some(f)
+    }
+
+    /// Normalised features of `cur` written into `out` (length `dim()`), as f32 for the model.
+    /// Returns `false` (and leaves `out` alone) when `prev` is needed and missing.
+    pub fn encode_into(&self, prev: Option<&Pose>, cur: &Pose, out: &mut [f32]) -> bool {
+        let Some(raw) = self.raw(prev, cur) else {
+            return false;
+        };
+        for (((o, r), m), s) in out.iter_mut().zip(&raw).zip(&self.mean).zip(&self.std) {
+            *o = ((r - m) / s) as f32;
+        }
+        true
+    }
+
+    /// Normalised feature vectors of a whole history: one per pose from `min_history() − 1` on.
+    pub fn encode_history(&self, poses: &[Pose]) -> Vec<Vec<f32>> {
+        let skip = self.min_history() - 1;
+        (skip..poses.len())
+            .map(|i| {
+                let mut v = vec![0.0; self.dim()];
+                let prev = i.checked_sub(1).map(|j| &poses[j]);
+                self.encode_into(prev, &poses[i], &mut v);
+                v
+            })
+            .collect()
+    }
+
+    /// Fits the normalisation to every pose of the training tracks (never validation or test).
+    /// A dimension that never varies (one day of data: t_day) keeps std 1.
+    pub fn fit(mut self, tracks: &[Track]) -> Self {
+        let dim = self.dim();
+        let (mut n, mut sum, mut sq) = (0usize, vec![0.0; dim], vec![0.0; dim]);
+        for tr in tracks {
+            for (i, cur) in tr.poses.iter().enumerate() {
+                let prev = i.checked_sub(1).map(|j| &tr.poses[j]);
+                if let Some(raw) = self.raw(prev, cur) {
+                    n += 1;
+                    for d in 0..dim {
+                        sum[d] += raw[d];
+                        sq[d] += raw[d] * raw[d];
+                    }
+                }
+            }
+        }
+        if n > 0 {
+            let nf = n as f64;
+            self.mean = sum.iter().map(|s| s / nf).collect();
+            self.std = sq
+                .iter()
+                .zip(&self.mean)
+                .map(|(q, m)| {
+                    let var = (q / nf - m * m).max(0.0);
+                    if var.sqrt() > 1e-6 { var.sqrt() } else { 1.0 }
+                })
+                .collect();
+        }
+        self
+    }
+
+    /// Checks a spec read from a model file.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(Error::InvalidArgument(m));
+        if self.version != FEATURE_SPEC_VERSION {
+            return bad(format!(
+                "feature spec version {} is not the supported {FEATURE_SPEC_VERSION}",
+                self.version
+            ));
+        }
+        if self.variant == Variant::TPose && self.time_encoding != TIME_ENCODING {
+            return bad(format!("unknown time encoding `{}`", self.time_encoding));
+        }
+        if self.mean.len() != self.dim() || self.std.len() != self.dim() {
+            return bad(format!(
+                "normalisation has {} means and {} stds for {} features",
+                self.mean.len(),
+                self.std.len(),
+                self.dim()
+            ));
+        }
+        if !self.mean.iter().all(|m| m.is_finite())
+            || !self.std.iter().all(|s| s.is_finite() && *s > 0.0)
+        {
+            return bad("normalisation statistics must be finite, stds > 0".into());
+        }
+        Ok(())
+    }
+}
+
+/// The training target of step `cur` → `next`: (Δx, Δy, qz, qw).
+pub fn target(cur: &Pose, next: &Pose) -> [f64; 4] {
+    let (qz, qw) = yaw_to_quat(next.yaw);
+    [next.x - cur.x, next.y - cur.y, qz, qw]
+}
+
+fn dim_of(variant: Variant) -> usize {
+    match variant {
+        Variant::TwoD => 2,
+        Variant::Pose => 4,
+        Variant::TPose => 6,
+    }
+}
+
+/// Local day of week (Monday 0 … Sunday 6) and hours since local midnight of unix time `t`.
+pub fn time_context(t: f64, utc_offset_s: i32) -> (f64, f64) {
+    let local = t + f64::from(utc_offset_s);
+    let days = (local / 86_400.0).floor();
+    let hours = (local - days * 86_400.0) / 3600.0;
+    // 1970-01-01 was a Thursday (day 3 when Monday is 0).
+    let day = (days + 3.0).rem_euclid(7.0);
+    (day, hours)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pose::{angle_distance, quat_to_yaw};
+
+    #[test]
+    fn time_context_of_the_atc_day() {
+        // 1351038020.969 = 2012-10-24 00:20:20.969 UTC = Wednesday 09:20:20.969 in Osaka (UTC+9).
+        let (day, hours) = time_context(1_351_038_020.969, 9 * 3600);
+        assert_eq!(day, 2.0);
+        assert!((hours - (9.0 + 20.0 / 60.0 + 20.969 / 3600.0)).abs() < 1e-9);
+        // The same instant in UTC is still Wednesday, 00:20.
+        let (day, hours) = time_context(1_351_038_020.969, 0);
+        assert_eq!(day, 2.0);
+        assert!((hours - (20.0 / 60.0 + 20.969 / 3600.0)).abs() < 1e-9);
+        // Before 1970: Wednesday 1969-12-31.
+        assert_eq!(time_context(-3600.0, 0).0, 2.0);
+    }
+
+    #[test]
+    fn pose_features_round_trip_the_yaw() {
+        let spec = FeatureSpec::new(Variant::Pose, PositionMode::Relative, 0);
+        assert_eq!(spec.names(), ["dx", "dy", "qz", "qw"]);
+        for deg in [-179.0, -90.0, 0.0, 45.0, 180.0] {
+            let yaw = f64::to_radians(deg);
+            let a = Pose::new(0.0, 1.0, 2.0, 0.0);
+            let b = Pose::new(0.4, 1.5, 1.0, yaw);
+            let f = spec.raw(Some(&a), &b).unwrap_or_default();
+            assert_eq!(&f[..2], &[0.5, -1.0]);
+            assert!(angle_distance(quat_to_yaw(f[2], f[3]), yaw) < 1e-12);
+        }
+        assert!(spec.raw(None, &Pose::new(0.0, 0.0, 0.0, 0.0)).is_none());
+    }
+
+    #[test]
+    fn normalisation_comes_from_the_tracks_it_is_fitted_on() {
+        let tr = Track {
+            id: "a".into(),
+            poses: (0..5)
+                .map(|i| Pose::new(i as f64, 2.0 * i as f64, 7.0, 0.0))
+                .collect(),
+        };
+        let spec = FeatureSpec::new(Variant::TwoD, PositionMode::Absolute, 0).fit(std::slice::from_ref(&tr));
+        assert!((spec.mean[0] - 4.0).abs() < 1e-12 && (spec.mean[1] - 7.0).abs() < 1e-12);
+        assert!((spec.std[0] - 8f64.sqrt()).abs() < 1e-12);
+        assert_eq!(spec.std[1], 1.0, "a constant dimension keeps std 1");
+        let enc = spec.encode_history(&tr.poses);
+        assert_eq!(enc.len(), 5);
+        assert!(enc[2][0].abs() < 1e-6 && enc[2][1].abs() < 1e-6);
+        let rel = FeatureSpec::new(Variant::TPose, PositionMode::Relative, 0).fit(std::slice::from_ref(&tr));
+        assert_eq!(
+            rel.encode_history(&tr.poses).len(),
+            4,
+            "relative mode needs one pose before"
+        );
+        assert!(rel.validate().is_ok());
+    }
+
+    #[test]
+    fn spec_survives_json() {
+        let spec = FeatureSpec::new(Variant::TPose, PositionMode::Absolute, 32400);
+        let json = serde_json::to_string(&spec).unwrap_or_default();
+        assert!(json.contains("\"tpose\"") && json.contains("\"absolute\""));
+        let back: FeatureSpec = serde_json::from_str(&json).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(back, spec);
+        let mut bad = spec.clone();
+        bad.version = 99;
+        assert!(bad.validate().is_err());
+    }
+}

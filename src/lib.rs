@@ -1,0 +1,34 @@
+//! tpose: where the people around a robot will be, as T-Pose-LSTM predicts it.
+//!
+//! Map of the crate:
+//! - [`pose`]: the 3DOF pose and angle arithmetic; [`track`]: tracks and raw observations.
+//! - [`data`]: one loader per file format behind [`data::load`]; [`resample`]: the Δt grid and
+//!   heading from motion.
+//! - [`features`]: **the** definition of the model's inputs and targets (trainer and server).
+//! - [`windows`]: evaluation windows and seq2seq training examples.
+//! - [`forecast`]: what a predictor returns; [`predictor`]: the interface and the baselines.
+//! - [`metrics`]: ADE, FDE, AEDE, best-of-K, calibration; [`eval`]: the evaluator and the ETH/UCY
+//!   benchmark.
+//! - Binaries in `src/bin/` are thin: `tpose-train` (eval, train, export).
+#![forbid(unsafe_code)]
+
+pub mod data;
+pub mod error;
+pub mod eval;
+pub mod features;
+pub mod forecast;
+pub mod metrics;
+pub mod pose;
+pub mod predictor;
+pub mod resample;
+pub mod track;
+pub mod windows;
+
+pub use error::{Error, Result};
+
+/// Where the real data sets live: `$TPOSE_DATA`, else `../shared/data` (beside the repository).
+pub fn data_root() -> std::path::PathBuf {
+    std::env::var_os("TPOSE_DATA")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| std::path::PathBuf::from("../shared/data"))
+}

@@ -1,0 +1,130 @@
+//! The evaluator on the real data, through the real `tpose-train` binary: the constant-velocity
+//! ETH/UCY anchor, the JSON contract, and clear failures.
+
+mod common;
+
+use std::process::Command;
+
+fn tpose_train(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_tpose-train"))
+        .args(args)
+        .env("TPOSE_DATA", common::data_root())
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run tpose-train: {e}"))
+}
+
+fn json(args: &[&str]) -> serde_json::Value {
+    let out = tpose_train(args);
+    assert!(
+        out.status.success(),
+        "tpose-train {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("not one JSON object: {e}"))
+}
+
+#[test]
+fn constant_velocity_on_eth_ucy_matches_the_field() {
+    // The table is printed for the record (cargo test -- --nocapture shows it).
+    let table = tpose_train(&["eval", "--benchmark", "eth-ucy"]);
+    let text = String::from_utf8_lossy(&table.stdout);
+    println!("{text}");
+    for scene in ["eth", "hotel", "univ", "zara1", "zara2", "average"] {
+        assert!(text.contains(scene), "no {scene} row in\n{text}");
+    }
+    let v = json(&["eval", "--benchmark", "eth-ucy", "--json"]);
+    let ade = v["average"]["ade"].as_f64().unwrap_or(f64::NAN);
+    let fde = v["average"]["fde"].as_f64().unwrap_or(f64::NAN);
+    // An independent re-run of constant velocity on this split reports 0.53 / 1.15 m.
+    assert!((ade - 0.53).abs() <= 0.03, "average ADE {ade}");
+    assert!((fde - 1.15).abs() <= 0.03, "average FDE {fde}");
+    let scenes = v["scenes"].as_array().map_or(0, Vec::len);
+    assert_eq!(scenes, 5);
+    // Every scene has windows, and the scene average is the mean of the rows.
+    let mean: f64 = (0..5)
+        .map(|i| v["scenes"][i]["ade"].as_f64().unwrap_or(0.0))
+        .sum::<f64>()
+        / 5.0;
+    assert!((mean - ade).abs() < 1e-12);
+    assert!((0..5).all(|i| v["scenes"][i]["windows"].as_u64().unwrap_or(0) > 300));
+}
+
+#[test]
+fn eval_json_has_the_documented_keys() {
+    let data = common::data_root().join("lcas/lcas-train.ndjson");
+    let data = data.to_string_lossy();
+    let v = json(&[
+        "eval", "--data", &data, "--obs", "8", "--pred", "12", "--json",
+    ]);
+    for key in [
+        "dataset",
+        "windows",
+        "obs",
+        "pred",
+        "dt",
+        "ade",
+        "fde",
+        "aede_deg",
+        "per_step_ade",
+        "best_of_k",
+        "coverage_1sigma",
+        "coverage_2sigma",
+    ] {
+        assert!(v.get(key).is_some(), "missing key {key} in {v}");
+    }
+    assert_eq!(v["obs"], 8);
+    assert_eq!(v["pred"], 12);
+    assert!((v["dt"].as_f64().unwrap_or(0.0) - 0.4).abs() < 1e-12);
+    assert_eq!(v["per_step_ade"].as_array().map_or(0, Vec::len), 12);
+    // Constant velocity is deterministic and gives no covariance: those keys are null.
+    assert!(v["best_of_k"].is_null() && v["coverage_1sigma"].is_null());
+    let per_step: Vec<f64> = v["per_step_ade"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
+        .unwrap_or_default();
+    assert!(
+        per_step.windows(2).all(|w| w[0] <= w[1]),
+        "error grows with the horizon: {per_step:?}"
+    );
+    let ade = v["ade"].as_f64().unwrap_or(f64::NAN);
+    assert!((ade - per_step.iter().sum::<f64>() / 12.0).abs() < 1e-12);
+
+    // ATC at 1 Hz, observe 5 s and predict 10 s: the paper's STRANDS protocol.
+    let atc = common::data_root().join("atc/atc-1024-9_train.csv");
+    let v = json(&[
+        "eval",
+        "--data",
+        &atc.to_string_lossy(),
+        "--obs",
+        "5",
+        "--pred",
+        "10",
+        "--json",
+    ]);
+    assert!((v["dt"].as_f64().unwrap_or(0.0) - 1.0).abs() < 1e-12);
+    assert!(v["windows"].as_u64().unwrap_or(0) > 1000);
+    assert!(v["aede_deg"].as_f64().is_some());
+}
+
+#[test]
+fn bad_arguments_fail_clearly() {
+    let out = tpose_train(&["eval", "--data", "/nonexistent/file.txt"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("/nonexistent/file.txt"), "{err}");
+    let out = tpose_train(&["eval", "--data", ".", "--format", "parquet"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown format"));
+    let data = common::data_root().join("lcas");
+    let out = tpose_train(&["eval", "--data", &data.to_string_lossy(), "--obs", "1"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--obs 1"));
+    let out = tpose_train(&[
+        "eval",
+        "--data",
+        &data.to_string_lossy(),
+        "--predictor",
+        "magic",
+    ]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown predictor `magic`"));
+}
