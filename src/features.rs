@@ -315,14 +315,16 @@ mod tests {
                 .map(|i| Pose::new(i as f64, 2.0 * i as f64, 7.0, 0.0))
                 .collect(),
         };
-        let spec = FeatureSpec::new(Variant::TwoD, PositionMode::Absolute, 0).fit(std::slice::from_ref(&tr));
+        let spec = FeatureSpec::new(Variant::TwoD, PositionMode::Absolute, 0)
+            .fit(std::slice::from_ref(&tr));
         assert!((spec.mean[0] - 4.0).abs() < 1e-12 && (spec.mean[1] - 7.0).abs() < 1e-12);
         assert!((spec.std[0] - 8f64.sqrt()).abs() < 1e-12);
         assert_eq!(spec.std[1], 1.0, "a constant dimension keeps std 1");
         let enc = spec.encode_history(&tr.poses);
         assert_eq!(enc.len(), 5);
         assert!(enc[2][0].abs() < 1e-6 && enc[2][1].abs() < 1e-6);
-        let rel = FeatureSpec::new(Variant::TPose, PositionMode::Relative, 0).fit(std::slice::from_ref(&tr));
+        let rel = FeatureSpec::new(Variant::TPose, PositionMode::Relative, 0)
+            .fit(std::slice::from_ref(&tr));
         assert_eq!(
             rel.encode_history(&tr.poses).len(),
             4,

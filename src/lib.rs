@@ -7,8 +7,11 @@
 //! - [`features`]: **the** definition of the model's inputs and targets (trainer and server).
 //! - [`windows`]: evaluation windows and seq2seq training examples.
 //! - [`forecast`]: what a predictor returns; [`predictor`]: the interface and the baselines.
+//! - [`model`]: the step model (weights, ONNX export, metadata, tract); [`rollout`]: warm-up and
+//!   multi-step sampled prediction over any step model.
 //! - [`metrics`]: ADE, FDE, AEDE, best-of-K, calibration; [`eval`]: the evaluator and the ETH/UCY
 //!   benchmark.
+//! - [`train`] (feature `train`): the burn trainer, validation through the exported file.
 //! - Binaries in `src/bin/` are thin: `tpose-train` (eval, train, export).
 #![forbid(unsafe_code)]
 
@@ -18,10 +21,14 @@ pub mod eval;
 pub mod features;
 pub mod forecast;
 pub mod metrics;
+pub mod model;
 pub mod pose;
 pub mod predictor;
 pub mod resample;
+pub mod rollout;
 pub mod track;
+#[cfg(feature = "train")]
+pub mod train;
 pub mod windows;
 
 pub use error::{Error, Result};

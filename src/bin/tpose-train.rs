@@ -4,9 +4,13 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
-use tpose::data::{Format, LoadOptions, load};
+use tpose::data::split::{Part, split_by_person};
+use tpose::data::{Dataset, Format, LoadOptions, load};
 use tpose::eval::{EvalOptions, benchmark_eth_ucy, evaluate};
-use tpose::predictor::{ConstantPosition, ConstantVelocity, Predictor};
+use tpose::features::{PositionMode, Variant};
+use tpose::model::export_onnx;
+use tpose::predictor::{ConstantPosition, ConstantVelocity, LstmPredictor, Predictor};
+use tpose::train::{Progress, TrainConfig, TrainJob};
 use tpose::{Error, Result, data_root};
 
 #[derive(Parser, Debug)]
@@ -24,6 +28,91 @@ struct Cli {
 enum Command {
     /// Score a predictor on every window of a data set (or on the ETH/UCY benchmark).
     Eval(EvalArgs),
+    /// Train T-Pose-LSTM on real tracks and export it as ONNX.
+    Train(Box<TrainArgs>),
+}
+
+#[derive(Args, Debug)]
+struct TrainArgs {
+    /// Training data: files or folders (repeat the flag to join several).
+    #[arg(long, required = true)]
+    data: Vec<PathBuf>,
+    /// eth-ucy | atc | trajnet | lcas-csv | csv; detected when left out.
+    #[arg(long, value_parser = Format::parse)]
+    format: Option<Format>,
+    /// Validation data (repeatable); without it, --val-fraction of the persons of --data.
+    #[arg(long)]
+    val: Vec<PathBuf>,
+    /// Share of persons held out for validation when no --val is given.
+    #[arg(long, default_value_t = 0.2)]
+    val_fraction: f64,
+    /// 2d | pose | tpose.
+    #[arg(long, default_value = "pose", value_parser = Variant::parse)]
+    variant: Variant,
+    /// relative | absolute.
+    #[arg(long, default_value = "relative", value_parser = PositionMode::parse)]
+    position_mode: PositionMode,
+    /// Resampling step in seconds (default: the format's native step).
+    #[arg(long)]
+    dt: Option<f64>,
+    /// Frame rate of frame-numbered formats.
+    #[arg(long)]
+    fps: Option<f64>,
+    /// The site's local time minus UTC, in hours (ATC, Osaka: 9); used by tpose.
+    #[arg(long, default_value_t = 0.0)]
+    utc_offset_hours: f64,
+    #[arg(long, default_value_t = 3)]
+    layers: usize,
+    #[arg(long, default_value_t = 128)]
+    hidden: usize,
+    /// Phase 1 epochs (fixed length).
+    #[arg(long, default_value_t = 20)]
+    epochs: usize,
+    /// Phase 2 epochs (variable lengths in [min-len, seq-len]).
+    #[arg(long, default_value_t = 10)]
+    epochs2: usize,
+    #[arg(long, default_value_t = 0.005)]
+    lr: f64,
+    #[arg(long, default_value_t = 0.003)]
+    lr2: f64,
+    #[arg(long, default_value_t = 0.98)]
+    lr_decay: f64,
+    #[arg(long, default_value_t = 128)]
+    batch: usize,
+    #[arg(long, default_value_t = 20)]
+    seq_len: usize,
+    #[arg(long, default_value_t = 8)]
+    min_len: usize,
+    /// λ of the L2 term on the weights (RMSprop weight decay).
+    #[arg(long, default_value_t = 0.005)]
+    weight_decay: f64,
+    /// Steps between the starts of training slices.
+    #[arg(long, default_value_t = 1)]
+    stride: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Epochs without a better validation ADE before stopping.
+    #[arg(long, default_value_t = 6)]
+    patience: usize,
+    #[arg(long, default_value_t = 8)]
+    val_obs: usize,
+    #[arg(long, default_value_t = 12)]
+    val_pred: usize,
+    /// At most this many validation windows per epoch (0: all).
+    #[arg(long, default_value_t = 3000)]
+    val_windows: usize,
+    /// Where to write the model.
+    #[arg(long)]
+    out: PathBuf,
+    /// Checkpoint file (default: OUT with extension .ckpt.json).
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
+    /// Continue from the checkpoint.
+    #[arg(long)]
+    resume: bool,
+    /// No progress bar (logs one line per epoch instead).
+    #[arg(long)]
+    quiet: bool,
 }
 
 #[derive(Args, Debug)]
@@ -71,6 +160,9 @@ fn predictor(spec: &str) -> Result<Box<dyn Predictor>> {
     match spec {
         "cv" => Ok(Box::new(ConstantVelocity)),
         "static" => Ok(Box::new(ConstantPosition)),
+        path if path.ends_with(".onnx") => {
+            Ok(Box::new(LstmPredictor::load(std::path::Path::new(path))?))
+        }
         other => Err(Error::InvalidArgument(format!(
             "unknown predictor `{other}`: expected cv, static or a MODEL.onnx file"
         ))),
@@ -128,6 +220,160 @@ fn run_eval(a: &EvalArgs) -> Result<()> {
     Ok(())
 }
 
+fn load_all(paths: &[PathBuf], format: Option<Format>, opts: &LoadOptions) -> Result<Dataset> {
+    let mut sets = paths.iter().map(|p| load(p, format, opts));
+    let mut all = sets
+        .next()
+        .ok_or_else(|| Error::InvalidArgument("no data given".into()))??;
+    for ds in sets {
+        let ds = ds?;
+        if (ds.dt - all.dt).abs() > 1e-9 || ds.format != all.format {
+            return Err(Error::InvalidArgument(
+                "all --data must share format and dt".into(),
+            ));
+        }
+        all.absolute_time &= ds.absolute_time;
+        all.tracks.extend(ds.tracks);
+        all.report.files += ds.report.files;
+        all.report.rows += ds.report.rows;
+    }
+    all.name = paths
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect::<Vec<_>>()
+        .join(" + ");
+    Ok(all)
+}
+
+fn run_train(a: &TrainArgs) -> Result<()> {
+    let load_opts = LoadOptions {
+        dt: a.dt,
+        fps: a.fps,
+        ..LoadOptions::default()
+    };
+    let data = load_all(&a.data, a.format, &load_opts)?;
+    let (train, val, split) = if a.val.is_empty() {
+        let split = format!(
+            "{:.0} % of persons held out by hash (tpose::data::split)",
+            100.0 * a.val_fraction
+        );
+        let mut tr = data.clone();
+        tr.tracks = split_by_person(data.tracks.clone(), a.val_fraction, Part::Train);
+        let mut va = data;
+        va.tracks = split_by_person(va.tracks, a.val_fraction, Part::Val);
+        (tr, va, split)
+    } else {
+        let val = load_all(
+            &a.val,
+            a.format,
+            &LoadOptions {
+                dt: Some(data.dt),
+                ..load_opts
+            },
+        )?;
+        let split = format!("validation: {}", val.name);
+        (data, val, split)
+    };
+    let cfg = TrainConfig {
+        variant: a.variant,
+        position_mode: a.position_mode,
+        utc_offset_s: (a.utc_offset_hours * 3600.0).round() as i32,
+        layers: a.layers,
+        hidden: a.hidden,
+        batch: a.batch,
+        epochs: a.epochs,
+        lr: a.lr,
+        epochs2: a.epochs2,
+        lr2: a.lr2,
+        lr_decay: a.lr_decay,
+        seq_len: a.seq_len,
+        min_len: a.min_len,
+        weight_decay: a.weight_decay,
+        stride: a.stride,
+        seed: a.seed,
+        patience: a.patience,
+        val_obs: a.val_obs,
+        val_pred: a.val_pred,
+        val_windows: a.val_windows,
+        ..TrainConfig::default()
+    };
+    let checkpoint = a
+        .checkpoint
+        .clone()
+        .unwrap_or_else(|| a.out.with_extension("ckpt.json"));
+    eprintln!(
+        "training {} ({} tracks) validating on {} tracks; {}",
+        train.name,
+        train.tracks.len(),
+        val.tracks.len(),
+        split
+    );
+    let job = TrainJob {
+        train: &train,
+        val: &val,
+        data_desc: train.name.clone(),
+        split_desc: split,
+        checkpoint: Some(checkpoint),
+        resume: a.resume,
+    };
+    let bar = indicatif::ProgressBar::new(0);
+    if a.quiet {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg} eta {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let started = std::time::Instant::now();
+    let mut progress = |p: Progress| match p {
+        Progress::Batch {
+            epoch,
+            epochs,
+            done,
+            total,
+            loss,
+        } => {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+            bar.set_prefix(format!("epoch {}/{epochs}", epoch + 1));
+            bar.set_message(format!("loss {loss:.4}"));
+        }
+        Progress::Epoch {
+            epoch,
+            epochs,
+            loss,
+            val_ade,
+            best_ade,
+            seconds,
+        } => {
+            let left = seconds * (epochs - epoch - 1) as f64;
+            let line = format!(
+                "epoch {}/{epochs}: loss {loss:.4}  val ADE {val_ade:.4} (best {best_ade:.4})  {seconds:.0} s  at most {:.0} min left",
+                epoch + 1,
+                left / 60.0
+            );
+            if a.quiet {
+                eprintln!("{line}")
+            } else {
+                bar.println(line)
+            }
+        }
+    };
+    let trained = tpose::train::train(&cfg, job, &mut progress)?;
+    bar.finish_and_clear();
+    export_onnx(&a.out, &trained.weights, &trained.meta)?;
+    let summary = serde_json::json!({
+        "out": a.out,
+        "seconds": started.elapsed().as_secs_f64(),
+        "seconds_per_epoch": trained.seconds_per_epoch,
+        "validation": trained.meta.validation,
+        "sigma_scale": trained.meta.sigma_scale,
+        "log": trained.log,
+    });
+    println!("{}", json(&summary)?);
+    Ok(())
+}
+
 fn json<T: serde::Serialize>(v: &T) -> Result<String> {
     serde_json::to_string(v).map_err(|e| Error::InvalidArgument(format!("json: {e}")))
 }
@@ -136,6 +382,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Eval(a) => run_eval(a),
+        Command::Train(a) => run_train(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -11,6 +11,7 @@ mod atc;
 mod eth_ucy;
 mod lcas_csv;
 mod rows;
+pub mod split;
 mod trajnet;
 mod user_csv;
 

@@ -2,8 +2,10 @@
 //! evaluator and the server treat them alike.
 
 mod baseline;
+mod lstm;
 
 pub use baseline::{ConstantPosition, ConstantVelocity};
+pub use lstm::LstmPredictor;
 
 use crate::error::Result;
 use crate::forecast::Forecast;

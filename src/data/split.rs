@@ -1,0 +1,59 @@
+//! A deterministic split of tracks by person, for data sets that come without one (ATC, L-CAS):
+//! every piece of one person's track lands on the same side.
+
+use crate::track::Track;
+
+/// Which side of a split.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Part {
+    Train,
+    Val,
+}
+
+/// FNV-1a: stable across platforms and versions, unlike `DefaultHasher`.
+fn fnv1a(s: &str) -> u64 {
+    s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3)
+    })
+}
+
+/// The person a track id belongs to: the id without the `~n` suffix of pieces after gaps.
+pub fn person_of(track_id: &str) -> &str {
+    track_id.split('~').next().unwrap_or(track_id)
+}
+
+/// The tracks on `part` of a split that puts a `val_fraction` of persons on the validation side.
+pub fn split_by_person(tracks: Vec<Track>, val_fraction: f64, part: Part) -> Vec<Track> {
+    let cut = (val_fraction.clamp(0.0, 1.0) * 10_000.0) as u64;
+    tracks
+        .into_iter()
+        .filter(|t| {
+            let val = fnv1a(person_of(&t.id)) % 10_000 < cut;
+            val == (part == Part::Val)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pose::Pose;
+
+    #[test]
+    fn pieces_of_one_person_stay_together_and_sides_partition() {
+        let t = |id: &str| Track {
+            id: id.into(),
+            poses: vec![Pose::new(0.0, 0.0, 0.0, 0.0)],
+        };
+        let all: Vec<Track> = (0..200)
+            .flat_map(|i| [t(&format!("f#{i}")), t(&format!("f#{i}~1"))])
+            .collect();
+        let val = split_by_person(all.clone(), 0.3, Part::Val);
+        let train = split_by_person(all.clone(), 0.3, Part::Train);
+        assert_eq!(val.len() + train.len(), all.len());
+        assert!(val.len() > 80 && val.len() < 160, "{}", val.len());
+        for v in &val {
+            assert!(!train.iter().any(|tr| person_of(&tr.id) == person_of(&v.id)));
+        }
+    }
+}

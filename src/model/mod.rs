@@ -1,0 +1,24 @@
+//! The T-Pose-LSTM step model as the server and evaluator see it: plain weights, the metadata
+//! that travels with them, the ONNX file they are written to, and tract running that file.
+//!
+//! One step: `e = ReLU(W_e·x + b_e)`; for each of L stacked layers sharing **one** LSTM cell
+//! (the paper's triple-layer shared cell), `(h_l, c_l) = cell(input, h_l, c_l)` with input `e` for
+//! the first layer and `h_{l−1}` after; `params = head(h_{L−1})` =
+//! `(μx, μy, σx = exp(·), σy = exp(·), ρ = tanh(·), qz, qw)`. Gate order i, f, g, o.
+
+mod export;
+mod meta;
+mod step;
+mod tract_step;
+mod weights;
+
+pub use export::{export_onnx, onnx_bytes};
+pub use meta::{META_VERSION, ModelMeta, ValidationMetrics};
+pub use step::{StepModel, StepOutput};
+pub use tract_step::TractModel;
+pub use weights::LstmWeights;
+
+/// Width of the embedding and of the LSTM state.
+pub const DEFAULT_HIDDEN: usize = 128;
+/// Outputs of the head: μx, μy, σx, σy, ρ, qz, qw.
+pub const PARAMS: usize = 7;

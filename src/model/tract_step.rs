@@ -1,0 +1,161 @@
+//! An exported model loaded through tract: one optimized plan behind an `Arc`, shared by every
+//! caller; each call runs a fresh plan state with the recurrent state passed in explicitly, so no
+//! state is ever shared between tracks (tract issue #2157 bites reused states).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::Arc;
+
+use prost::Message;
+use tract_onnx::prelude::*;
+
+use super::PARAMS;
+use super::meta::ModelMeta;
+use super::step::{StepModel, StepOutput};
+use crate::error::{Error, Result};
+
+/// A loaded, checked, optimized model.
+#[derive(Debug, Clone)]
+pub struct TractModel {
+    plan: Arc<TypedRunnableModel>,
+    pub meta: ModelMeta,
+    /// Where it came from, for messages.
+    pub source: String,
+}
+
+impl TractModel {
+    /// Loads `path`: refuses a file that is not ONNX, is truncated, lacks tpose metadata, or whose
+    /// graph does not have the step model's inputs and outputs.
+    pub fn load(path: &Path) -> Result<TractModel> {
+        let bytes = std::fs::read(path).map_err(|source| Error::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_bytes(&path.display().to_string(), &bytes)
+    }
+
+    /// As [`TractModel::load`], from the bytes of a file; `source` names it in errors.
+    pub fn from_bytes(source: &str, bytes: &[u8]) -> Result<TractModel> {
+        let err = |msg: String| Error::Model {
+            path: source.into(),
+            msg,
+        };
+        let proto = tract_onnx::pb::ModelProto::decode(bytes)
+            .map_err(|e| err(format!("not a readable ONNX file ({e})")))?;
+        if proto.graph.is_none() {
+            return Err(err("the ONNX file has no graph".into()));
+        }
+        let props: BTreeMap<String, String> = proto
+            .metadata_props
+            .iter()
+            .map(|p| (p.key.clone(), p.value.clone()))
+            .collect();
+        let meta = ModelMeta::from_props(source, &props)?;
+        let (f, l, h) = (meta.features.dim(), meta.layers, meta.hidden);
+        let graph = proto.graph.as_ref().map(|g| {
+            let names = |v: &[tract_onnx::pb::ValueInfoProto]| {
+                v.iter().map(|i| i.name.clone()).collect::<Vec<_>>()
+            };
+            (names(&g.input), names(&g.output))
+        });
+        let want_in = ["features", "h", "c"];
+        let want_out = ["params", "h_out", "c_out"];
+        match &graph {
+            Some((i, o)) if i == &want_in && o == &want_out => {}
+            Some((i, o)) => {
+                return Err(err(format!(
+                    "graph inputs {i:?} and outputs {o:?} are not the step model's {want_in:?} → {want_out:?}"
+                )));
+            }
+            None => return Err(err("the ONNX file has no graph".into())),
+        }
+        let plan = tract_onnx::onnx()
+            .model_for_proto_model(&proto)
+            .and_then(|m| m.into_optimized())
+            .and_then(|m| m.into_runnable())
+            .map_err(|e| err(format!("tract cannot load the graph: {e:#}")))?;
+        let model = TractModel {
+            plan,
+            meta,
+            source: source.into(),
+        };
+        // A batch of two through the graph proves the shapes the metadata claims.
+        let out = model
+            .step(
+                &vec![0.0; 2 * f],
+                2,
+                &vec![0.0; 2 * l * h],
+                &vec![0.0; 2 * l * h],
+            )
+            .map_err(|e| err(format!("a test step failed: {e}")))?;
+        if out.params.iter().any(|v| !v.is_finite()) {
+            return Err(err("a test step gave non-finite outputs".into()));
+        }
+        Ok(model)
+    }
+}
+
+fn tensor(shape: &[usize], data: &[f32]) -> Result<TValue> {
+    Tensor::from_shape(shape, data)
+        .map(IntoTValue::into_tvalue)
+        .map_err(|e| Error::Inference(e.to_string()))
+}
+
+fn values(v: &TValue, want: usize, what: &str) -> Result<Vec<f32>> {
+    let view = v
+        .to_plain_array_view::<f32>()
+        .map_err(|e| Error::Inference(format!("{what}: {e}")))?;
+    if view.len() != want {
+        return Err(Error::Inference(format!(
+            "{what} has {} values, expected {want}",
+            view.len()
+        )));
+    }
+    Ok(view.iter().copied().collect())
+}
+
+impl StepModel for TractModel {
+    fn input_dim(&self) -> usize {
+        self.meta.features.dim()
+    }
+    fn layers(&self) -> usize {
+        self.meta.layers
+    }
+    fn hidden(&self) -> usize {
+        self.meta.hidden
+    }
+
+    fn step(&self, features: &[f32], batch: usize, h: &[f32], c: &[f32]) -> Result<StepOutput> {
+        let (f, l, hd) = (self.input_dim(), self.layers(), self.hidden());
+        let state = l * batch * hd;
+        if batch == 0 || features.len() != batch * f || h.len() != state || c.len() != state {
+            return Err(Error::Inference(format!(
+                "step sizes: features {} (want {}), h {} and c {} (want {state})",
+                features.len(),
+                batch * f,
+                h.len(),
+                c.len()
+            )));
+        }
+        let inputs = tvec![
+            tensor(&[batch, f], features)?,
+            tensor(&[l, batch, hd], h)?,
+            tensor(&[l, batch, hd], c)?,
+        ];
+        let out = self
+            .plan
+            .run(inputs)
+            .map_err(|e| Error::Inference(format!("{e:#}")))?;
+        if out.len() != 3 {
+            return Err(Error::Inference(format!(
+                "{} outputs, expected 3",
+                out.len()
+            )));
+        }
+        Ok(StepOutput {
+            params: values(&out[0], batch * PARAMS, "params")?,
+            h: values(&out[1], state, "h_out")?,
+            c: values(&out[2], state, "c_out")?,
+        })
+    }
+}

@@ -1,0 +1,299 @@
+//! Multi-step prediction with a step model: warm the recurrent state on a track's observed poses,
+//! then roll the model forward, feeding each predicted pose back in. All tracks × samples of a call
+//! go through the model in one batched call per step.
+//!
+//! Modes: `Sampled` (default; K rollouts, each step sampling the predicted bivariate Gaussian and
+//! feeding the sample back), `Paper` (the paper's: at each step the mean of N_s samples fed back,
+//! one trajectory), `Mean` (feed back μ, one trajectory).
+
+use nalgebra::{Matrix2, Vector2};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use rand_distr::{Distribution, StandardNormal};
+
+use crate::error::{Error, Result};
+use crate::features::{FeatureSpec, Variant};
+use crate::model::{PARAMS, StepModel};
+use crate::pose::{Pose, quat_to_yaw, wrap_angle};
+
+/// How predicted steps are fed back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RolloutMode {
+    Sampled { samples: usize },
+    Paper { samples: usize },
+    Mean,
+}
+
+impl RolloutMode {
+    /// Trajectories per track this mode returns.
+    pub fn trajectories(self) -> usize {
+        match self {
+            RolloutMode::Sampled { samples } => samples,
+            RolloutMode::Paper { .. } | RolloutMode::Mean => 1,
+        }
+    }
+}
+
+/// A track's recurrent state after its latest observation, and the model's prediction of the
+/// next step from it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WarmState {
+    /// `[L, H]` each.
+    pub h: Vec<f32>,
+    pub c: Vec<f32>,
+    pub params: [f32; PARAMS],
+    /// The latest pose the state has seen.
+    pub last: Pose,
+}
+
+/// Copies per-track `[L, H]` states into one `[L, B, H]` batch.
+fn gather(states: &[&[f32]], layers: usize, hidden: usize) -> Vec<f32> {
+    let b = states.len();
+    let mut out = vec![0.0; layers * b * hidden];
+    for (i, s) in states.iter().enumerate() {
+        for l in 0..layers {
+            out[(l * b + i) * hidden..][..hidden].copy_from_slice(&s[l * hidden..][..hidden]);
+        }
+    }
+    out
+}
+
+/// The inverse of [`gather`]: row `i` of a `[L, B, H]` batch as an `[L, H]` state.
+fn scatter(batch: &[f32], i: usize, b: usize, layers: usize, hidden: usize) -> Vec<f32> {
+    let mut out = Vec::with_capacity(layers * hidden);
+    for l in 0..layers {
+        out.extend_from_slice(&batch[(l * b + i) * hidden..][..hidden]);
+    }
+    out
+}
+
+/// A fresh (zero) state for one track.
+pub fn zero_state(model: &dyn StepModel) -> Vec<f32> {
+    vec![0.0; model.state_len()]
+}
+
+/// Advances each track's state by its own sequence of poses, batched across tracks (sequences
+/// of different lengths are aligned at their ends). `starts[i]` is track i's state before its
+/// sequence and the pose before it (for relative features), or `None` for a new track.
+pub fn advance(
+    model: &dyn StepModel,
+    spec: &FeatureSpec,
+    starts: Vec<Option<WarmState>>,
+    sequences: &[&[Pose]],
+) -> Result<Vec<WarmState>> {
+    let (l, hd, f) = (model.layers(), model.hidden(), spec.dim());
+    if model.input_dim() != f {
+        return Err(Error::Inference(format!(
+            "model reads {} features, the spec defines {f}",
+            model.input_dim()
+        )));
+    }
+    // Per track: the poses that produce a feature, each with its predecessor.
+    struct Job {
+        h: Vec<f32>,
+        c: Vec<f32>,
+        params: Option<[f32; PARAMS]>,
+        steps: Vec<(Option<Pose>, Pose)>,
+        last: Option<Pose>,
+    }
+    let mut jobs: Vec<Job> = starts
+        .into_iter()
+        .zip(sequences)
+        .map(|(start, seq)| {
+            let (h, c, params, mut prev) = match start {
+                Some(w) => (w.h, w.c, Some(w.params), Some(w.last)),
+                None => (zero_state(model), zero_state(model), None, None),
+            };
+            let mut steps = Vec::with_capacity(seq.len());
+            for p in seq.iter() {
+                steps.push((prev, *p));
+                prev = Some(*p);
+            }
+            // Relative features need a predecessor; a new track's first pose only records it.
+            steps.retain(|(p, _)| p.is_some() || spec.min_history() == 1);
+            Job {
+                h,
+                c,
+                params,
+                steps,
+                last: prev,
+            }
+        })
+        .collect();
+    let longest = jobs.iter().map(|j| j.steps.len()).max().unwrap_or(0);
+    let mut feats = vec![0.0f32; f];
+    for s in 0..longest {
+        let active: Vec<usize> = (0..jobs.len())
+            .filter(|&i| longest - jobs[i].steps.len() <= s)
+            .collect();
+        let b = active.len();
+        let mut x = Vec::with_capacity(b * f);
+        for &i in &active {
+            let j = &jobs[i];
+            let (prev, cur) = j.steps[s - (longest - j.steps.len())];
+            if !spec.encode_into(prev.as_ref(), &cur, &mut feats) {
+                return Err(Error::Inference("a feature needs a previous pose".into()));
+            }
+            x.extend_from_slice(&feats);
+        }
+        let hs: Vec<&[f32]> = active.iter().map(|&i| jobs[i].h.as_slice()).collect();
+        let cs: Vec<&[f32]> = active.iter().map(|&i| jobs[i].c.as_slice()).collect();
+        let out = model.step(&x, b, &gather(&hs, l, hd), &gather(&cs, l, hd))?;
+        for (k, &i) in active.iter().enumerate() {
+            let mut p = [0.0; PARAMS];
+            p.copy_from_slice(&out.params[k * PARAMS..][..PARAMS]);
+            jobs[i].params = Some(p);
+            jobs[i].h = scatter(&out.h, k, b, l, hd);
+            jobs[i].c = scatter(&out.c, k, b, l, hd);
+        }
+    }
+    jobs.into_iter()
+        .map(|j| match (j.params, j.last) {
+            (Some(params), Some(last)) => Ok(WarmState {
+                h: j.h,
+                c: j.c,
+                params,
+                last,
+            }),
+            _ => Err(Error::InvalidArgument(format!(
+                "a history needs at least {} poses before the model can predict",
+                spec.min_history()
+            ))),
+        })
+        .collect()
+}
+
+/// The predicted position Gaussian of one step: mean and covariance of (Δx, Δy), σ scaled.
+fn gaussian(p: &[f32; PARAMS], sigma_scale: f64) -> (Vector2<f64>, Matrix2<f64>) {
+    let (sx, sy) = (f64::from(p[2]) * sigma_scale, f64::from(p[3]) * sigma_scale);
+    let rho = f64::from(p[4]).clamp(-0.999, 0.999);
+    let mean = Vector2::new(f64::from(p[0]), f64::from(p[1]));
+    let cov = Matrix2::new(sx * sx, rho * sx * sy, rho * sx * sy, sy * sy);
+    (mean, cov)
+}
+
+fn draw(mean: Vector2<f64>, cov: Matrix2<f64>, rng: &mut StdRng) -> Vector2<f64> {
+    let z = Vector2::new(StandardNormal.sample(rng), StandardNormal.sample(rng));
+    match cov.cholesky() {
+        Some(ch) => mean + ch.l() * z,
+        // Degenerate (σ underflowed): the mean is the only sensible draw.
+        None => mean,
+    }
+}
+
+/// Options of a rollout.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RolloutOptions {
+    pub horizon: usize,
+    pub dt: f64,
+    pub mode: RolloutMode,
+    pub sigma_scale: f64,
+    /// Predicted steps shorter than this (m) keep the previous heading (`2d` models, which
+    /// predict no yaw).
+    pub standstill_step: f64,
+}
+
+/// Rolls every warmed track forward `horizon` steps; returns per track its trajectories
+/// (`mode.trajectories()` of them, each `horizon` poses). `seeds[i]` seeds track i's sampling.
+pub fn rollout(
+    model: &dyn StepModel,
+    spec: &FeatureSpec,
+    warm: &[WarmState],
+    seeds: &[u64],
+    o: &RolloutOptions,
+) -> Result<Vec<Vec<Vec<Pose>>>> {
+    let (l, hd, f) = (model.layers(), model.hidden(), spec.dim());
+    let k = o.mode.trajectories();
+    if k == 0 || o.horizon == 0 {
+        return Ok(vec![Vec::new(); warm.len()]);
+    }
+    let mut rngs: Vec<StdRng> = seeds.iter().map(|&s| StdRng::seed_from_u64(s)).collect();
+    // Rollout r = track i, copy j at index i * k + j.
+    let n = warm.len() * k;
+    let mut params: Vec<[f32; PARAMS]> = (0..n).map(|r| warm[r / k].params).collect();
+    let mut cur: Vec<Pose> = (0..n).map(|r| warm[r / k].last).collect();
+    let mut h: Vec<Vec<f32>> = (0..n).map(|r| warm[r / k].h.clone()).collect();
+    let mut c: Vec<Vec<f32>> = (0..n).map(|r| warm[r / k].c.clone()).collect();
+    let mut out: Vec<Vec<Vec<Pose>>> = vec![vec![Vec::with_capacity(o.horizon); k]; warm.len()];
+    let mut feats = vec![0.0f32; f];
+    for step in 0..o.horizon {
+        let mut x = Vec::with_capacity(n * f);
+        for r in 0..n {
+            let (mean, cov) = gaussian(&params[r], o.sigma_scale);
+            let rng = &mut rngs[r / k];
+            let d = match o.mode {
+                RolloutMode::Sampled { .. } => draw(mean, cov, rng),
+                RolloutMode::Paper { samples } => {
+                    let ns = samples.max(1);
+                    (0..ns).fold(Vector2::zeros(), |a, _| a + draw(mean, cov, rng)) / ns as f64
+                }
+                RolloutMode::Mean => mean,
+            };
+            let p = &params[r];
+            let yaw = if spec.variant == Variant::TwoD {
+                if d.norm() >= o.standstill_step {
+                    wrap_angle(d.y.atan2(d.x))
+                } else {
+                    cur[r].yaw
+                }
+            } else {
+                quat_to_yaw(f64::from(p[5]), f64::from(p[6]))
+            };
+            let next = Pose::new(cur[r].t + o.dt, cur[r].x + d.x, cur[r].y + d.y, yaw);
+            out[r / k][r % k].push(next);
+            if step + 1 < o.horizon {
+                spec.encode_into(Some(&cur[r]), &next, &mut feats);
+                x.extend_from_slice(&feats);
+            }
+            cur[r] = next;
+        }
+        if step + 1 == o.horizon {
+            break;
+        }
+        let hs: Vec<&[f32]> = h.iter().map(Vec::as_slice).collect();
+        let cs: Vec<&[f32]> = c.iter().map(Vec::as_slice).collect();
+        let res = model.step(&x, n, &gather(&hs, l, hd), &gather(&cs, l, hd))?;
+        for r in 0..n {
+            params[r].copy_from_slice(&res.params[r * PARAMS..][..PARAMS]);
+            h[r] = scatter(&res.h, r, n, l, hd);
+            c[r] = scatter(&res.c, r, n, l, hd);
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gather_and_scatter_are_inverse() {
+        let a: Vec<f32> = (0..6).map(|v| v as f32).collect(); // L=2, H=3
+        let b: Vec<f32> = (10..16).map(|v| v as f32).collect();
+        let batch = gather(&[&a, &b], 2, 3);
+        assert_eq!(
+            batch,
+            [0., 1., 2., 10., 11., 12., 3., 4., 5., 13., 14., 15.]
+        );
+        assert_eq!(scatter(&batch, 1, 2, 2, 3), b);
+    }
+
+    #[test]
+    fn draws_follow_the_covariance() {
+        let (mean, cov) = gaussian(&[1.0, -1.0, 0.5, 2.0, 0.6, 0.0, 1.0], 1.0);
+        let mut rng = StdRng::seed_from_u64(7);
+        let n = 40_000;
+        let d: Vec<Vector2<f64>> = (0..n).map(|_| draw(mean, cov, &mut rng)).collect();
+        let m = d.iter().fold(Vector2::zeros(), |a, v| a + v) / n as f64;
+        let s = d
+            .iter()
+            .fold(Matrix2::zeros(), |a, v| a + (v - m) * (v - m).transpose())
+            / n as f64;
+        assert!((m - mean).norm() < 0.03, "{m}");
+        assert!(
+            (s[(0, 0)] - 0.25).abs() < 0.01 && (s[(1, 1)] - 4.0).abs() < 0.1,
+            "{s}"
+        );
+        assert!((s[(0, 1)] - 0.6).abs() < 0.03, "{s}");
+    }
+}

@@ -1,0 +1,473 @@
+//! The trainer (feature `train`): T-Pose-LSTM learned with burn on real tracks, as the paper
+//! trains it (RMSprop, mini-batch 128, phase 1 fixed length, phase 2 variable lengths with a mask),
+//! validated each epoch through the exported ONNX file in tract — the serving path — with early
+//! stopping on validation ADE, a resumable checkpoint, and the σ scale calibrated on validation.
+
+mod batch;
+mod loss;
+mod net;
+
+pub use loss::{sequence_loss, step_loss};
+pub use net::{TPoseNet, init_weights};
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use burn::grad_clipping::GradientClippingConfig;
+use burn::optim::decay::WeightDecayConfig;
+use burn::optim::{GradientsParams, RmsPropConfig};
+use burn::tensor::Device;
+use rand::rngs::StdRng;
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+
+use crate::data::Dataset;
+use crate::error::{Error, Result};
+use crate::eval::{EvalOptions, evaluate};
+use crate::features::{FeatureSpec, PositionMode, Variant};
+use crate::model::{LstmWeights, ModelMeta, TractModel, ValidationMetrics, onnx_bytes};
+use crate::predictor::LstmPredictor;
+use crate::windows::seq2seq;
+
+/// Everything that decides a training run.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TrainConfig {
+    pub variant: Variant,
+    pub position_mode: PositionMode,
+    pub utc_offset_s: i32,
+    pub layers: usize,
+    pub hidden: usize,
+    pub batch: usize,
+    /// Phase 1: fixed length `seq_len`, this many epochs at `lr`.
+    pub epochs: usize,
+    pub lr: f64,
+    /// Phase 2: lengths drawn from [min_len, seq_len], this many epochs at `lr2`.
+    pub epochs2: usize,
+    pub lr2: f64,
+    pub lr_decay: f64,
+    pub seq_len: usize,
+    pub min_len: usize,
+    pub weight_decay: f64,
+    pub grad_clip: f64,
+    /// Start of consecutive training slices, in steps (1: every slice).
+    pub stride: usize,
+    pub seed: u64,
+    /// Epochs without a better validation ADE before stopping.
+    pub patience: usize,
+    /// Validation windows.
+    pub val_obs: usize,
+    pub val_pred: usize,
+    /// At most this many validation windows (evenly spaced) per epoch; 0: all.
+    pub val_windows: usize,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            variant: Variant::Pose,
+            position_mode: PositionMode::Relative,
+            utc_offset_s: 0,
+            layers: 3,
+            hidden: 128,
+            batch: 128,
+            epochs: 20,
+            lr: 0.005,
+            epochs2: 10,
+            lr2: 0.003,
+            lr_decay: 0.98,
+            seq_len: 20,
+            min_len: 8,
+            weight_decay: 0.005,
+            grad_clip: 10.0,
+            stride: 1,
+            seed: 0,
+            patience: 6,
+            val_obs: 8,
+            val_pred: 12,
+            val_windows: 3000,
+        }
+    }
+}
+
+/// What a training run records per epoch.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct EpochLog {
+    pub epoch: usize,
+    pub loss: f64,
+    pub val_ade: f64,
+    pub val_fde: f64,
+    pub seconds: f64,
+}
+
+/// A resumable training state, written after every epoch.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct Checkpoint {
+    pub config: TrainConfig,
+    pub features: FeatureSpec,
+    pub weights: LstmWeights,
+    pub best: LstmWeights,
+    pub best_epoch: usize,
+    pub best_ade: f64,
+    pub log: Vec<EpochLog>,
+}
+
+impl Checkpoint {
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let json = serde_json::to_vec(self).map_err(|e| Error::InvalidArgument(e.to_string()))?;
+        let tmp = path.with_extension("tmp");
+        std::fs::write(&tmp, json)
+            .and_then(|()| std::fs::rename(&tmp, path))
+            .map_err(|source| Error::Io {
+                path: path.to_path_buf(),
+                source,
+            })
+    }
+
+    pub fn load(path: &Path) -> Result<Self> {
+        let bytes = std::fs::read(path).map_err(|source| Error::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        serde_json::from_slice(&bytes).map_err(|e| Error::Model {
+            path: path.display().to_string(),
+            msg: format!("not a tpose checkpoint: {e}"),
+        })
+    }
+}
+
+/// Inputs of a run besides the configuration.
+#[derive(Debug)]
+pub struct TrainJob<'a> {
+    pub train: &'a Dataset,
+    pub val: &'a Dataset,
+    pub data_desc: String,
+    pub split_desc: String,
+    pub checkpoint: Option<PathBuf>,
+    pub resume: bool,
+}
+
+/// A progress report.
+#[derive(Debug, Clone, Copy)]
+pub enum Progress {
+    Batch {
+        epoch: usize,
+        epochs: usize,
+        done: usize,
+        total: usize,
+        loss: f64,
+    },
+    Epoch {
+        epoch: usize,
+        epochs: usize,
+        loss: f64,
+        val_ade: f64,
+        best_ade: f64,
+        seconds: f64,
+    },
+}
+
+/// The trained model: its weights, its metadata (validation metrics included) and the log.
+#[derive(Debug, Clone)]
+pub struct Trained {
+    pub weights: LstmWeights,
+    pub meta: ModelMeta,
+    pub log: Vec<EpochLog>,
+    pub seconds_per_epoch: f64,
+}
+
+fn meta_for(cfg: &TrainConfig, spec: &FeatureSpec, dt: f64, job: &TrainJob<'_>) -> ModelMeta {
+    let mut training = BTreeMap::new();
+    training.insert("seed".into(), cfg.seed.to_string());
+    training.insert(
+        "config".into(),
+        serde_json::to_string(cfg).unwrap_or_default(),
+    );
+    ModelMeta {
+        meta_version: crate::model::META_VERSION,
+        dt,
+        features: spec.clone(),
+        layers: cfg.layers,
+        hidden: cfg.hidden,
+        trained_horizon: cfg.val_pred,
+        trained_obs: cfg.val_obs,
+        sigma_scale: 1.0,
+        data: job.data_desc.clone(),
+        split: job.split_desc.clone(),
+        validation: ValidationMetrics::default(),
+        training,
+    }
+}
+
+/// The exported model as tract runs it, as a predictor.
+pub fn as_predictor(w: &LstmWeights, meta: &ModelMeta) -> Result<LstmPredictor> {
+    let bytes = onnx_bytes(w, meta)?;
+    let m = TractModel::from_bytes("in-training model", &bytes)?;
+    Ok(LstmPredictor::new("model", Arc::new(m), meta.clone()))
+}
+
+/// Every `n`-th track so that about `max` windows remain (0: all tracks).
+fn thin(ds: &Dataset, obs: usize, pred: usize, max: usize) -> Dataset {
+    let total = crate::windows::windows(&ds.tracks, obs, pred).len();
+    let mut out = ds.clone();
+    if max > 0 && total > max {
+        let every = total.div_ceil(max);
+        out.tracks = ds.tracks.iter().step_by(every).cloned().collect();
+    }
+    out
+}
+
+/// Validation metrics of `w` on `val` (mean rollout; with samples for calibration).
+pub fn validate(
+    w: &LstmWeights,
+    meta: &ModelMeta,
+    val: &Dataset,
+    obs: usize,
+    pred: usize,
+    samples: usize,
+) -> Result<crate::eval::EvalReport> {
+    let p = as_predictor(w, meta)?;
+    let opts = EvalOptions {
+        obs,
+        pred,
+        samples,
+        seed: 1,
+        batch: 1024,
+    };
+    evaluate(val, &p, &opts)
+}
+
+/// Fits the σ scale so that the sampled 2σ coverage on validation matches a calibrated
+/// Gaussian's 86.5 %: coverage grows with the scale, so a bisection on log-scale in [1/4, 4]
+/// (7 evaluations) finds it; the 1σ coverage is reported beside it.
+pub fn calibrate(
+    w: &LstmWeights,
+    meta: &ModelMeta,
+    val: &Dataset,
+    obs: usize,
+    pred: usize,
+) -> Result<(f64, crate::eval::EvalReport)> {
+    let at = |scale: f64| -> Result<(f64, crate::eval::EvalReport)> {
+        let mut m = meta.clone();
+        m.sigma_scale = scale;
+        let r = validate(w, &m, val, obs, pred, 20)?;
+        let c2 = r.coverage_2sigma.as_ref().map(|c| c.all).ok_or_else(|| {
+            Error::InvalidArgument("no validation windows to calibrate on".into())
+        })?;
+        Ok((c2, r))
+    };
+    let (mut lo, mut hi) = ((0.25f64).ln(), (4.0f64).ln());
+    let mut best: Option<(f64, f64, crate::eval::EvalReport)> = None;
+    for _ in 0..7 {
+        let mid = 0.5 * (lo + hi);
+        let (c2, r) = at(mid.exp())?;
+        let miss = (c2 - crate::metrics::GAUSSIAN2_2SIGMA).abs();
+        if best.as_ref().is_none_or(|b| miss < b.1) {
+            best = Some((mid.exp(), miss, r));
+        }
+        if c2 < crate::metrics::GAUSSIAN2_2SIGMA {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    best.map(|(s, _, r)| (s, r))
+        .ok_or_else(|| Error::InvalidArgument("no validation windows to calibrate on".into()))
+}
+
+/// Trains a model; see the module documentation.
+/// Progress is reported to `progress` once per batch and epoch (the CLI draws a bar).
+pub fn train(
+    cfg: &TrainConfig,
+    job: TrainJob<'_>,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<Trained> {
+    if cfg.min_len == 0 || cfg.min_len > cfg.seq_len || cfg.batch == 0 || cfg.layers == 0 {
+        return Err(Error::InvalidArgument(
+            "need 0 < min_len ≤ seq_len, batch > 0, layers > 0".into(),
+        ));
+    }
+    if cfg.variant == Variant::TPose && !job.train.absolute_time {
+        return Err(Error::InvalidArgument(
+            "variant tpose needs wall-clock time stamps (atc, or csv with unix times)".into(),
+        ));
+    }
+    let dt = job.train.dt;
+    let spec =
+        FeatureSpec::new(cfg.variant, cfg.position_mode, cfg.utc_offset_s).fit(&job.train.tracks);
+    let m = spec.min_history();
+    let seqs = seq2seq(&job.train.tracks, cfg.seq_len + m - 1, cfg.stride);
+    if seqs.is_empty() {
+        return Err(Error::InvalidArgument(format!(
+            "no training track has {} steps",
+            cfg.seq_len + m
+        )));
+    }
+    let val = thin(job.val, cfg.val_obs, cfg.val_pred, cfg.val_windows);
+    let mut meta = meta_for(cfg, &spec, dt, &job);
+
+    let resumed = match (&job.checkpoint, job.resume) {
+        (Some(p), true) if p.exists() => Some(Checkpoint::load(p)?),
+        _ => None,
+    };
+    if let Some(ck) = &resumed
+        && (ck.config != *cfg || ck.features != spec)
+    {
+        return Err(Error::InvalidArgument(
+            "the checkpoint was made with another configuration or data: drop --resume".into(),
+        ));
+    }
+    let (mut weights, mut best, mut best_epoch, mut best_ade, mut log) = match resumed {
+        Some(ck) => (ck.weights, ck.best, ck.best_epoch, ck.best_ade, ck.log),
+        None => {
+            let w = init_weights(spec.dim(), cfg.hidden, cfg.layers, cfg.seed);
+            (w.clone(), w, 0, f64::INFINITY, Vec::new())
+        }
+    };
+
+    let device = Device::flex().autodiff();
+    device.seed(cfg.seed);
+    let mut net = TPoseNet::from_weights(&weights, &device);
+    let mut optim = RmsPropConfig::new()
+        .with_alpha(0.9)
+        .with_momentum(0.0)
+        .with_epsilon(1e-7)
+        .with_weight_decay(Some(WeightDecayConfig::new(cfg.weight_decay as f32)))
+        .with_grad_clipping(Some(GradientClippingConfig::Norm(cfg.grad_clip as f32)))
+        .init();
+    let yaw_weight = if cfg.variant == Variant::TwoD {
+        0.0
+    } else {
+        1.0
+    };
+    let total_epochs = cfg.epochs + cfg.epochs2;
+    let mut order: Vec<usize> = (0..seqs.len()).collect();
+    let start_epoch = log.len();
+    let mut since_best = log.len().saturating_sub(best_epoch);
+    for epoch in start_epoch..total_epochs {
+        if since_best >= cfg.patience {
+            break;
+        }
+        let t0 = Instant::now();
+        let phase2 = epoch >= cfg.epochs;
+        let lr = if phase2 {
+            cfg.lr2 * cfg.lr_decay.powi((epoch - cfg.epochs) as i32)
+        } else {
+            cfg.lr * cfg.lr_decay.powi(epoch as i32)
+        };
+        let mut rng = StdRng::seed_from_u64(cfg.seed.wrapping_add(1 + epoch as u64));
+        order.shuffle(&mut rng);
+        let batches = order.len().div_ceil(cfg.batch);
+        let (mut loss_sum, mut loss_n) = (0.0, 0usize);
+        for (bi, idx) in order.chunks(cfg.batch).enumerate() {
+            let batch_seqs: Vec<_> = idx.iter().map(|&i| seqs[i]).collect();
+            let lens: Vec<usize> = idx
+                .iter()
+                .map(|_| {
+                    if phase2 {
+                        rng.random_range(cfg.min_len..=cfg.seq_len)
+                    } else {
+                        cfg.seq_len
+                    }
+                })
+                .collect();
+            let t = *lens.iter().max().unwrap_or(&cfg.seq_len);
+            let b = batch::make_batch(&spec, &batch_seqs, &lens, t, &device);
+            let raw = net.forward_seq(b.x);
+            let loss = sequence_loss(raw, b.y, b.mask, yaw_weight);
+            let value: f64 = loss.clone().into_scalar::<f32>().into();
+            if !value.is_finite() {
+                return Err(Error::Inference(format!(
+                    "the loss diverged (epoch {}, batch {bi}): lower --lr",
+                    epoch + 1
+                )));
+            }
+            let grads = GradientsParams::from_grads(loss.backward(), &net);
+            net = optim.step(lr, net, grads);
+            loss_sum += value;
+            loss_n += 1;
+            progress(Progress::Batch {
+                epoch,
+                epochs: total_epochs,
+                done: bi + 1,
+                total: batches,
+                loss: loss_sum / loss_n as f64,
+            });
+        }
+        weights = net.to_weights();
+        let r = validate(&weights, &meta, &val, cfg.val_obs, cfg.val_pred, 0)?;
+        let (ade, fde) = (
+            r.ade.unwrap_or(f64::INFINITY),
+            r.fde.unwrap_or(f64::INFINITY),
+        );
+        if ade < best_ade {
+            best_ade = ade;
+            best = weights.clone();
+            best_epoch = epoch + 1;
+            since_best = 0;
+        } else {
+            since_best += 1;
+        }
+        let entry = EpochLog {
+            epoch: epoch + 1,
+            loss: loss_sum / loss_n.max(1) as f64,
+            val_ade: ade,
+            val_fde: fde,
+            seconds: t0.elapsed().as_secs_f64(),
+        };
+        progress(Progress::Epoch {
+            epoch,
+            epochs: total_epochs,
+            loss: entry.loss,
+            val_ade: ade,
+            best_ade,
+            seconds: entry.seconds,
+        });
+        log.push(entry);
+        if let Some(p) = &job.checkpoint {
+            Checkpoint {
+                config: cfg.clone(),
+                features: spec.clone(),
+                weights: weights.clone(),
+                best: best.clone(),
+                best_epoch,
+                best_ade,
+                log: log.clone(),
+            }
+            .save(p)?;
+        }
+    }
+    let (scale, report) = calibrate(&best, &meta, &val, cfg.val_obs, cfg.val_pred)?;
+    meta.sigma_scale = scale;
+    meta.validation = ValidationMetrics {
+        windows: report.windows,
+        obs: cfg.val_obs,
+        pred: cfg.val_pred,
+        ade: report.ade.unwrap_or(f64::NAN),
+        fde: report.fde.unwrap_or(f64::NAN),
+        aede_deg: report.aede_deg,
+        coverage_1sigma: report.coverage_1sigma.as_ref().map(|c| c.all),
+        coverage_2sigma: report.coverage_2sigma.as_ref().map(|c| c.all),
+    };
+    meta.training
+        .insert("best_epoch".into(), best_epoch.to_string());
+    meta.training
+        .insert("epochs_run".into(), log.len().to_string());
+    let secs: Vec<f64> = log.iter().map(|e| e.seconds).collect();
+    let seconds_per_epoch = if secs.is_empty() {
+        0.0
+    } else {
+        secs.iter().sum::<f64>() / secs.len() as f64
+    };
+    meta.training.insert(
+        "seconds_per_epoch".into(),
+        format!("{seconds_per_epoch:.1}"),
+    );
+    Ok(Trained {
+        weights: best,
+        meta,
+        log,
+        seconds_per_epoch,
+    })
+}

@@ -1,0 +1,164 @@
+//! The exported model: train/serve parity (burn's step, the plain reference step, tract running
+//! the exported file), and refusal of damaged files.
+
+mod common;
+
+use burn::tensor::{Device, Tensor, TensorData};
+use tpose::data::{LoadOptions, load};
+use tpose::features::{FeatureSpec, PositionMode, Variant};
+use tpose::model::{
+    LstmWeights, META_VERSION, ModelMeta, StepModel, TractModel, ValidationMetrics, onnx_bytes,
+};
+use tpose::train::{TPoseNet, init_weights};
+
+fn meta(spec: &FeatureSpec, layers: usize, hidden: usize) -> ModelMeta {
+    ModelMeta {
+        meta_version: META_VERSION,
+        dt: 0.4,
+        features: spec.clone(),
+        layers,
+        hidden,
+        trained_horizon: 12,
+        trained_obs: 8,
+        sigma_scale: 1.0,
+        data: "test".into(),
+        split: "test".into(),
+        validation: ValidationMetrics::default(),
+        training: Default::default(),
+    }
+}
+
+/// Real inputs: features of real ETH/UCY poses, and a state reached by running real tracks.
+fn real_inputs(spec: &FeatureSpec, batch: usize) -> Vec<f32> {
+    let ds = load(
+        &common::data_root().join("eth-ucy/zara1/test"),
+        None,
+        &LoadOptions::default(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let mut x = Vec::new();
+    for tr in ds.tracks.iter().take(batch) {
+        x.extend(
+            spec.encode_history(&tr.poses[..2])
+                .pop()
+                .unwrap_or_default(),
+        );
+    }
+    x
+}
+
+fn burn_step(
+    w: &LstmWeights,
+    x: &[f32],
+    b: usize,
+    h: &[f32],
+    c: &[f32],
+) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let device = Device::flex();
+    let net = TPoseNet::from_weights(w, &device);
+    let t2 = Tensor::<2>::from_data(TensorData::new(x.to_vec(), [b, w.input_dim]), &device);
+    let shape = [w.layers, b, w.hidden];
+    let th = Tensor::<3>::from_data(TensorData::new(h.to_vec(), shape), &device);
+    let tc = Tensor::<3>::from_data(TensorData::new(c.to_vec(), shape), &device);
+    let (p, h, c) = net.step(t2, th, tc);
+    let v = |t: TensorData| t.try_to_vec::<f32>().unwrap_or_default();
+    (v(p.into_data()), v(h.into_data()), v(c.into_data()))
+}
+
+fn max_diff(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
+}
+
+#[test]
+fn trainer_reference_and_tract_agree_on_real_inputs() {
+    let ds = load(
+        &common::data_root().join("eth-ucy/zara1/train"),
+        None,
+        &LoadOptions::default(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let spec = FeatureSpec::new(Variant::Pose, PositionMode::Relative, 0).fit(&ds.tracks);
+    let (l, hd, b) = (3, 128, 16);
+    let w = init_weights(spec.dim(), hd, l, 7);
+    let tract = TractModel::from_bytes(
+        "test",
+        &onnx_bytes(&w, &meta(&spec, l, hd)).unwrap_or_default(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let x = real_inputs(&spec, b);
+    assert_eq!(x.len(), b * spec.dim());
+    // Step twice so that the second step starts from a real, non-zero state.
+    let zero = vec![0.0; l * b * hd];
+    let first = tract
+        .step(&x, b, &zero, &zero)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let (h, c) = (first.h, first.c);
+    let t = tract.step(&x, b, &h, &c).unwrap_or_else(|e| panic!("{e}"));
+    let r = w.step(&x, b, &h, &c).unwrap_or_else(|e| panic!("{e}"));
+    let (bp, bh, bc) = burn_step(&w, &x, b, &h, &c);
+    for (name, a, bb) in [
+        ("params", &t.params, &r.params),
+        ("h", &t.h, &r.h),
+        ("c", &t.c, &r.c),
+    ] {
+        let d = max_diff(a, bb);
+        assert!(d < 1e-4, "tract vs reference {name}: {d}");
+    }
+    for (name, a, bb) in [
+        ("params", &t.params, &bp),
+        ("h", &t.h, &bh),
+        ("c", &t.c, &bc),
+    ] {
+        let d = max_diff(a, bb);
+        assert!(d < 1e-4, "tract vs burn {name}: {d}");
+    }
+    assert!(
+        t.params
+            .chunks(7)
+            .all(|p| p[2] > 0.0 && p[3] > 0.0 && p[4].abs() < 1.0)
+    );
+}
+
+#[test]
+fn damaged_model_files_are_refused_clearly() {
+    let spec = FeatureSpec::new(Variant::Pose, PositionMode::Relative, 0);
+    let w = init_weights(4, 16, 1, 1);
+    let good = onnx_bytes(&w, &meta(&spec, 1, 16)).unwrap_or_default();
+    assert!(TractModel::from_bytes("good", &good).is_ok());
+    let err = |bytes: &[u8]| match TractModel::from_bytes("bad.onnx", bytes) {
+        Ok(_) => panic!("a damaged model loaded"),
+        Err(e) => e.to_string(),
+    };
+    let e = err(&good[..good.len() / 2]);
+    assert!(
+        e.contains("bad.onnx") && e.contains("not a readable ONNX file"),
+        "{e}"
+    );
+    let e = err(b"hello, not a model");
+    assert!(e.contains("bad.onnx"), "{e}");
+    // A model without the metadata.
+    let mut proto =
+        <tpose_pb::ModelProto as prost::Message>::decode(good.as_slice()).unwrap_or_default();
+    proto.metadata_props.retain(|p| p.key != "tpose.features");
+    let e = err(&prost::Message::encode_to_vec(&proto));
+    assert!(e.contains("tpose.features") && e.contains("missing"), "{e}");
+    proto.metadata_props.clear();
+    let e = err(&prost::Message::encode_to_vec(&proto));
+    assert!(e.contains("missing"), "{e}");
+    // Metadata that lies about the feature count.
+    let mut lying = meta(&spec, 1, 16);
+    lying.features = FeatureSpec::new(Variant::TPose, PositionMode::Relative, 0);
+    let e = err(&onnx_bytes(&w, &lying).unwrap_or_default());
+    assert!(e.contains("bad.onnx"), "{e}");
+    let e = match TractModel::load(std::path::Path::new("/nonexistent/model.onnx")) {
+        Ok(_) => panic!("loaded"),
+        Err(e) => e.to_string(),
+    };
+    assert!(e.contains("/nonexistent/model.onnx"), "{e}");
+}
+
+use tract_onnx::pb as tpose_pb;
