@@ -11,9 +11,13 @@
 //! - each dimension normalised to N(0, 1) with statistics of the training data, which travel
 //!   with the model.
 //!
-//! The target of step t is o_{t+1} relative to o_t: (Δx, Δy) in metres and the quaternion (qz, qw)
-//! of o_{t+1}'s yaw. The model predicts a Gaussian of (Δx, Δy) in both position modes, so the
-//! predicted spread is in metres whatever the input.
+//! The target of step t is o_{t+1} relative to what constant velocity predicts from o_{t−1}, o_t:
+//! (Δx, Δy) = (x_{t+1} − x_t) − (x_t − x_{t−1}) in metres, and the quaternion (qz, qw) of the
+//! turn from o_t's yaw to o_{t+1}'s (so that (0, 1) is constant heading). The model predicts a Gaussian of that correction in both position modes, so the
+//! predicted spread is in metres whatever the input, and a model that outputs zero is constant
+//! velocity. (The paper regresses the next position itself; measured here, that one-step fit was
+//! three times worse than constant velocity after the epochs this machine affords: see the model
+//! cards.) Every prediction therefore needs two observed poses.
 
 use crate::error::{Error, Result};
 use crate::pose::{Pose, yaw_to_quat};
@@ -134,12 +138,10 @@ impl FeatureSpec {
         n
     }
 
-    /// Poses needed before the first feature vector: relative positions need a previous pose.
+    /// Poses needed before the first feature vector and the first prediction: the target is
+    /// relative to the last displacement, so two in both position modes.
     pub fn min_history(&self) -> usize {
-        match self.position_mode {
-            PositionMode::Absolute => 1,
-            PositionMode::Relative => 2,
-        }
+        2
     }
 
     /// Unnormalised features of `cur`; `prev` is the pose one Δt before (needed in relative mode).
@@ -249,10 +251,19 @@ impl FeatureSpec {
     }
 }
 
-/// The training target of step `cur` → `next`: (Δx, Δy, qz, qw).
-pub fn target(cur: &Pose, next: &Pose) -> [f64; 4] {
-    let (qz, qw) = yaw_to_quat(next.yaw);
-    [next.x - cur.x, next.y - cur.y, qz, qw]
+/// The training target of step `cur` → `next` (with `prev` one step before `cur`): the change of
+/// displacement against constant velocity, and the quaternion of the turn to the next yaw:
+/// (Δx, Δy, qz, qw).
+pub fn target(prev: &Pose, cur: &Pose, next: &Pose) -> [f64; 4] {
+    let (qz, qw) = yaw_to_quat(crate::pose::wrap_angle(next.yaw - cur.yaw));
+    let (bx, by) = base_displacement(prev, cur);
+    [next.x - cur.x - bx, next.y - cur.y - by, qz, qw]
+}
+
+/// The displacement constant velocity predicts for the step after `cur`; the model's (Δx, Δy)
+/// is added to it.
+pub fn base_displacement(prev: &Pose, cur: &Pose) -> (f64, f64) {
+    (cur.x - prev.x, cur.y - prev.y)
 }
 
 fn dim_of(variant: Variant) -> usize {
@@ -321,8 +332,8 @@ mod tests {
         assert!((spec.std[0] - 8f64.sqrt()).abs() < 1e-12);
         assert_eq!(spec.std[1], 1.0, "a constant dimension keeps std 1");
         let enc = spec.encode_history(&tr.poses);
-        assert_eq!(enc.len(), 5);
-        assert!(enc[2][0].abs() < 1e-6 && enc[2][1].abs() < 1e-6);
+        assert_eq!(enc.len(), 4, "a prediction needs two poses: features from the second on");
+        assert!(enc[1][0].abs() < 1e-6 && enc[1][1].abs() < 1e-6, "pose 2 is at the mean");
         let rel = FeatureSpec::new(Variant::TPose, PositionMode::Relative, 0)
             .fit(std::slice::from_ref(&tr));
         assert_eq!(

@@ -12,7 +12,7 @@ use rand::rngs::StdRng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::{Error, Result};
-use crate::features::{FeatureSpec, Variant};
+use crate::features::{FeatureSpec, Variant, base_displacement};
 use crate::model::{PARAMS, StepModel};
 use crate::pose::{Pose, quat_to_yaw, wrap_angle};
 
@@ -42,7 +42,9 @@ pub struct WarmState {
     pub h: Vec<f32>,
     pub c: Vec<f32>,
     pub params: [f32; PARAMS],
-    /// The latest pose the state has seen.
+    /// The two latest poses the state has seen (the prediction is relative to their
+    /// displacement).
+    pub prev: Pose,
     pub last: Pose,
 }
 
@@ -94,28 +96,31 @@ pub fn advance(
         c: Vec<f32>,
         params: Option<[f32; PARAMS]>,
         steps: Vec<(Option<Pose>, Pose)>,
+        prev: Option<Pose>,
         last: Option<Pose>,
     }
     let mut jobs: Vec<Job> = starts
         .into_iter()
         .zip(sequences)
         .map(|(start, seq)| {
-            let (h, c, params, mut prev) = match start {
-                Some(w) => (w.h, w.c, Some(w.params), Some(w.last)),
-                None => (zero_state(model), zero_state(model), None, None),
+            let (h, c, params, mut before, mut prev) = match start {
+                Some(w) => (w.h, w.c, Some(w.params), Some(w.prev), Some(w.last)),
+                None => (zero_state(model), zero_state(model), None, None, None),
             };
             let mut steps = Vec::with_capacity(seq.len());
             for p in seq.iter() {
                 steps.push((prev, *p));
+                before = prev;
                 prev = Some(*p);
             }
-            // Relative features need a predecessor; a new track's first pose only records it.
-            steps.retain(|(p, _)| p.is_some() || spec.min_history() == 1);
+            // Every step needs a predecessor; a new track's first pose only records it.
+            steps.retain(|(p, _)| p.is_some());
             Job {
                 h,
                 c,
                 params,
                 steps,
+                prev: before,
                 last: prev,
             }
         })
@@ -148,11 +153,12 @@ pub fn advance(
         }
     }
     jobs.into_iter()
-        .map(|j| match (j.params, j.last) {
-            (Some(params), Some(last)) => Ok(WarmState {
+        .map(|j| match (j.params, j.prev, j.last) {
+            (Some(params), Some(prev), Some(last)) => Ok(WarmState {
                 h: j.h,
                 c: j.c,
                 params,
+                prev,
                 last,
             }),
             _ => Err(Error::InvalidArgument(format!(
@@ -212,6 +218,7 @@ pub fn rollout(
     let n = warm.len() * k;
     let mut params: Vec<[f32; PARAMS]> = (0..n).map(|r| warm[r / k].params).collect();
     let mut cur: Vec<Pose> = (0..n).map(|r| warm[r / k].last).collect();
+    let mut prev: Vec<Pose> = (0..n).map(|r| warm[r / k].prev).collect();
     let mut h: Vec<Vec<f32>> = (0..n).map(|r| warm[r / k].h.clone()).collect();
     let mut c: Vec<Vec<f32>> = (0..n).map(|r| warm[r / k].c.clone()).collect();
     let mut out: Vec<Vec<Vec<Pose>>> = vec![vec![Vec::with_capacity(o.horizon); k]; warm.len()];
@@ -221,14 +228,16 @@ pub fn rollout(
         for r in 0..n {
             let (mean, cov) = gaussian(&params[r], o.sigma_scale);
             let rng = &mut rngs[r / k];
-            let d = match o.mode {
-                RolloutMode::Sampled { .. } => draw(mean, cov, rng),
-                RolloutMode::Paper { samples } => {
-                    let ns = samples.max(1);
-                    (0..ns).fold(Vector2::zeros(), |a, _| a + draw(mean, cov, rng)) / ns as f64
-                }
-                RolloutMode::Mean => mean,
-            };
+            let (bx, by) = base_displacement(&prev[r], &cur[r]);
+            let d = Vector2::new(bx, by)
+                + match o.mode {
+                    RolloutMode::Sampled { .. } => draw(mean, cov, rng),
+                    RolloutMode::Paper { samples } => {
+                        let ns = samples.max(1);
+                        (0..ns).fold(Vector2::zeros(), |a, _| a + draw(mean, cov, rng)) / ns as f64
+                    }
+                    RolloutMode::Mean => mean,
+                };
             let p = &params[r];
             let yaw = if spec.variant == Variant::TwoD {
                 if d.norm() >= o.standstill_step {
@@ -237,7 +246,7 @@ pub fn rollout(
                     cur[r].yaw
                 }
             } else {
-                quat_to_yaw(f64::from(p[5]), f64::from(p[6]))
+                wrap_angle(cur[r].yaw + quat_to_yaw(f64::from(p[5]), f64::from(p[6])))
             };
             let next = Pose::new(cur[r].t + o.dt, cur[r].x + d.x, cur[r].y + d.y, yaw);
             out[r / k][r % k].push(next);
@@ -245,6 +254,7 @@ pub fn rollout(
                 spec.encode_into(Some(&cur[r]), &next, &mut feats);
                 x.extend_from_slice(&feats);
             }
+            prev[r] = cur[r];
             cur[r] = next;
         }
         if step + 1 == o.horizon {

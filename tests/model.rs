@@ -162,3 +162,52 @@ fn damaged_model_files_are_refused_clearly() {
 }
 
 use tract_onnx::pb as tpose_pb;
+
+/// Training and serving read the same features the same way: the trainer's whole-sequence
+/// forward on a training batch and the serving warm-up (tract, step by step, batched across
+/// tracks of different lengths) give the same prediction after every observed pose.
+#[test]
+fn training_batches_and_serving_warm_up_agree() {
+    use tpose::rollout::advance;
+    let ds = load(
+        &common::data_root().join("eth-ucy/hotel/test"),
+        None,
+        &LoadOptions::default(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let spec = FeatureSpec::new(Variant::Pose, PositionMode::Relative, 0).fit(&ds.tracks);
+    let (l, hd) = (2, 32);
+    let w = init_weights(spec.dim(), hd, l, 3);
+    let tract = TractModel::from_bytes(
+        "t",
+        &onnx_bytes(&w, &meta(&spec, l, hd)).unwrap_or_default(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let seqs: Vec<&[tpose::pose::Pose]> = ds
+        .tracks
+        .iter()
+        .filter(|t| t.len() >= 12)
+        .take(5)
+        .map(|t| &t.poses[..12])
+        .collect();
+    let t = 10; // 12 poses: features of poses 1..=10, targets up to pose 11
+    let device = Device::flex();
+    let net = TPoseNet::from_weights(&w, &device);
+    let raw = net.forward_seq(tpose::train::batch_inputs(&spec, &seqs, t, &device));
+    let raw = raw.into_data().try_to_vec::<f32>().unwrap_or_default();
+    for s in [0usize, 4, 9] {
+        // Serving: warm on poses 0..=s+1 (the feature of pose s+1 is the last one fed).
+        let hist: Vec<&[tpose::pose::Pose]> = seqs.iter().map(|q| &q[..s + 2]).collect();
+        let warm =
+            advance(&tract, &spec, vec![None; hist.len()], &hist).unwrap_or_else(|e| panic!("{e}"));
+        for (j, wst) in warm.iter().enumerate() {
+            let r = &raw[(s * seqs.len() + j) * 7..][..7];
+            let p = &wst.params;
+            let d = (r[0] - p[0]).abs()
+                + (r[1] - p[1]).abs()
+                + (r[2].exp() - p[2]).abs()
+                + (r[5] - p[5]).abs();
+            assert!(d < 1e-4, "step {s} track {j}: train {r:?} serve {p:?}");
+        }
+    }
+}

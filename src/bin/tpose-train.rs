@@ -71,9 +71,11 @@ struct TrainArgs {
     /// Phase 2 epochs (variable lengths in [min-len, seq-len]).
     #[arg(long, default_value_t = 10)]
     epochs2: usize,
-    #[arg(long, default_value_t = 0.005)]
+    /// Phase 1 learning rate (the paper's 0.005 was unstable here; see the model cards).
+    #[arg(long, default_value_t = 0.001)]
     lr: f64,
-    #[arg(long, default_value_t = 0.003)]
+    /// Phase 2 learning rate (the paper: 0.003).
+    #[arg(long, default_value_t = 0.0006)]
     lr2: f64,
     #[arg(long, default_value_t = 0.98)]
     lr_decay: f64,
@@ -308,6 +310,8 @@ fn run_train(a: &TrainArgs) -> Result<()> {
         val.tracks.len(),
         split
     );
+    let cv = tpose::train::baseline_on_validation(&val, &cfg)?;
+    eprintln!("constant velocity on the validation windows: ADE {cv:.4} m");
     let job = TrainJob {
         train: &train,
         val: &val,

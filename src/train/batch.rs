@@ -30,11 +30,11 @@ pub fn make_batch(
     let mut mask = vec![0.0f32; t * b];
     for (j, (seq, &len)) in seqs.iter().zip(lens).enumerate() {
         for s in 0..len.min(t) {
-            let i = m - 1 + s;
+            let i = m - 1 + s; // ≥ 1: every step has a predecessor
             let prev = i.checked_sub(1).map(|k| &seq[k]);
             let at = s * b + j;
             spec.encode_into(prev, &seq[i], &mut x[at * f..(at + 1) * f]);
-            for (d, v) in target(&seq[i], &seq[i + 1]).iter().enumerate() {
+            for (d, v) in target(&seq[i - 1], &seq[i], &seq[i + 1]).iter().enumerate() {
                 y[at * 4 + d] = *v as f32;
             }
             mask[at] = 1.0;
@@ -45,4 +45,10 @@ pub fn make_batch(
         y: Tensor::from_data(TensorData::new(y, [t, b, 4]), device),
         mask: Tensor::from_data(TensorData::new(mask, [t, b]), device),
     }
+}
+
+/// The input tensor `[T, B, F]` alone of full-length examples (for parity checks).
+pub fn batch_inputs(spec: &FeatureSpec, seqs: &[&[Pose]], t: usize, device: &Device) -> Tensor<3> {
+    let lens = vec![t; seqs.len()];
+    make_batch(spec, seqs, &lens, t, device).x
 }

@@ -57,3 +57,73 @@ pub fn step_loss(raw: &[f64; 7], target: &[f64; 4], yaw_weight: f64) -> f64 {
     let nll = LN_2PI + (sx * sy).ln() + 0.5 * om.ln() + z / (2.0 * om);
     nll + yaw_weight * ((raw[5] - target[2]).powi(2) + (raw[6] - target[3]).powi(2))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::{Device, TensorData};
+    use nalgebra::{Matrix2, Vector2};
+
+    /// −ln N(x; μ, Σ) straight from the density, independent of the loss code.
+    fn density_nll(mu: [f64; 2], sx: f64, sy: f64, rho: f64, x: [f64; 2]) -> f64 {
+        let cov = Matrix2::new(sx * sx, rho * sx * sy, rho * sx * sy, sy * sy);
+        let d = Vector2::new(x[0] - mu[0], x[1] - mu[1]);
+        let inv = cov.try_inverse().unwrap_or_else(Matrix2::identity);
+        (2.0 * std::f64::consts::PI).ln()
+            + 0.5 * cov.determinant().ln()
+            + 0.5 * (d.transpose() * inv * d)[(0, 0)]
+    }
+
+    #[test]
+    fn loss_of_a_known_gaussian() {
+        // Standard normal, one metre off: ln 2π + 1/2.
+        let l = step_loss(
+            &[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+            &[1.0, 0.0, 0.0, 1.0],
+            1.0,
+        );
+        assert!((l - (LN_2PI + 0.5)).abs() < 1e-12, "{l}");
+        // Correlated, scaled, with a quaternion error of (0.1, −0.2): adds 0.05.
+        let raw = [0.2, -0.1, 0.5, -0.3, 0.4, 0.1, 0.8];
+        let x = [0.5, 0.3];
+        let want = density_nll([0.2, -0.1], 0.5f64.exp(), (-0.3f64).exp(), 0.4f64.tanh(), x) + 0.05;
+        let got = step_loss(&raw, &[x[0], x[1], 0.0, 1.0], 1.0);
+        assert!((got - want).abs() < 1e-9, "{got} vs {want}");
+    }
+
+    fn tensor3(v: Vec<f32>, shape: [usize; 3], d: &Device) -> Tensor<3> {
+        Tensor::from_data(TensorData::new(v, shape), d)
+    }
+
+    #[test]
+    fn tensor_loss_matches_the_reference_and_ignores_padding() {
+        let d = Device::flex();
+        // T = 2 steps, B = 1; step 2 is padding filled with garbage.
+        let raw = vec![
+            0.2, -0.1, 0.5, -0.3, 0.4, 0.1, 0.8, 9.0, -9.0, 5.0, 5.0, 3.0, 7.0, 7.0,
+        ];
+        let tgt = vec![0.5, 0.3, 0.0, 1.0, 100.0, 100.0, 1.0, 0.0];
+        let loss = |mask: Vec<f32>| {
+            let m = Tensor::<2>::from_data(TensorData::new(mask, [2, 1]), &d);
+            let v: f32 = sequence_loss(
+                tensor3(raw.clone(), [2, 1, 7], &d),
+                tensor3(tgt.clone(), [2, 1, 4], &d),
+                m,
+                1.0,
+            )
+            .into_scalar();
+            f64::from(v)
+        };
+        let want = step_loss(
+            &[0.2, -0.1, 0.5, -0.3, 0.4, 0.1, 0.8],
+            &[0.5, 0.3, 0.0, 1.0],
+            1.0,
+        );
+        let masked = loss(vec![1.0, 0.0]);
+        assert!((masked - want).abs() < 1e-5, "{masked} vs {want}");
+        assert!(
+            (loss(vec![1.0, 1.0]) - masked).abs() > 1.0,
+            "the padded step would count"
+        );
+    }
+}

@@ -7,6 +7,7 @@ mod batch;
 mod loss;
 mod net;
 
+pub use batch::batch_inputs;
 pub use loss::{sequence_loss, step_loss};
 pub use net::{TPoseNet, init_weights};
 
@@ -73,9 +74,9 @@ impl Default for TrainConfig {
             hidden: 128,
             batch: 128,
             epochs: 20,
-            lr: 0.005,
+            lr: 0.001,
             epochs2: 10,
-            lr2: 0.003,
+            lr2: 0.0006,
             lr_decay: 0.98,
             seq_len: 20,
             min_len: 8,
@@ -216,6 +217,21 @@ fn thin(ds: &Dataset, obs: usize, pred: usize, max: usize) -> Dataset {
         out.tracks = ds.tracks.iter().step_by(every).cloned().collect();
     }
     out
+}
+
+/// Constant velocity's ADE on the validation windows a run scores itself on.
+pub fn baseline_on_validation(val: &Dataset, cfg: &TrainConfig) -> Result<f64> {
+    let v = thin(val, cfg.val_obs, cfg.val_pred, cfg.val_windows);
+    let opts = EvalOptions {
+        obs: cfg.val_obs,
+        pred: cfg.val_pred,
+        samples: 0,
+        seed: 0,
+        batch: 4096,
+    };
+    Ok(evaluate(&v, &crate::predictor::ConstantVelocity, &opts)?
+        .ade
+        .unwrap_or(f64::NAN))
 }
 
 /// Validation metrics of `w` on `val` (mean rollout; with samples for calibration).

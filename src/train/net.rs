@@ -37,8 +37,10 @@ pub(crate) fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data().try_to_vec::<f32>().unwrap_or_default()
 }
 
-/// Initial weights, a function of the seed alone: uniform ±1/√fan_in (as PyTorch's LSTM), and the
-/// forget gate's bias at 1 so that early training remembers.
+/// Initial weights, a function of the seed alone: uniform ±1/√fan_in (as PyTorch's LSTM), the
+/// forget gate's bias at 1 so that early training remembers, and a zero head whose bias makes the
+/// untrained model constant velocity with constant heading and σ = 5 cm: training starts from
+/// the baseline and can only learn corrections to it.
 pub fn init_weights(input_dim: usize, hidden: usize, layers: usize, seed: u64) -> LstmWeights {
     let mut rng = StdRng::seed_from_u64(seed);
     let mut uniform = |n: usize, fan_in: usize| -> Vec<f32> {
@@ -60,8 +62,8 @@ pub fn init_weights(input_dim: usize, hidden: usize, layers: usize, seed: u64) -
         b_ih,
         w_hh: uniform(h * 4 * h, h),
         b_hh: vec![0.0; 4 * h],
-        head_w: uniform(h * PARAMS, h),
-        head_b: vec![0.0; PARAMS],
+        head_w: vec![0.0; h * PARAMS],
+        head_b: vec![0.0, 0.0, 0.05f32.ln(), 0.05f32.ln(), 0.0, 0.0, 1.0],
     }
 }
 

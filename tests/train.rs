@@ -1,0 +1,96 @@
+//! Training on a slice of real data: the loss falls, the model beats constant position, and the
+//! seed alone decides the weights.
+
+mod common;
+
+use tpose::data::{Dataset, LoadOptions, load};
+use tpose::eval::{EvalOptions, evaluate};
+use tpose::features::{PositionMode, Variant};
+use tpose::predictor::ConstantPosition;
+use tpose::train::{TrainConfig, TrainJob, Trained, train};
+
+fn slice(path: &str, every: usize) -> Dataset {
+    let mut ds = load(
+        &common::data_root().join(path),
+        None,
+        &LoadOptions::default(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    ds.tracks = ds.tracks.into_iter().step_by(every).collect();
+    ds
+}
+
+fn small(seed: u64) -> TrainConfig {
+    TrainConfig {
+        variant: Variant::Pose,
+        position_mode: PositionMode::Relative,
+        layers: 1,
+        hidden: 32,
+        batch: 64,
+        epochs: 3,
+        epochs2: 1,
+        lr: 0.002,
+        lr2: 0.001,
+        stride: 5,
+        seed,
+        patience: 10,
+        val_windows: 400,
+        ..TrainConfig::default()
+    }
+}
+
+fn run(cfg: &TrainConfig, train_ds: &Dataset, val: &Dataset) -> Trained {
+    let job = TrainJob {
+        train: train_ds,
+        val,
+        data_desc: "zara1 fold slice".into(),
+        split_desc: "val".into(),
+        checkpoint: None,
+        resume: false,
+    };
+    train(cfg, job, &mut |_| {}).unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn a_short_run_learns_and_the_seed_decides_the_weights() {
+    let tr = slice("eth-ucy/zara1/train", 3);
+    let val = slice("eth-ucy/zara1/val", 2);
+    let a = run(&small(11), &tr, &val);
+    // The untrained model is already constant velocity (zero head), so the fall is modest.
+    let first = &a.log[0];
+    let last = &a.log[a.log.len() - 1];
+    assert!(
+        last.loss < first.loss - 0.1,
+        "loss {} → {}",
+        first.loss,
+        last.loss
+    );
+    let opts = EvalOptions {
+        samples: 0,
+        ..EvalOptions::default()
+    };
+    let stat = evaluate(&val, &ConstantPosition, &opts).unwrap_or_else(|e| panic!("{e}"));
+    let model_ade = a.meta.validation.ade;
+    let static_ade = stat.ade.unwrap_or(0.0);
+    assert!(
+        model_ade < static_ade,
+        "model {model_ade} vs constant position {static_ade}"
+    );
+    assert!(a.meta.sigma_scale > 0.0 && a.meta.validation.coverage_2sigma.is_some());
+
+    let b = run(&small(11), &tr, &val);
+    assert_eq!(
+        a.weights, b.weights,
+        "same seed, same data: identical weights"
+    );
+    let c = run(
+        &TrainConfig {
+            epochs: 1,
+            epochs2: 0,
+            ..small(12)
+        },
+        &tr,
+        &val,
+    );
+    assert_ne!(a.weights.embed_w[..8], c.weights.embed_w[..8]);
+}
