@@ -332,8 +332,15 @@ mod tests {
         assert!((spec.std[0] - 8f64.sqrt()).abs() < 1e-12);
         assert_eq!(spec.std[1], 1.0, "a constant dimension keeps std 1");
         let enc = spec.encode_history(&tr.poses);
-        assert_eq!(enc.len(), 4, "a prediction needs two poses: features from the second on");
-        assert!(enc[1][0].abs() < 1e-6 && enc[1][1].abs() < 1e-6, "pose 2 is at the mean");
+        assert_eq!(
+            enc.len(),
+            4,
+            "a prediction needs two poses: features from the second on"
+        );
+        assert!(
+            enc[1][0].abs() < 1e-6 && enc[1][1].abs() < 1e-6,
+            "pose 2 is at the mean"
+        );
         let rel = FeatureSpec::new(Variant::TPose, PositionMode::Relative, 0)
             .fit(std::slice::from_ref(&tr));
         assert_eq!(

@@ -22,6 +22,8 @@ pub mod features;
 pub mod forecast;
 pub mod metrics;
 pub mod model;
+#[cfg(feature = "train")]
+pub mod plot;
 pub mod pose;
 pub mod predictor;
 pub mod resample;

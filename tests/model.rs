@@ -211,3 +211,92 @@ fn training_batches_and_serving_warm_up_agree() {
         }
     }
 }
+
+/// The exported file in onnxruntime (the pinned PyPI version, installed by `tests/py/venv.sh`)
+/// gives what tract gives, on real inputs and a real (non-zero) state.
+#[test]
+fn onnxruntime_runs_the_exported_file_like_tract() {
+    use std::process::Command;
+    let ds = load(
+        &common::data_root().join("eth-ucy/univ/train"),
+        None,
+        &LoadOptions::default(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let spec = FeatureSpec::new(Variant::Pose, PositionMode::Relative, 0).fit(&ds.tracks);
+    let (l, hd, b) = (3, 128, 8);
+    let w = init_weights(spec.dim(), hd, l, 5);
+    // A trained-looking head: the zero-initialised head would make the outputs trivial.
+    let mut w = w;
+    for (i, v) in w.head_w.iter_mut().enumerate() {
+        *v = ((i * 7919) % 1000) as f32 / 1000.0 - 0.5;
+    }
+    let bytes = onnx_bytes(&w, &meta(&spec, l, hd)).unwrap_or_default();
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let model = dir.path().join("m.onnx");
+    std::fs::write(&model, &bytes).unwrap_or_else(|e| panic!("{e}"));
+    let tract = TractModel::from_bytes("m", &bytes).unwrap_or_else(|e| panic!("{e}"));
+    let x = real_inputs(&spec, b);
+    let zero = vec![0.0; l * b * hd];
+    let warm = tract
+        .step(&x, b, &zero, &zero)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let want = tract
+        .step(&x, b, &warm.h, &warm.c)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let nest2 =
+        |v: &[f32], cols: usize| -> Vec<Vec<f32>> { v.chunks(cols).map(<[f32]>::to_vec).collect() };
+    let nest3 =
+        |v: &[f32]| -> Vec<Vec<Vec<f32>>> { v.chunks(b * hd).map(|s| nest2(s, hd)).collect() };
+    let input = serde_json::json!({
+        "features": nest2(&x, spec.dim()),
+        "h": nest3(&warm.h),
+        "c": nest3(&warm.c),
+    });
+    let inp = dir.path().join("in.json");
+    let out = dir.path().join("out.json");
+    std::fs::write(&inp, input.to_string()).unwrap_or_else(|e| panic!("{e}"));
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let venv = Command::new(root.join("tests/py/venv.sh"))
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        venv.status.success(),
+        "venv: {}",
+        String::from_utf8_lossy(&venv.stderr)
+    );
+    let python = String::from_utf8_lossy(&venv.stdout).trim().to_string();
+    let run = Command::new(&python)
+        .arg(root.join("tests/py/ort_step.py"))
+        .args([&model, &inp, &out])
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        run.status.success(),
+        "onnxruntime: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let got: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&out).unwrap_or_default()).unwrap_or_default();
+    assert_eq!(got["onnxruntime"], "1.32.0");
+    assert_eq!(got["variant"], "pose");
+    let flat = |v: &serde_json::Value| -> Vec<f32> {
+        let mut out = Vec::new();
+        let mut stack = vec![v];
+        while let Some(x) = stack.pop() {
+            match x {
+                serde_json::Value::Array(a) => stack.extend(a.iter().rev()),
+                n => out.push(n.as_f64().unwrap_or(f64::NAN) as f32),
+            }
+        }
+        out
+    };
+    for (key, ours) in [
+        ("params", &want.params),
+        ("h_out", &want.h),
+        ("c_out", &want.c),
+    ] {
+        let d = max_diff(&flat(&got[key]), ours);
+        assert!(d < 1e-4, "{key}: onnxruntime and tract differ by {d}");
+    }
+}

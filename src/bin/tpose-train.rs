@@ -30,6 +30,11 @@ enum Command {
     Eval(EvalArgs),
     /// Train T-Pose-LSTM on real tracks and export it as ONNX.
     Train(Box<TrainArgs>),
+    /// Print a model file's metadata as JSON (after checking it loads in tract).
+    Info {
+        /// The ONNX model.
+        model: PathBuf,
+    },
 }
 
 #[derive(Args, Debug)]
@@ -156,6 +161,10 @@ struct EvalArgs {
     /// Print one JSON object on stdout instead of the table.
     #[arg(long)]
     json: bool,
+    /// Draw four windows (observed, true, predicted, samples, 1σ ellipses) and the error per
+    /// step of this predictor and of constant velocity into a PNG.
+    #[arg(long)]
+    plot: Option<PathBuf>,
 }
 
 fn predictor(spec: &str) -> Result<Box<dyn Predictor>> {
@@ -212,6 +221,9 @@ fn run_eval(a: &EvalArgs) -> Result<()> {
             let ds = load(&path, a.format, &load_opts)?;
             let p = predictor(&a.predictor)?;
             let r = evaluate(&ds, p.as_ref(), &opts)?;
+            if let Some(out) = &a.plot {
+                draw(out, &ds, p.as_ref(), &opts, &r)?;
+            }
             if a.json {
                 println!("{}", json(&r)?);
             } else {
@@ -378,6 +390,35 @@ fn run_train(a: &TrainArgs) -> Result<()> {
     Ok(())
 }
 
+/// Picks four windows spread over the data set, predicts them, and plots them beside the error
+/// curves of `p` and of constant velocity.
+fn draw(
+    out: &std::path::Path,
+    ds: &Dataset,
+    p: &dyn Predictor,
+    o: &EvalOptions,
+    r: &tpose::eval::EvalReport,
+) -> Result<()> {
+    let all = tpose::windows::windows(&ds.tracks, o.obs, o.pred);
+    let picked: Vec<_> = (0..4)
+        .filter_map(|i| all.get(i * all.len() / 4 + all.len() / 8).copied())
+        .collect();
+    let hist: Vec<_> = picked.iter().map(|w| w.observed).collect();
+    let popts = tpose::predictor::PredictOptions {
+        horizon: o.pred,
+        dt: ds.dt,
+        samples: o.samples,
+        seed: o.seed,
+    };
+    let forecasts = p.predict(&hist, &popts)?;
+    let mut reports = vec![r.clone()];
+    if p.name() != "cv" {
+        reports.push(evaluate(ds, &ConstantVelocity, o)?);
+    }
+    let shown: Vec<_> = picked.into_iter().zip(forecasts).collect();
+    tpose::plot::plot(out, &shown, &reports)
+}
+
 fn json<T: serde::Serialize>(v: &T) -> Result<String> {
     serde_json::to_string(v).map_err(|e| Error::InvalidArgument(format!("json: {e}")))
 }
@@ -387,6 +428,9 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Eval(a) => run_eval(a),
         Command::Train(a) => run_train(a),
+        Command::Info { model } => LstmPredictor::load(model)
+            .and_then(|p| json(p.meta()))
+            .map(|j| println!("{j}")),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

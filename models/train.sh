@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# Trains the shipped models, one command each (the model cards quote them). Usage:
+#   models/train.sh default | eth-ucy-pose | eth-ucy-2d | lcas | atc | all
+# Reads $TPOSE_DATA (default ../shared/data); writes models/; logs to models/logs/.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+D="${TPOSE_DATA:-../shared/data}"
+T="${TPOSE_TRAIN:-cargo run --release --bin tpose-train --}"
+mkdir -p models/logs models/eth-ucy
+
+run() { # name, args...
+  local name=$1; shift
+  echo "== $name: tpose-train train $*" >&2
+  $T train "$@" --quiet > "models/logs/$name.json" 2> "models/logs/$name.log"
+}
+
+# Every ETH/UCY scene's training part: the eth fold's train/ has all but biwi_eth's.
+default() {
+  run default --data "$D/eth-ucy/eth/train" --data "$D/eth-ucy/hotel/train/biwi_eth_train.txt" \
+    --val "$D/eth-ucy/eth/val" --val "$D/eth-ucy/hotel/val/biwi_eth_val.txt" \
+    --variant pose --out models/default.onnx --epochs 14 --epochs2 6 --stride 2 --patience 5 --seed 0
+}
+
+fold() { # fold, variant
+  run "eth-ucy-$1-$2" --data "$D/eth-ucy/$1/train" --val "$D/eth-ucy/$1/val" --variant "$2" \
+    --out "models/eth-ucy/$1-$2.onnx" --epochs 10 --epochs2 4 --stride 3 --patience 4 --seed 0
+}
+
+eth_ucy() { for f in eth hotel univ zara1 zara2; do fold "$f" "$1"; done; }
+
+lcas() {
+  run lcas-pose --data "$D/lcas" --val-fraction 0.33 --variant pose --out models/lcas-pose.onnx \
+    --epochs 14 --epochs2 6 --stride 2 --patience 5 --seed 0
+}
+
+atc() {
+  for v in pose tpose; do
+    run "atc-$v" --data "$D/atc" --val-fraction 0.2 --variant "$v" --position-mode absolute \
+      --utc-offset-hours 9 --layers 1 --val-obs 5 --val-pred 10 --out "models/atc-$v.onnx" \
+      --epochs 8 --epochs2 2 --stride 10 --patience 3 --seed 0
+  done
+}
+
+case "${1:-all}" in
+  default) default ;;
+  eth-ucy-pose) eth_ucy pose ;;
+  eth-ucy-2d) eth_ucy 2d ;;
+  lcas) lcas ;;
+  atc) atc ;;
+  all) default; eth_ucy pose; eth_ucy 2d; lcas; atc ;;
+  *) echo "usage: $0 default|eth-ucy-pose|eth-ucy-2d|lcas|atc|all" >&2; exit 2 ;;
+esac
