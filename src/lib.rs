@@ -12,9 +12,12 @@
 //! - [`metrics`]: ADE, FDE, AEDE, best-of-K, calibration; [`eval`]: the evaluator and the ETH/UCY
 //!   benchmark.
 //! - [`train`] (feature `train`): the burn trainer, validation through the exported file.
-//! - Binaries in `src/bin/` are thin: `tpose-train` (eval, train, export).
+//! - [`api`]: the generated `tpose.v1` gRPC types; [`server`]: the prediction service
+//!   (`serve(listener, state, shutdown)`), sessions, configuration, metrics.
+//! - Binaries in `src/bin/` are thin: `tpose-train` (eval, train, info), `tpose-server`.
 #![forbid(unsafe_code)]
 
+pub mod api;
 pub mod data;
 pub mod error;
 pub mod eval;
@@ -28,6 +31,7 @@ pub mod pose;
 pub mod predictor;
 pub mod resample;
 pub mod rollout;
+pub mod server;
 pub mod track;
 #[cfg(feature = "train")]
 pub mod train;

@@ -199,6 +199,14 @@ pub struct RolloutOptions {
     pub standstill_step: f64,
 }
 
+/// One track's rollout: its trajectories and, for the first trajectory, the model's predicted
+/// covariance of each step (σ scaled), accumulated along the trajectory (displacement errors add).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TrackRollout {
+    pub trajectories: Vec<Vec<Pose>>,
+    pub accumulated_cov: Vec<Matrix2<f64>>,
+}
+
 /// Rolls every warmed track forward `horizon` steps; returns per track its trajectories
 /// (`mode.trajectories()` of them, each `horizon` poses). `seeds[i]` seeds track i's sampling.
 pub fn rollout(
@@ -208,10 +216,27 @@ pub fn rollout(
     seeds: &[u64],
     o: &RolloutOptions,
 ) -> Result<Vec<Vec<Vec<Pose>>>> {
+    Ok(rollout_full(model, spec, warm, seeds, o)?
+        .into_iter()
+        .map(|r| r.trajectories)
+        .collect())
+}
+
+/// [`rollout`] with the accumulated model covariances.
+pub fn rollout_full(
+    model: &dyn StepModel,
+    spec: &FeatureSpec,
+    warm: &[WarmState],
+    seeds: &[u64],
+    o: &RolloutOptions,
+) -> Result<Vec<TrackRollout>> {
     let (l, hd, f) = (model.layers(), model.hidden(), spec.dim());
     let k = o.mode.trajectories();
     if k == 0 || o.horizon == 0 {
-        return Ok(vec![Vec::new(); warm.len()]);
+        return Ok(vec![TrackRollout::default(); warm.len()]);
+    }
+    if seeds.len() != warm.len() {
+        return Err(Error::InvalidArgument("one seed per track".into()));
     }
     let mut rngs: Vec<StdRng> = seeds.iter().map(|&s| StdRng::seed_from_u64(s)).collect();
     // Rollout r = track i, copy j at index i * k + j.
@@ -222,11 +247,16 @@ pub fn rollout(
     let mut h: Vec<Vec<f32>> = (0..n).map(|r| warm[r / k].h.clone()).collect();
     let mut c: Vec<Vec<f32>> = (0..n).map(|r| warm[r / k].c.clone()).collect();
     let mut out: Vec<Vec<Vec<Pose>>> = vec![vec![Vec::with_capacity(o.horizon); k]; warm.len()];
+    let mut covs: Vec<Vec<Matrix2<f64>>> = vec![Vec::with_capacity(o.horizon); warm.len()];
     let mut feats = vec![0.0f32; f];
     for step in 0..o.horizon {
         let mut x = Vec::with_capacity(n * f);
         for r in 0..n {
             let (mean, cov) = gaussian(&params[r], o.sigma_scale);
+            if r % k == 0 {
+                let acc = covs[r / k].last().copied().unwrap_or_else(Matrix2::zeros) + cov;
+                covs[r / k].push(acc);
+            }
             let rng = &mut rngs[r / k];
             let (bx, by) = base_displacement(&prev[r], &cur[r]);
             let d = Vector2::new(bx, by)
@@ -269,7 +299,14 @@ pub fn rollout(
             c[r] = scatter(&res.c, r, n, l, hd);
         }
     }
-    Ok(out)
+    Ok(out
+        .into_iter()
+        .zip(covs)
+        .map(|(trajectories, accumulated_cov)| TrackRollout {
+            trajectories,
+            accumulated_cov,
+        })
+        .collect())
 }
 
 #[cfg(test)]

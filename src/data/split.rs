@@ -11,7 +11,7 @@ pub enum Part {
 }
 
 /// FNV-1a: stable across platforms and versions, unlike `DefaultHasher`.
-fn fnv1a(s: &str) -> u64 {
+pub fn fnv1a(s: &str) -> u64 {
     s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
         (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3)
     })

@@ -1,0 +1,52 @@
+"""A planner's client in Python, to copy: stream frames, read predictions, reconnect with re-warm.
+
+    python -m grpc_tools.protoc -I proto --python_out=. --grpc_python_out=. tpose/v1/tpose.proto
+    python examples/planner_client.py 127.0.0.1:50051
+"""
+import collections
+import sys
+
+import grpc
+
+from tpose.v1 import tpose_pb2 as pb, tpose_pb2_grpc as rpc
+
+HISTORY = 20  # the server's ring: enough history to re-warm a track
+
+
+def main(addr):
+    recent = collections.defaultdict(lambda: collections.deque(maxlen=HISTORY))
+    state = {"t": 0.0}
+    while state["t"] < 8.0:
+        stub = rpc.PredictorStub(grpc.insecure_channel(addr))
+
+        def frames():
+            first = True
+            while state["t"] < 8.0:
+                state["t"] += 0.1
+                t = state["t"]
+                req = pb.TrackRequest(stamp=t, frame_id=f"{t:.1f}")
+                if first:
+                    req.options.horizon_steps = 12
+                    req.options.samples = 20
+                for pid, x, y in (("alice", 1.2 * t, 0.0), ("bob", 5.0, 0.8 * t)):
+                    o = req.poses.add(track_id=pid, x=x, y=y)
+                    if first:  # re-warm after a (re)connect
+                        o.history.extend(recent[pid])
+                    recent[pid].append(pb.TimedPose(t=t, x=x, y=y))
+                first = False
+                yield req
+
+        try:
+            for resp in stub.Track(frames(), metadata=[("x-session-key", "robot-7")]):
+                for r in resp.results:
+                    if r.WhichOneof("result") == "prediction":
+                        s = r.prediction.steps[-1]
+                        print(f"{r.track_id} t={resp.stamp:.1f}: at ({s.x:.2f}, {s.y:.2f}) in {s.t - resp.stamp:.1f} s")
+                    else:
+                        print(f"{r.track_id}: {r.error.message}")
+        except grpc.RpcError as e:  # INTERNAL via a proxy, UNAVAILABLE at shutdown
+            print(f"stream broke ({e.code()}): reconnecting", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1] if len(sys.argv) > 1 else "127.0.0.1:50051")

@@ -1,0 +1,175 @@
+//! `tpose-server`: the gRPC prediction service. With no arguments it serves the shipped default
+//! model on 127.0.0.1:50051 (metrics on 127.0.0.1:9090). `tpose-server healthcheck` asks a running
+//! server's grpc.health.v1 and exits 0 when it is SERVING (for container health checks).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use tpose::server::config::ServerConfig;
+use tpose::server::registry::Registry;
+use tpose::server::state::AppState;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "tpose-server",
+    version,
+    about = "T-Pose-LSTM prediction service (gRPC)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    /// Configuration file (default: ./tpose.toml if present).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// gRPC address (key `listen`).
+    #[arg(long)]
+    listen: Option<String>,
+    /// Metrics address, "" for none (key `metrics_listen`).
+    #[arg(long)]
+    metrics_listen: Option<String>,
+    /// A model to serve, NAME=PATH.onnx (repeatable; replaces the configured list).
+    #[arg(long = "model")]
+    models: Vec<String>,
+    /// Any other key: KEY=VALUE with dotted keys, e.g. limits.max_samples=50 (repeatable).
+    #[arg(long = "set")]
+    set: Vec<String>,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Exit 0 if the server at ADDR reports SERVING on grpc.health.v1, 1 otherwise.
+    Healthcheck {
+        #[arg(default_value = "127.0.0.1:50051")]
+        addr: String,
+    },
+}
+
+fn overrides(cli: &Cli) -> Result<Vec<(String, String)>, String> {
+    let mut o = Vec::new();
+    if let Some(l) = &cli.listen {
+        o.push(("listen".to_string(), l.clone()));
+    }
+    if let Some(l) = &cli.metrics_listen {
+        o.push(("metrics_listen".to_string(), l.clone()));
+    }
+    for (i, m) in cli.models.iter().enumerate() {
+        let (name, path) = m
+            .split_once('=')
+            .ok_or_else(|| format!("--model `{m}`: expected NAME=PATH"))?;
+        o.push((format!("models[{i}].name"), name.to_string()));
+        o.push((format!("models[{i}].path"), path.to_string()));
+    }
+    for s in &cli.set {
+        let (k, v) = s
+            .split_once('=')
+            .ok_or_else(|| format!("--set `{s}`: expected KEY=VALUE"))?;
+        o.push((k.to_string(), v.to_string()));
+    }
+    Ok(o)
+}
+
+async fn healthcheck(addr: &str) -> ExitCode {
+    let url = format!("http://{addr}");
+    let Ok(ch) = tonic::transport::Endpoint::from_shared(url) else {
+        return ExitCode::FAILURE;
+    };
+    let Ok(ch) = ch
+        .connect_timeout(std::time::Duration::from_secs(2))
+        .connect()
+        .await
+    else {
+        eprintln!("cannot connect to {addr}");
+        return ExitCode::FAILURE;
+    };
+    let mut c = tonic_health::pb::health_client::HealthClient::new(ch);
+    match c
+        .check(tonic_health::pb::HealthCheckRequest {
+            service: String::new(),
+        })
+        .await
+    {
+        Ok(r)
+            if r.get_ref().status
+                == tonic_health::pb::health_check_response::ServingStatus::Serving as i32 =>
+        {
+            ExitCode::SUCCESS
+        }
+        Ok(r) => {
+            eprintln!("status {:?}", r.get_ref().status);
+            ExitCode::FAILURE
+        }
+        Err(e) => {
+            eprintln!("{e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! { _ = ctrl_c => {}, _ = term => {} }
+}
+
+#[tokio::main]
+async fn main() -> ExitCode {
+    let cli = Cli::parse();
+    if let Some(Command::Healthcheck { addr }) = &cli.command {
+        return healthcheck(addr).await;
+    }
+    let cfg = match overrides(&cli)
+        .map_err(tpose::Error::InvalidArgument)
+        .and_then(|o| ServerConfig::load(cli.config.as_deref(), &o))
+    {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    if cfg.log_format == "json" {
+        tracing_subscriber::fmt()
+            .json()
+            .with_env_filter(filter)
+            .init();
+    } else {
+        tracing_subscriber::fmt().with_env_filter(filter).init();
+    }
+    let registry = match Registry::load(&cfg) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let listener = match tokio::net::TcpListener::bind(&cfg.listen).await {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("error: cannot listen on {}: {e}", cfg.listen);
+            return ExitCode::from(2);
+        }
+    };
+    let state = AppState::new(cfg, registry);
+    match tpose::server::serve(listener, state, shutdown_signal()).await {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

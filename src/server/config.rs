@@ -1,0 +1,223 @@
+//! The server's typed configuration: defaults < `tpose.toml` < `TPOSE_*` environment < CLI flags,
+//! validated before anything binds.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::error::{Error, Result};
+
+/// One model to load.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct ModelEntry {
+    pub name: String,
+    pub path: PathBuf,
+}
+
+/// Limits that bound memory and work; exceeding one answers with an error naming it.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default)]
+pub struct Limits {
+    pub max_sessions: usize,
+    pub max_tracks_per_session: usize,
+    pub max_horizon_steps: usize,
+    pub max_samples: usize,
+    pub max_frame_poses: usize,
+    pub max_history: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            max_sessions: 256,
+            max_tracks_per_session: 1024,
+            max_horizon_steps: 50,
+            max_samples: 100,
+            max_frame_poses: 1024,
+            max_history: 64,
+        }
+    }
+}
+
+/// Everything the server reads at start.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default)]
+pub struct ServerConfig {
+    /// gRPC address.
+    pub listen: String,
+    /// Prometheus metrics address (HTTP, path /metrics); empty: no metrics endpoint.
+    pub metrics_listen: String,
+    /// Models to load; the first is the default unless `default_model` names another.
+    pub models: Vec<ModelEntry>,
+    pub default_model: String,
+    /// This replica's name in GetModelInfo and the `x-tpose-replica` response header.
+    pub replica_id: String,
+    pub limits: Limits,
+    /// Default prediction options.
+    pub horizon_steps: usize,
+    pub samples: usize,
+    /// A track not seen for this long (s of wall time) is freed.
+    pub track_ttl_s: f64,
+    /// A track whose observations are further apart than this (s of stream time) restarts.
+    pub max_gap_s: f64,
+    /// Grid poses kept per track to rebuild its state (e.g. for another model).
+    pub ring_len: usize,
+    /// Frames run through the model at once (each on its own blocking thread).
+    pub inference_threads: usize,
+    /// Grace period for in-flight frames at shutdown (s).
+    pub shutdown_grace_s: f64,
+    /// pretty | json.
+    pub log_format: String,
+}
+
+impl Default for ServerConfig {
+    fn default() -> Self {
+        ServerConfig {
+            listen: "127.0.0.1:50051".into(),
+            metrics_listen: "127.0.0.1:9090".into(),
+            models: vec![ModelEntry {
+                name: "default".into(),
+                path: PathBuf::from("models/default.onnx"),
+            }],
+            default_model: String::new(),
+            replica_id: String::new(),
+            limits: Limits::default(),
+            horizon_steps: 12,
+            samples: 20,
+            track_ttl_s: 10.0,
+            max_gap_s: 2.0,
+            ring_len: 20,
+            inference_threads: 2,
+            shutdown_grace_s: 5.0,
+            log_format: "pretty".into(),
+        }
+    }
+}
+
+impl ServerConfig {
+    /// Layers defaults, the TOML file (`file`, or `tpose.toml` if present), the `TPOSE_*`
+    /// environment (nested keys with `__`: `TPOSE_LIMITS__MAX_SAMPLES`) and `overrides`
+    /// (`key=value` from the command line, dotted keys: `limits.max_samples=50`).
+    pub fn load(file: Option<&Path>, overrides: &[(String, String)]) -> Result<ServerConfig> {
+        let bad = |e: config::ConfigError| Error::InvalidArgument(format!("configuration: {e}"));
+        let mut b = config::Config::builder();
+        match file {
+            Some(f) => {
+                if !f.exists() {
+                    return Err(Error::InvalidArgument(format!(
+                        "configuration file {} does not exist",
+                        f.display()
+                    )));
+                }
+                b = b.add_source(config::File::from(f).format(config::FileFormat::Toml));
+            }
+            None => {
+                b = b.add_source(
+                    config::File::with_name("tpose.toml")
+                        .format(config::FileFormat::Toml)
+                        .required(false),
+                );
+            }
+        }
+        // TPOSE_DATA belongs to the data tools, not to the server.
+        let env: std::collections::HashMap<String, String> = std::env::vars()
+            .filter(|(k, _)| k.starts_with("TPOSE_") && k != "TPOSE_DATA" && k != "TPOSE_VENV")
+            .collect();
+        b = b.add_source(
+            config::Environment::with_prefix("TPOSE")
+                .prefix_separator("_")
+                .separator("__")
+                .try_parsing(true)
+                .source(Some(env)),
+        );
+        for (k, v) in overrides {
+            b = b.set_override(k.as_str(), v.as_str()).map_err(bad)?;
+        }
+        let c: ServerConfig = b.build().map_err(bad)?.try_deserialize().map_err(bad)?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Checks every value; the message names the key.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(Error::InvalidArgument(format!("configuration: {m}")));
+        if self.listen.parse::<SocketAddr>().is_err() {
+            return bad(format!(
+                "listen `{}` is not an address like 127.0.0.1:50051",
+                self.listen
+            ));
+        }
+        if !self.metrics_listen.is_empty() && self.metrics_listen.parse::<SocketAddr>().is_err() {
+            return bad(format!(
+                "metrics_listen `{}` is not an address",
+                self.metrics_listen
+            ));
+        }
+        if self.models.is_empty() {
+            return bad("models: at least one model is needed".into());
+        }
+        let mut names: Vec<&str> = self.models.iter().map(|m| m.name.as_str()).collect();
+        names.sort_unstable();
+        if names.windows(2).any(|w| w[0] == w[1]) || names.iter().any(|n| n.is_empty()) {
+            return bad("models: names must be unique and non-empty".into());
+        }
+        if !self.default_model.is_empty() && !names.contains(&self.default_model.as_str()) {
+            return bad(format!(
+                "default_model `{}` is not among models",
+                self.default_model
+            ));
+        }
+        let l = &self.limits;
+        for (k, v) in [
+            ("limits.max_sessions", l.max_sessions),
+            ("limits.max_tracks_per_session", l.max_tracks_per_session),
+            ("limits.max_horizon_steps", l.max_horizon_steps),
+            ("limits.max_samples", l.max_samples),
+            ("limits.max_frame_poses", l.max_frame_poses),
+            ("inference_threads", self.inference_threads),
+            ("ring_len", self.ring_len),
+        ] {
+            if v == 0 {
+                return bad(format!("{k} must be at least 1"));
+            }
+        }
+        if self.horizon_steps == 0 || self.horizon_steps > l.max_horizon_steps {
+            return bad(format!(
+                "horizon_steps {} must be in 1..={}",
+                self.horizon_steps, l.max_horizon_steps
+            ));
+        }
+        if self.samples == 0 || self.samples > l.max_samples {
+            return bad(format!(
+                "samples {} must be in 1..={}",
+                self.samples, l.max_samples
+            ));
+        }
+        for (k, v) in [
+            ("track_ttl_s", self.track_ttl_s),
+            ("max_gap_s", self.max_gap_s),
+            ("shutdown_grace_s", self.shutdown_grace_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(format!("{k} must be a positive number of seconds, got {v}"));
+            }
+        }
+        if !matches!(self.log_format.as_str(), "pretty" | "json") {
+            return bad(format!(
+                "log_format `{}` must be pretty or json",
+                self.log_format
+            ));
+        }
+        Ok(())
+    }
+
+    /// The name of the default model.
+    pub fn default_model_name(&self) -> &str {
+        if self.default_model.is_empty() {
+            self.models.first().map_or("", |m| m.name.as_str())
+        } else {
+            &self.default_model
+        }
+    }
+}

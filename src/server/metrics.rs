@@ -1,0 +1,163 @@
+//! Prometheus metrics of the service, served as text on their own port (`/metrics`).
+
+use std::sync::Arc;
+
+use prometheus::{
+    Encoder, Histogram, HistogramOpts, IntCounterVec, IntGauge, Opts, Registry, TextEncoder,
+};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::TcpListener;
+
+use crate::error::Result;
+use crate::model::{StepModel, StepOutput};
+
+/// The service's metrics.
+#[derive(Debug, Clone)]
+pub struct Metrics {
+    pub registry: Registry,
+    /// Calls by rpc and gRPC status code (for Track: frames by outcome).
+    pub requests: IntCounterVec,
+    /// In-band track errors by code.
+    pub track_errors: IntCounterVec,
+    pub sessions: IntGauge,
+    pub tracks: IntGauge,
+    pub frame_seconds: Histogram,
+    pub step_seconds: Histogram,
+    pub batch_size: Histogram,
+}
+
+fn must<T>(r: prometheus::Result<T>) -> T {
+    // Metric names and labels are constants of this file: a failure is a bug here, caught by
+    // the tests, never input-dependent.
+    match r {
+        Ok(v) => v,
+        Err(e) => panic!("metric definition: {e}"),
+    }
+}
+
+impl Metrics {
+    pub fn new() -> Self {
+        let registry = Registry::new();
+        let requests = must(IntCounterVec::new(
+            Opts::new(
+                "tpose_requests_total",
+                "gRPC calls and Track frames by rpc and status code",
+            ),
+            &["rpc", "code"],
+        ));
+        let track_errors = must(IntCounterVec::new(
+            Opts::new(
+                "tpose_track_errors_total",
+                "in-band per-track errors by code",
+            ),
+            &["code"],
+        ));
+        let sessions = must(IntGauge::new("tpose_active_sessions", "open Track streams"));
+        let tracks = must(IntGauge::new(
+            "tpose_active_tracks",
+            "tracks held across all sessions",
+        ));
+        let lat = vec![
+            0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0,
+        ];
+        let frame_seconds = must(Histogram::with_opts(
+            HistogramOpts::new("tpose_frame_seconds", "time to answer one frame")
+                .buckets(lat.clone()),
+        ));
+        let step_seconds = must(Histogram::with_opts(
+            HistogramOpts::new("tpose_model_step_seconds", "one batched model step").buckets(lat),
+        ));
+        let batch_size = must(Histogram::with_opts(
+            HistogramOpts::new("tpose_batch_size", "rows per model step").buckets(vec![
+                1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0, 5000.0,
+            ]),
+        ));
+        for m in [
+            Box::new(requests.clone()) as Box<dyn prometheus::core::Collector>,
+            Box::new(track_errors.clone()),
+            Box::new(sessions.clone()),
+            Box::new(tracks.clone()),
+            Box::new(frame_seconds.clone()),
+            Box::new(step_seconds.clone()),
+            Box::new(batch_size.clone()),
+        ] {
+            must(registry.register(m));
+        }
+        Metrics {
+            registry,
+            requests,
+            track_errors,
+            sessions,
+            tracks,
+            frame_seconds,
+            step_seconds,
+            batch_size,
+        }
+    }
+
+    /// The text exposition format.
+    pub fn render(&self) -> String {
+        let mut buf = Vec::new();
+        let _ = TextEncoder::new().encode(&self.registry.gather(), &mut buf);
+        String::from_utf8(buf).unwrap_or_default()
+    }
+}
+
+impl Default for Metrics {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// A step model that records its latency and batch size.
+pub struct Timed<'a> {
+    pub inner: &'a dyn StepModel,
+    pub metrics: &'a Metrics,
+}
+
+impl std::fmt::Debug for Timed<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Timed")
+    }
+}
+
+impl StepModel for Timed<'_> {
+    fn input_dim(&self) -> usize {
+        self.inner.input_dim()
+    }
+    fn layers(&self) -> usize {
+        self.inner.layers()
+    }
+    fn hidden(&self) -> usize {
+        self.inner.hidden()
+    }
+    fn step(&self, x: &[f32], batch: usize, h: &[f32], c: &[f32]) -> Result<StepOutput> {
+        let t = std::time::Instant::now();
+        let out = self.inner.step(x, batch, h, c);
+        self.metrics.step_seconds.observe(t.elapsed().as_secs_f64());
+        self.metrics.batch_size.observe(batch as f64);
+        out
+    }
+}
+
+/// Answers every HTTP request on `listener` with the metrics (a scrape needs nothing more).
+pub async fn serve_metrics(listener: TcpListener, metrics: Arc<Metrics>) {
+    loop {
+        let Ok((mut sock, _)) = listener.accept().await else {
+            continue;
+        };
+        let metrics = metrics.clone();
+        tokio::spawn(async move {
+            let mut buf = [0u8; 2048];
+            let _ = sock.read(&mut buf).await;
+            let body = metrics.render();
+            let head = format!(
+                "HTTP/1.1 200 OK\r\nContent-Type: text/plain; version=0.0.4\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+                body.len()
+            );
+            let _ = sock.write_all(head.as_bytes()).await;
+            let _ = sock.write_all(body.as_bytes()).await;
+            let _ = sock.shutdown().await;
+        });
+    }
+}

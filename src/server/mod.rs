@@ -1,0 +1,117 @@
+//! The gRPC prediction service: `serve(listener, state, shutdown)` runs `tpose.v1.Predictor`,
+//! `grpc.health.v1` and reflection (v1 and v1alpha) on a bound listener until `shutdown`
+//! resolves, then drains: health NOT_SERVING, streams end with UNAVAILABLE after their in-flight
+//! frame, and the server stops within the grace period.
+
+pub mod config;
+pub mod metrics;
+pub mod options;
+pub mod registry;
+pub mod service;
+pub mod session;
+pub mod state;
+pub mod track;
+
+use std::future::Future;
+use std::sync::Arc;
+use std::time::Duration;
+
+use tokio::net::TcpListener;
+use tokio_stream::wrappers::TcpListenerStream;
+
+use crate::api;
+use crate::error::{Error, Result};
+use state::AppState;
+
+/// The service name health reports on (besides the overall "").
+pub const SERVICE_NAME: &str = "tpose.v1.Predictor";
+
+/// Serves until `shutdown` resolves; see the module documentation.
+pub async fn serve(
+    listener: TcpListener,
+    state: Arc<AppState>,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<()> {
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health
+        .set_service_status("", tonic_health::ServingStatus::NotServing)
+        .await;
+    health
+        .set_service_status(SERVICE_NAME, tonic_health::ServingStatus::NotServing)
+        .await;
+    let refl =
+        |e: tonic_reflection::server::Error| Error::InvalidArgument(format!("reflection: {e}"));
+    let reflection_v1 = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(api::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()
+        .map_err(refl)?;
+    let reflection_v1alpha = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(api::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1alpha()
+        .map_err(refl)?;
+    // Warm-up: one prediction through every model before reporting SERVING.
+    for m in state.registry.all() {
+        crate::rollout::advance(
+            &m.model,
+            &m.meta().features,
+            vec![None],
+            &[&[
+                crate::pose::Pose::new(0.0, 0.0, 0.0, 0.0),
+                crate::pose::Pose::new(m.meta().dt, 0.1, 0.0, 0.0),
+            ]],
+        )?;
+    }
+    if !state.cfg.metrics_listen.is_empty() {
+        // Tests bind the gRPC port themselves; the metrics port comes from the configuration.
+        let l = TcpListener::bind(&state.cfg.metrics_listen)
+            .await
+            .map_err(|source| Error::Io {
+                path: state.cfg.metrics_listen.clone().into(),
+                source,
+            })?;
+        tokio::spawn(metrics::serve_metrics(l, state.metrics.clone()));
+    }
+    health
+        .set_service_status("", tonic_health::ServingStatus::Serving)
+        .await;
+    health
+        .set_service_status(SERVICE_NAME, tonic_health::ServingStatus::Serving)
+        .await;
+    tracing::info!(addr = ?listener.local_addr().ok(), replica = %state.replica, "serving");
+
+    let svc = service::PredictorService {
+        state: state.clone(),
+    };
+    let token = state.shutdown.clone();
+    let grace = Duration::from_secs_f64(state.cfg.shutdown_grace_s);
+    let drain_health = health.clone();
+    let signal = async move {
+        shutdown.await;
+        tracing::info!("shutting down: draining");
+        drain_health
+            .set_service_status("", tonic_health::ServingStatus::NotServing)
+            .await;
+        drain_health
+            .set_service_status(SERVICE_NAME, tonic_health::ServingStatus::NotServing)
+            .await;
+        token.cancel();
+    };
+    let server = tonic::transport::Server::builder()
+        .http2_keepalive_interval(Some(Duration::from_secs(30)))
+        .add_service(health_service)
+        .add_service(reflection_v1)
+        .add_service(reflection_v1alpha)
+        .add_service(api::predictor_server::PredictorServer::new(svc))
+        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), signal);
+    let cancelled = state.shutdown.clone();
+    tokio::pin!(server);
+    tokio::select! {
+        r = &mut server => r.map_err(|e| Error::Inference(format!("server: {e}"))),
+        _ = async { cancelled.cancelled().await; tokio::time::sleep(grace).await } => {
+            tracing::warn!("grace period over: stopping with streams still open");
+            Ok(())
+        }
+    }
+}

@@ -1,0 +1,79 @@
+//! The loaded models, by name: one optimized tract plan each, shared by every session.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use super::config::ServerConfig;
+use crate::error::{Error, Result};
+use crate::model::{ModelMeta, TractModel};
+
+/// A model ready to serve.
+#[derive(Debug)]
+pub struct ServedModel {
+    pub name: String,
+    pub model: TractModel,
+}
+
+impl ServedModel {
+    pub fn meta(&self) -> &ModelMeta {
+        &self.model.meta
+    }
+}
+
+/// All models, and which one answers when a request names none.
+#[derive(Debug, Clone)]
+pub struct Registry {
+    models: BTreeMap<String, Arc<ServedModel>>,
+    default: String,
+}
+
+impl Registry {
+    /// Loads (and test-steps) every configured model; any failure stops the server's start.
+    pub fn load(cfg: &ServerConfig) -> Result<Registry> {
+        let mut models = BTreeMap::new();
+        for m in &cfg.models {
+            let model = TractModel::load(&m.path)?;
+            models.insert(
+                m.name.clone(),
+                Arc::new(ServedModel {
+                    name: m.name.clone(),
+                    model,
+                }),
+            );
+        }
+        Ok(Registry {
+            models,
+            default: cfg.default_model_name().to_string(),
+        })
+    }
+
+    /// A registry of already loaded models (tests, embedding).
+    pub fn from_models(models: Vec<ServedModel>, default: &str) -> Result<Registry> {
+        let models: BTreeMap<_, _> = models
+            .into_iter()
+            .map(|m| (m.name.clone(), Arc::new(m)))
+            .collect();
+        if !models.contains_key(default) {
+            return Err(Error::InvalidArgument(format!(
+                "default model `{default}` is not loaded"
+            )));
+        }
+        Ok(Registry {
+            models,
+            default: default.into(),
+        })
+    }
+
+    /// The model called `name`, or the default for `None`.
+    pub fn get(&self, name: Option<&str>) -> Option<&Arc<ServedModel>> {
+        self.models.get(name.unwrap_or(&self.default))
+    }
+
+    pub fn default_name(&self) -> &str {
+        &self.default
+    }
+
+    pub fn all(&self) -> impl Iterator<Item = &Arc<ServedModel>> {
+        self.models.values()
+    }
+}

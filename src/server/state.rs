@@ -1,0 +1,45 @@
+//! What every handler shares: configuration, models, metrics, the session and inference permits,
+//! and the shutdown signal.
+
+use std::sync::Arc;
+
+use tokio::sync::Semaphore;
+use tokio_util::sync::CancellationToken;
+
+use super::config::ServerConfig;
+use super::metrics::Metrics;
+use super::registry::Registry;
+
+/// Shared server state.
+#[derive(Debug)]
+pub struct AppState {
+    pub cfg: ServerConfig,
+    pub registry: Registry,
+    pub metrics: Arc<Metrics>,
+    /// One permit per open Track stream (`limits.max_sessions`); the permit lives in the stream.
+    pub sessions: Arc<Semaphore>,
+    /// One permit per frame in the model at once (`inference_threads`).
+    pub inference: Arc<Semaphore>,
+    /// Cancelled at shutdown: streams end with UNAVAILABLE after their in-flight frame.
+    pub shutdown: CancellationToken,
+    pub replica: String,
+}
+
+impl AppState {
+    pub fn new(cfg: ServerConfig, registry: Registry) -> Arc<AppState> {
+        let replica = if cfg.replica_id.is_empty() {
+            format!("tpose-{}", std::process::id())
+        } else {
+            cfg.replica_id.clone()
+        };
+        Arc::new(AppState {
+            sessions: Arc::new(Semaphore::new(cfg.limits.max_sessions)),
+            inference: Arc::new(Semaphore::new(cfg.inference_threads)),
+            metrics: Arc::new(Metrics::new()),
+            shutdown: CancellationToken::new(),
+            replica,
+            cfg,
+            registry,
+        })
+    }
+}

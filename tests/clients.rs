@@ -1,0 +1,155 @@
+//! Real clients against the real `tpose-server` binary on real ports: the Python grpcio client,
+//! the grpcurl smoke script (reflection only), the metrics endpoint, and SIGTERM draining to
+//! exit code 0.
+
+mod common;
+
+use std::net::TcpListener;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+struct Killer(Child);
+
+impl Drop for Killer {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+    }
+}
+
+fn python() -> String {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = Command::new(root.join("tests/py/venv.sh"))
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        out.status.success(),
+        "venv: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).trim().to_string()
+}
+
+#[test]
+fn python_grpcurl_metrics_and_sigterm() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let py = python();
+    let (port, mport) = (free_port(), free_port());
+    let addr = format!("127.0.0.1:{port}");
+    let server = Command::new(env!("CARGO_BIN_EXE_tpose-server"))
+        .current_dir(root)
+        .args([
+            "--listen",
+            &addr,
+            "--metrics-listen",
+            &format!("127.0.0.1:{mport}"),
+        ])
+        .env("TPOSE_LOG_FORMAT", "json")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut server = Killer(server);
+    let t0 = Instant::now();
+    loop {
+        let ok = Command::new(env!("CARGO_BIN_EXE_tpose-server"))
+            .args(["healthcheck", &addr])
+            .stderr(Stdio::null())
+            .status();
+        if ok.is_ok_and(|s| s.success()) {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "server never became SERVING"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let data = common::data_root().join("eth-ucy/hotel/test/biwi_hotel.txt");
+    let out = Command::new(&py)
+        .arg(root.join("tests/py/client_test.py"))
+        .args([&addr, &data.to_string_lossy().to_string()])
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        out.status.success(),
+        "python client: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let grpcurl = Path::new(&py).with_file_name("grpcurl");
+    let out = Command::new(root.join("tests/py/grpcurl_smoke.sh"))
+        .args([addr.as_str(), &grpcurl.to_string_lossy()])
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        out.status.success(),
+        "grpcurl: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // Metrics: the frames and tracks the clients produced are counted.
+    let mut sock =
+        std::net::TcpStream::connect(("127.0.0.1", mport)).unwrap_or_else(|e| panic!("{e}"));
+    use std::io::{Read, Write};
+    let _ = sock.write_all(b"GET /metrics HTTP/1.1\r\nHost: x\r\n\r\n");
+    let mut body = String::new();
+    let _ = sock.read_to_string(&mut body);
+    assert!(
+        body.contains("tpose_active_tracks 0"),
+        "streams ended, tracks freed:\n{body}"
+    );
+    assert!(
+        body.contains("tpose_requests_total{code=\"Ok\",rpc=\"Track\"}"),
+        "{body}"
+    );
+    assert!(body.contains("tpose_model_step_seconds_count"), "{body}");
+    // SIGTERM: drain and exit 0.
+    let pid = server.0.id().to_string();
+    let _ = Command::new("kill").args(["-TERM", &pid]).status();
+    let t0 = Instant::now();
+    loop {
+        if let Ok(Some(st)) = server.0.try_wait() {
+            assert!(st.success(), "exit status {st}");
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(15),
+            "no exit after SIGTERM"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn bad_configuration_fails_before_binding() {
+    let out = Command::new(env!("CARGO_BIN_EXE_tpose-server"))
+        .args(["--listen", "not-an-address"])
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("listen `not-an-address`"));
+    let out = Command::new(env!("CARGO_BIN_EXE_tpose-server"))
+        .args(["--set", "limits.max_samples=0"])
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("limits.max_samples"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = Command::new(env!("CARGO_BIN_EXE_tpose-server"))
+        .args(["--model", "x=/nonexistent.onnx"])
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent.onnx"));
+}
