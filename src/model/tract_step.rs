@@ -18,6 +18,10 @@ use crate::error::{Error, Result};
 #[derive(Debug, Clone)]
 pub struct TractModel {
     plan: Arc<TypedRunnableModel>,
+    /// Idle plan states, reused across calls to save their allocation. Every call passes the
+    /// whole recurrent state as inputs, and the graph has no stateful op, so a reused state
+    /// carries nothing from one call (or track) to the next.
+    idle: Arc<std::sync::Mutex<Vec<TypedSimpleState>>>,
     pub meta: ModelMeta,
     /// Where it came from, for messages.
     pub source: String,
@@ -76,6 +80,7 @@ impl TractModel {
             .map_err(|e| err(format!("tract cannot load the graph: {e:#}")))?;
         let model = TractModel {
             plan,
+            idle: Arc::new(std::sync::Mutex::new(Vec::new())),
             meta,
             source: source.into(),
         };
@@ -142,10 +147,22 @@ impl StepModel for TractModel {
             tensor(&[l, batch, hd], h)?,
             tensor(&[l, batch, hd], c)?,
         ];
-        let out = self
-            .plan
+        let pooled = self.idle.lock().ok().and_then(|mut v| v.pop());
+        let mut plan_state = match pooled {
+            Some(s) => s,
+            None => self
+                .plan
+                .spawn()
+                .map_err(|e| Error::Inference(format!("{e:#}")))?,
+        };
+        let out = plan_state
             .run(inputs)
             .map_err(|e| Error::Inference(format!("{e:#}")))?;
+        if let Ok(mut v) = self.idle.lock()
+            && v.len() < 8
+        {
+            v.push(plan_state);
+        }
         if out.len() != 3 {
             return Err(Error::Inference(format!(
                 "{} outputs, expected 3",
