@@ -3,6 +3,7 @@
 //! resolves, then drains: health NOT_SERVING, streams end with UNAVAILABLE after their in-flight
 //! frame, and the server stops within the grace period.
 
+mod answer;
 pub mod config;
 pub mod metrics;
 pub mod options;
@@ -11,6 +12,7 @@ pub mod service;
 pub mod session;
 pub mod state;
 pub mod track;
+mod validate;
 
 use std::future::Future;
 use std::sync::Arc;

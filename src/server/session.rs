@@ -6,15 +6,16 @@ use std::sync::Arc;
 
 use tokio::time::Instant;
 
+use super::answer::prediction;
 use super::options::Options;
 use super::state::AppState;
 use super::track::{TrackState, new_grid_poses};
+use super::validate::{bad_pose, rewarm_history};
 use crate::api;
 use crate::api::error::Code;
 use crate::data::split::fnv1a;
-use crate::forecast::summarize;
 use crate::pose::Pose;
-use crate::rollout::{RolloutMode, RolloutOptions, WarmState, advance, rollout_full};
+use crate::rollout::{RolloutOptions, WarmState, advance, rollout_full};
 use crate::server::metrics::Timed;
 use crate::track::Observation;
 
@@ -220,45 +221,31 @@ impl Session {
                         continue;
                     }
                     new_tracks += 1;
-                    match rewarm_history(&o.history, req.stamp, cfg.limits.max_history) {
-                        Ok(h) => {
-                            let Some(first) = h.first().copied() else {
-                                let mut t = TrackState::new(&opts.model, obs, now);
-                                let feed = new_grid_poses(None, None, &obs, dt, min_step);
-                                t.last_obs = obs;
-                                jobs.push(Job {
-                                    index: i,
-                                    id: o.track_id.clone(),
-                                    start: None,
-                                    feed,
-                                    track: t,
-                                });
+                    let history =
+                        match rewarm_history(&o.history, req.stamp, cfg.limits.max_history) {
+                            Ok(h) => h,
+                            Err(m) => {
+                                fail(results, Code::InvalidPose, m);
                                 continue;
-                            };
-                            // Replay the history as if it had been streamed, then this pose.
-                            let mut t = TrackState::new(&opts.model, first, now);
-                            let mut feed = new_grid_poses(None, None, &first, dt, min_step);
-                            let mut last = first;
-                            for h in h.iter().skip(1).chain([&obs]) {
-                                let g = new_grid_poses(Some(&last), feed.last(), h, dt, min_step);
-                                feed.extend(g);
-                                last = *h;
                             }
-                            t.last_obs = obs;
-                            jobs.push(Job {
-                                index: i,
-                                id: o.track_id.clone(),
-                                start: None,
-                                feed,
-                                track: t,
-                            });
-                            continue;
-                        }
-                        Err(m) => {
-                            fail(results, Code::InvalidPose, m);
-                            continue;
-                        }
+                        };
+                    // Replay the re-warm history (if any) as if it had been streamed, then this pose.
+                    let mut feed: Vec<Pose> = Vec::new();
+                    let mut last: Option<Observation> = None;
+                    for h in history.iter().chain([&obs]) {
+                        let g = new_grid_poses(last.as_ref(), feed.last(), h, dt, min_step);
+                        feed.extend(g);
+                        last = Some(*h);
                     }
+                    let track = TrackState::new(&opts.model, obs, now);
+                    jobs.push(Job {
+                        index: i,
+                        id: o.track_id.clone(),
+                        start: None,
+                        feed,
+                        track,
+                    });
+                    continue;
                 }
             };
             let last_grid = track.last_grid().copied();
@@ -404,128 +391,4 @@ impl Drop for Session {
 /// prediction does not depend on which other tracks share its frame.
 pub fn track_seed(seed: u64, track_id: &str) -> u64 {
     seed ^ fnv1a(track_id)
-}
-
-fn bad_pose(x: f64, y: f64, yaw: Option<f64>) -> Option<String> {
-    if !x.is_finite() {
-        return Some(format!("x is {x}"));
-    }
-    if !y.is_finite() {
-        return Some(format!("y is {y}"));
-    }
-    match yaw {
-        Some(v) if !v.is_finite() => Some(format!("yaw is {v}")),
-        _ => None,
-    }
-}
-
-/// Checks a re-warm history: finite, increasing, before the frame, not too long.
-fn rewarm_history(
-    h: &[api::TimedPose],
-    stamp: f64,
-    max: usize,
-) -> Result<Vec<Observation>, String> {
-    if h.len() > max {
-        return Err(format!(
-            "history of {} poses: limit max_history = {max}",
-            h.len()
-        ));
-    }
-    let mut out: Vec<Observation> = Vec::with_capacity(h.len());
-    for (i, p) in h.iter().enumerate() {
-        if !p.t.is_finite() {
-            return Err(format!("history[{i}].t is {}", p.t));
-        }
-        if let Some(m) = bad_pose(p.x, p.y, p.yaw) {
-            return Err(format!("history[{i}]: {m}"));
-        }
-        if out.last().is_some_and(|l| p.t <= l.t) || p.t >= stamp {
-            return Err(format!(
-                "history[{i}].t = {} must increase and precede the frame's stamp {stamp}",
-                p.t
-            ));
-        }
-        out.push(Observation {
-            t: p.t,
-            x: p.x,
-            y: p.y,
-            yaw: p.yaw,
-        });
-    }
-    Ok(out)
-}
-
-/// The API form of one track's rollout.
-fn prediction(
-    model: &str,
-    dt: f64,
-    steps_seen: u32,
-    r: crate::rollout::TrackRollout,
-    opts: &Options,
-) -> api::Prediction {
-    let steps: Vec<api::PredictedStep> = match opts.mode {
-        RolloutMode::Sampled { .. } => summarize(&r.trajectories)
-            .into_iter()
-            .map(|s| {
-                let g = s
-                    .position
-                    .map(|g| g.cov)
-                    .unwrap_or_else(nalgebra::Matrix2::zeros);
-                api::PredictedStep {
-                    t: s.t,
-                    x: s.x,
-                    y: s.y,
-                    yaw: s.yaw.unwrap_or(0.0),
-                    cov_xx: g[(0, 0)],
-                    cov_xy: g[(0, 1)],
-                    cov_yy: g[(1, 1)],
-                    yaw_spread: s.yaw_spread.unwrap_or(0.0),
-                }
-            })
-            .collect(),
-        RolloutMode::Paper { .. } | RolloutMode::Mean => r
-            .trajectories
-            .first()
-            .map(|t| {
-                t.iter()
-                    .zip(&r.accumulated_cov)
-                    .map(|(p, c)| api::PredictedStep {
-                        t: p.t,
-                        x: p.x,
-                        y: p.y,
-                        yaw: p.yaw,
-                        cov_xx: c[(0, 0)],
-                        cov_xy: c[(0, 1)],
-                        cov_yy: c[(1, 1)],
-                        yaw_spread: 0.0,
-                    })
-                    .collect()
-            })
-            .unwrap_or_default(),
-    };
-    let samples = if opts.return_samples && matches!(opts.mode, RolloutMode::Sampled { .. }) {
-        r.trajectories
-            .iter()
-            .map(|t| api::Trajectory {
-                poses: t
-                    .iter()
-                    .map(|p| api::TimedPose {
-                        t: p.t,
-                        x: p.x,
-                        y: p.y,
-                        yaw: Some(p.yaw),
-                    })
-                    .collect(),
-            })
-            .collect()
-    } else {
-        Vec::new()
-    };
-    api::Prediction {
-        model: model.into(),
-        dt,
-        steps,
-        samples,
-        observed_steps: steps_seen,
-    }
 }
