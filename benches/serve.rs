@@ -166,6 +166,39 @@ async fn main() {
         "machine: {cpu}, {} cores; model models/default.onnx, 20 samples × 12 steps\n",
         std::thread::available_parallelism().map_or(0, |n| n.get())
     );
+    // 0. The model step alone, as the server calls it (median of 200 calls).
+    if let Some(m) = Registry::load(&{
+        let mut c = ServerConfig::default();
+        c.models[0].path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/default.onnx");
+        c
+    })
+    .ok()
+    .and_then(|r| r.get(None).cloned())
+    {
+        use tpose::model::StepModel;
+        println!("| model step | batch | median (µs) | GFLOP/s |\n|---|---|---|---|");
+        for b in [1usize, 20, 200, 1000] {
+            let (f, l, h) = (m.model.input_dim(), m.model.layers(), m.model.hidden());
+            let x = vec![0.1f32; b * f];
+            let st = vec![0.0f32; l * b * h];
+            let mut t: Vec<f64> = (0..200)
+                .map(|_| {
+                    let t0 = Instant::now();
+                    let _ = m.model.step(&x, b, &st, &st);
+                    t0.elapsed().as_secs_f64() * 1e6
+                })
+                .collect();
+            let med = pct(&mut t, 0.5);
+            // 2·MACs: embedding F·H, per layer 2·H·4H, head H·7.
+            let flop = 2.0 * (f * h + l * 8 * h * h + h * 7) as f64 * b as f64;
+            println!(
+                "| tract, symbolic batch | {b} | {med:.0} | {:.1} |",
+                flop / med / 1e3
+            );
+        }
+        println!();
+    }
     // 1. One track, back to back.
     let (mut one, _) = stream_load(
         addr.clone(),
