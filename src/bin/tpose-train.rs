@@ -161,6 +161,13 @@ struct EvalArgs {
     /// Print one JSON object on stdout instead of the table.
     #[arg(long)]
     json: bool,
+    /// Evaluate only one side of a split by person (as `train --val-fraction` makes it): the
+    /// share of persons held out…
+    #[arg(long)]
+    val_fraction: Option<f64>,
+    /// …and which side: val (the held-out persons) or train.
+    #[arg(long, default_value = "val", value_parser = ["val", "train"])]
+    part: String,
     /// Draw four windows (observed, true, predicted, samples, 1σ ellipses) and the error per
     /// step of this predictor and of constant velocity into a PNG.
     #[arg(long)]
@@ -218,7 +225,15 @@ fn run_eval(a: &EvalArgs) -> Result<()> {
             let path = a.data.clone().ok_or_else(|| {
                 Error::InvalidArgument("--data is required (or --benchmark eth-ucy)".into())
             })?;
-            let ds = load(&path, a.format, &load_opts)?;
+            let mut ds = load(&path, a.format, &load_opts)?;
+            if let Some(f) = a.val_fraction {
+                let part = if a.part == "train" {
+                    Part::Train
+                } else {
+                    Part::Val
+                };
+                ds.tracks = split_by_person(ds.tracks, f, part);
+            }
             let p = predictor(&a.predictor)?;
             let r = evaluate(&ds, p.as_ref(), &opts)?;
             if let Some(out) = &a.plot {
