@@ -34,7 +34,7 @@ lcas() {
 }
 
 atc() {
-  for v in pose tpose; do
+  for v in 2d pose tpose; do
     run "atc-$v" --data "$D/atc" --val-fraction 0.2 --variant "$v" --position-mode absolute \
       --utc-offset-hours 9 --layers 1 --val-obs 5 --val-pred 10 --out "models/atc-$v.onnx" \
       --epochs 8 --epochs2 2 --stride 10 --patience 3 --seed 0
