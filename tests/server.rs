@@ -108,6 +108,25 @@ fn frame(
     }
 }
 
+/// One frame per pose of one track `id`, the options on the first frame (the stream's defaults).
+fn track_frames(
+    id: &str,
+    poses: &[Pose],
+    options: Option<api::PredictionOptions>,
+) -> Vec<api::TrackRequest> {
+    poses
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            frame(
+                p.t,
+                vec![obs(id, p)],
+                if i == 0 { options.clone() } else { None },
+            )
+        })
+        .collect()
+}
+
 /// Streams `frames` on one stream and returns every response.
 async fn stream(
     c: &mut PredictorClient<Channel>,
@@ -252,21 +271,7 @@ async fn mean_mode_equals_the_offline_evaluator() {
     .unwrap_or_else(|e| panic!("{e}"));
     for tr in tracks.iter().filter(|t| t.len() >= 20).take(5) {
         let hist = &tr.poses[..8];
-        let frames: Vec<_> = hist
-            .iter()
-            .enumerate()
-            .map(|(i, p)| {
-                frame(
-                    p.t,
-                    vec![obs("a", p)],
-                    if i == 0 {
-                        opts(12, 1, api::RolloutMode::Mean)
-                    } else {
-                        None
-                    },
-                )
-            })
-            .collect();
+        let frames: Vec<_> = track_frames("a", hist, opts(12, 1, api::RolloutMode::Mean));
         let r = stream(&mut c, frames).await;
         let served = prediction(&r[7].results[0]).clone();
         let po = PredictOptions {
@@ -302,17 +307,7 @@ async fn predict_equals_track_and_rewarm_equals_a_fresh_stream() {
     let hist = &tr.poses[10..10 + ring];
     let o = opts(12, 20, api::RolloutMode::Sampled);
     // Track: the history as frames, one pose each.
-    let frames: Vec<_> = hist
-        .iter()
-        .enumerate()
-        .map(|(i, p)| {
-            frame(
-                p.t,
-                vec![obs("p", p)],
-                if i == 0 { o.clone() } else { None },
-            )
-        })
-        .collect();
+    let frames: Vec<_> = track_frames("p", hist, o.clone());
     let streamed = prediction(&stream(&mut c, frames).await[ring - 1].results[0]).clone();
     // Predict: the same history in one request.
     let history: Vec<api::TimedPose> = hist
@@ -360,21 +355,7 @@ async fn predict_equals_track_and_rewarm_equals_a_fresh_stream() {
     );
     // Against the unbroken stream, which has seen the track from its start.
     let all = &tr.poses[..10 + ring];
-    let frames: Vec<_> = all
-        .iter()
-        .enumerate()
-        .map(|(i, p)| {
-            frame(
-                p.t,
-                vec![obs("p", p)],
-                if i == 0 {
-                    opts(12, 1, api::RolloutMode::Mean)
-                } else {
-                    None
-                },
-            )
-        })
-        .collect();
+    let frames: Vec<_> = track_frames("p", all, opts(12, 1, api::RolloutMode::Mean));
     let unbroken = prediction(&stream(&mut c, frames).await[all.len() - 1].results[0]).clone();
     let mut mean_opts = opts(12, 1, api::RolloutMode::Mean);
     if let Some(m) = mean_opts.as_mut() {
@@ -412,22 +393,7 @@ async fn sessions_are_independent_and_bad_input_stays_in_band() {
     let a = &tracks[0].poses;
     let b = &tracks[3].poses;
     let mk = |poses: &[Pose]| -> Vec<api::TrackRequest> {
-        poses
-            .iter()
-            .take(6)
-            .enumerate()
-            .map(|(i, p)| {
-                frame(
-                    p.t,
-                    vec![obs("1", p)],
-                    if i == 0 {
-                        opts(6, 10, api::RolloutMode::Sampled)
-                    } else {
-                        None
-                    },
-                )
-            })
-            .collect()
+        track_frames("1", &poses[..6], opts(6, 10, api::RolloutMode::Sampled))
     };
     let alone_a = stream(&mut c, mk(a)).await;
     let alone_b = stream(&mut c, mk(b)).await;

@@ -28,6 +28,12 @@ use state::AppState;
 /// The service name health reports on (besides the overall "").
 pub const SERVICE_NAME: &str = "tpose.v1.Predictor";
 
+/// Sets the overall status and the Predictor service's status together.
+async fn set_health(h: &tonic_health::server::HealthReporter, status: tonic_health::ServingStatus) {
+    h.set_service_status("", status).await;
+    h.set_service_status(SERVICE_NAME, status).await;
+}
+
 /// Serves until `shutdown` resolves; see the module documentation.
 pub async fn serve(
     listener: TcpListener,
@@ -35,12 +41,7 @@ pub async fn serve(
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<()> {
     let (health, health_service) = tonic_health::server::health_reporter();
-    health
-        .set_service_status("", tonic_health::ServingStatus::NotServing)
-        .await;
-    health
-        .set_service_status(SERVICE_NAME, tonic_health::ServingStatus::NotServing)
-        .await;
+    set_health(&health, tonic_health::ServingStatus::NotServing).await;
     let refl =
         |e: tonic_reflection::server::Error| Error::InvalidArgument(format!("reflection: {e}"));
     let reflection_v1 = tonic_reflection::server::Builder::configure()
@@ -75,12 +76,7 @@ pub async fn serve(
             })?;
         tokio::spawn(metrics::serve_metrics(l, state.metrics.clone()));
     }
-    health
-        .set_service_status("", tonic_health::ServingStatus::Serving)
-        .await;
-    health
-        .set_service_status(SERVICE_NAME, tonic_health::ServingStatus::Serving)
-        .await;
+    set_health(&health, tonic_health::ServingStatus::Serving).await;
     tracing::info!(addr = ?listener.local_addr().ok(), replica = %state.replica, "serving");
 
     let svc = service::PredictorService {
@@ -92,12 +88,7 @@ pub async fn serve(
     let signal = async move {
         shutdown.await;
         tracing::info!("shutting down: draining");
-        drain_health
-            .set_service_status("", tonic_health::ServingStatus::NotServing)
-            .await;
-        drain_health
-            .set_service_status(SERVICE_NAME, tonic_health::ServingStatus::NotServing)
-            .await;
+        set_health(&drain_health, tonic_health::ServingStatus::NotServing).await;
         token.cancel();
     };
     let server = tonic::transport::Server::builder()
