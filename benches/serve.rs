@@ -46,7 +46,10 @@ async fn stream_load(
     people: usize,
     period: Duration,
     secs: f64,
+    phase: Duration,
 ) -> (Vec<f64>, usize) {
+    // Robots are not synchronised: each stream starts at its own phase of the period.
+    tokio::time::sleep(phase).await;
     let Ok(mut c) = PredictorClient::connect(addr).await else {
         return (Vec::new(), 1);
     };
@@ -110,17 +113,28 @@ async fn stream_load(
     (lat, errors)
 }
 
+/// The model to serve: `$TPOSE_BENCH_MODEL`, or the shipped default.
+fn model_path() -> std::path::PathBuf {
+    std::env::var_os("TPOSE_BENCH_MODEL").map_or_else(
+        || std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/default.onnx"),
+        std::path::PathBuf::from,
+    )
+}
+
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() {
     let mut cfg = ServerConfig::default();
-    cfg.models[0].path =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/default.onnx");
+    cfg.models.truncate(1);
+    cfg.models[0].path = model_path();
     cfg.metrics_listen = String::new();
     let registry = match Registry::load(&cfg) {
         Ok(r) => r,
         Err(e) => return eprintln!("{e}"),
     };
-    let state = AppState::new(cfg, registry);
+    let state = match AppState::new(cfg, registry) {
+        Ok(s) => s,
+        Err(e) => return eprintln!("{e}"),
+    };
     let Ok(listener) = tokio::net::TcpListener::bind("127.0.0.1:0").await else {
         return;
     };
@@ -163,14 +177,15 @@ async fn main() {
         })
         .unwrap_or_default();
     println!(
-        "machine: {cpu}, {} cores; model models/default.onnx, 20 samples × 12 steps\n",
-        std::thread::available_parallelism().map_or(0, |n| n.get())
+        "machine: {cpu}, {} cores; model {}, 20 samples × 12 steps\n",
+        std::thread::available_parallelism().map_or(0, |n| n.get()),
+        model_path().display()
     );
     // 0. The model step alone, as the server calls it (median of 200 calls).
     if let Some(m) = Registry::load(&{
         let mut c = ServerConfig::default();
-        c.models[0].path =
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/default.onnx");
+        c.models.truncate(1);
+        c.models[0].path = model_path();
         c
     })
     .ok()
@@ -207,6 +222,7 @@ async fn main() {
         1,
         Duration::from_millis(1),
         4.0,
+        Duration::ZERO,
     )
     .await;
     let n = one.len();
@@ -233,6 +249,7 @@ async fn main() {
                 people,
                 Duration::from_millis(400),
                 10.0,
+                Duration::from_millis(400) * s as u32 / streams as u32,
             )));
         }
         let mut lat = Vec::new();

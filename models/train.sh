@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Trains the shipped models, one command each (the model cards quote them). Usage:
-#   models/train.sh default | eth-ucy-pose | eth-ucy-2d | lcas | atc | all
+#   models/train.sh default | default-l3 | eth-ucy-pose | eth-ucy-2d | lcas | atc | all
 # Reads $TPOSE_DATA (default ../shared/data); writes models/; logs to models/logs/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -15,10 +15,12 @@ run() { # name, args...
 }
 
 # Every ETH/UCY scene's training part: the eth fold's train/ has all but biwi_eth's.
-default() {
-  run default --data "$D/eth-ucy/eth/train" --data "$D/eth-ucy/hotel/train/biwi_eth_train.txt" \
+# default: one layer (a third of the compute, no worse on validation); default-l3: the paper's
+# triple-layer shared cell.
+general() { # name, layers
+  run "$1" --data "$D/eth-ucy/eth/train" --data "$D/eth-ucy/hotel/train/biwi_eth_train.txt" \
     --val "$D/eth-ucy/eth/val" --val "$D/eth-ucy/hotel/val/biwi_eth_val.txt" \
-    --variant pose --out models/default.onnx --epochs 14 --epochs2 6 --stride 2 --patience 5 --seed 0
+    --variant pose --layers "$2" --out "models/$1.onnx" --epochs 14 --epochs2 6 --stride 2 --patience 5 --seed 0
 }
 
 fold() { # fold, variant
@@ -42,11 +44,12 @@ atc() {
 }
 
 case "${1:-all}" in
-  default) default ;;
+  default) general default 1 ;;
+  default-l3) general default-l3 3 ;;
   eth-ucy-pose) eth_ucy pose ;;
   eth-ucy-2d) eth_ucy 2d ;;
   lcas) lcas ;;
   atc) atc ;;
-  all) default; eth_ucy pose; eth_ucy 2d; lcas; atc ;;
-  *) echo "usage: $0 default|eth-ucy-pose|eth-ucy-2d|lcas|atc|all" >&2; exit 2 ;;
+  all) general default 1; general default-l3 3; eth_ucy pose; eth_ucy 2d; lcas; atc ;;
+  *) echo "usage: $0 default|default-l3|eth-ucy-pose|eth-ucy-2d|lcas|atc|all" >&2; exit 2 ;;
 esac

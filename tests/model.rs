@@ -7,7 +7,8 @@ use burn::tensor::{Device, Tensor, TensorData};
 use tpose::data::{LoadOptions, load};
 use tpose::features::{FeatureSpec, PositionMode, Variant};
 use tpose::model::{
-    LstmWeights, META_VERSION, ModelMeta, StepModel, TractModel, ValidationMetrics, onnx_bytes,
+    LstmWeights, META_VERSION, ModelMeta, SplitStep, StepModel, TractModel, ValidationMetrics,
+    onnx_bytes,
 };
 use tpose::train::{TPoseNet, init_weights};
 
@@ -121,6 +122,25 @@ fn trainer_reference_and_tract_agree_on_real_inputs() {
             .chunks(7)
             .all(|p| p[2] > 0.0 && p[3] > 0.0 && p[4].abs() < 1.0)
     );
+    // Split by rows over threads (3 uneven parts): the same rows, in the same order.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(3)
+        .build()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let split = SplitStep {
+        inner: &tract,
+        pool: &pool,
+        min_rows: 4,
+    };
+    let s = split.step(&x, b, &h, &c).unwrap_or_else(|e| panic!("{e}"));
+    for (name, a, bb) in [
+        ("params", &s.params, &t.params),
+        ("h", &s.h, &t.h),
+        ("c", &s.c, &t.c),
+    ] {
+        let d = max_diff(a, bb);
+        assert!(d < 1e-6, "split vs whole {name}: {d}");
+    }
 }
 
 #[test]

@@ -25,8 +25,9 @@ struct Server {
 
 fn config() -> ServerConfig {
     let mut cfg = ServerConfig::default();
-    cfg.models[0].path =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/default.onnx");
+    for m in &mut cfg.models {
+        m.path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(&m.path);
+    }
     cfg.metrics_listen = String::new();
     cfg.listen = "127.0.0.1:0".into();
     cfg
@@ -34,7 +35,7 @@ fn config() -> ServerConfig {
 
 async fn start(cfg: ServerConfig) -> Server {
     let registry = Registry::load(&cfg).unwrap_or_else(|e| panic!("{e}"));
-    let state = AppState::new(cfg, registry);
+    let state = AppState::new(cfg, registry).unwrap_or_else(|e| panic!("{e}"));
     let listener = TcpListener::bind("127.0.0.1:0")
         .await
         .unwrap_or_else(|e| panic!("{e}"));
@@ -601,6 +602,12 @@ async fn model_info_health_and_shutdown() {
     assert!(info.metadata().get("x-tpose-replica").is_some());
     let info = info.into_inner();
     assert_eq!(info.default_model, "default");
+    let layers: Vec<(&str, u32)> = info
+        .models
+        .iter()
+        .map(|m| (m.name.as_str(), m.layers))
+        .collect();
+    assert_eq!(layers, [("default", 1), ("default-l3", 3)]);
     let m = &info.models[0];
     assert_eq!(
         (m.variant.as_str(), m.position_mode.as_str(), m.dt),

@@ -164,7 +164,13 @@ async fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let state = AppState::new(cfg, registry);
+    let state = match AppState::new(cfg, registry) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
     match tpose::server::serve(listener, state, shutdown_signal()).await {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -8,12 +8,14 @@
 
 mod export;
 mod meta;
+mod split;
 mod step;
 mod tract_step;
 mod weights;
 
 pub use export::{export_onnx, onnx_bytes};
 pub use meta::{META_VERSION, ModelMeta, ValidationMetrics};
+pub use split::SplitStep;
 pub use step::{StepModel, StepOutput};
 pub use tract_step::TractModel;
 pub use weights::LstmWeights;

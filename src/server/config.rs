@@ -76,10 +76,16 @@ impl Default for ServerConfig {
         ServerConfig {
             listen: "127.0.0.1:50051".into(),
             metrics_listen: "127.0.0.1:9090".into(),
-            models: vec![ModelEntry {
-                name: "default".into(),
-                path: PathBuf::from("models/default.onnx"),
-            }],
+            models: vec![
+                ModelEntry {
+                    name: "default".into(),
+                    path: PathBuf::from("models/default.onnx"),
+                },
+                ModelEntry {
+                    name: "default-l3".into(),
+                    path: PathBuf::from("models/default-l3.onnx"),
+                },
+            ],
             default_model: String::new(),
             replica_id: String::new(),
             limits: Limits::default(),

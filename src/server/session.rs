@@ -14,10 +14,15 @@ use super::validate::{bad_pose, rewarm_history};
 use crate::api;
 use crate::api::error::Code;
 use crate::data::split::fnv1a;
+use crate::model::SplitStep;
 use crate::pose::Pose;
 use crate::rollout::{RolloutOptions, WarmState, advance, rollout_full};
 use crate::server::metrics::Timed;
 use crate::track::Observation;
+
+/// A step is split over the inference threads only in parts of at least this many rows: one
+/// track's 20 samples split in two, a single row does not.
+pub const MIN_ROWS_PER_THREAD: usize = 8;
 
 /// Longest track id accepted.
 pub const MAX_TRACK_ID_BYTES: usize = 128;
@@ -288,8 +293,13 @@ impl Session {
             return;
         };
         let meta = model.meta();
-        let timed = Timed {
+        let split = SplitStep {
             inner: &model.model,
+            pool: &self.state.pool,
+            min_rows: MIN_ROWS_PER_THREAD,
+        };
+        let timed = Timed {
+            inner: &split,
             metrics: &self.state.metrics,
         };
         let ring_len = self.state.cfg.ring_len;

@@ -9,6 +9,7 @@ use tokio_util::sync::CancellationToken;
 use super::config::ServerConfig;
 use super::metrics::Metrics;
 use super::registry::Registry;
+use crate::error::{Error, Result};
 
 /// Shared server state.
 #[derive(Debug)]
@@ -20,19 +21,27 @@ pub struct AppState {
     pub sessions: Arc<Semaphore>,
     /// One permit per frame in the model at once (`inference_threads`).
     pub inference: Arc<Semaphore>,
+    /// The inference threads: every model step is split by rows over them.
+    pub pool: rayon::ThreadPool,
     /// Cancelled at shutdown: streams end with UNAVAILABLE after their in-flight frame.
     pub shutdown: CancellationToken,
     pub replica: String,
 }
 
 impl AppState {
-    pub fn new(cfg: ServerConfig, registry: Registry) -> Arc<AppState> {
+    pub fn new(cfg: ServerConfig, registry: Registry) -> Result<Arc<AppState>> {
         let replica = if cfg.replica_id.is_empty() {
             format!("tpose-{}", std::process::id())
         } else {
             cfg.replica_id.clone()
         };
-        Arc::new(AppState {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(cfg.inference_threads)
+            .thread_name(|i| format!("tpose-infer-{i}"))
+            .build()
+            .map_err(|e| Error::InvalidArgument(format!("inference threads: {e}")))?;
+        Ok(Arc::new(AppState {
+            pool,
             sessions: Arc::new(Semaphore::new(cfg.limits.max_sessions)),
             inference: Arc::new(Semaphore::new(cfg.inference_threads)),
             metrics: Arc::new(Metrics::new()),
@@ -40,6 +49,6 @@ impl AppState {
             replica,
             cfg,
             registry,
-        })
+        }))
     }
 }

@@ -1,0 +1,131 @@
+//! One batched step split by rows over a thread pool: the rows of a step are independent, so a
+//! large batch (or one track's 20 samples) runs on every core at once. Each part runs the inner
+//! model with its own plan state; the recurrent state stays explicit and per row.
+
+use rayon::prelude::*;
+
+use super::PARAMS;
+use super::step::{StepModel, StepOutput};
+use crate::error::{Error, Result};
+
+/// A [`StepModel`] that splits each call's rows into up to `pool.current_num_threads()` parts
+/// of at least `min_rows` rows.
+#[derive(Debug)]
+pub struct SplitStep<'a, M: StepModel + ?Sized> {
+    pub inner: &'a M,
+    pub pool: &'a rayon::ThreadPool,
+    /// Fewer rows than this per part cost more in hand-over than they save.
+    pub min_rows: usize,
+}
+
+/// Rows `a..b` of an `[L, B, H]` batch as an `[L, b - a, H]` batch.
+fn rows_of(
+    state: &[f32],
+    layers: usize,
+    batch: usize,
+    hidden: usize,
+    a: usize,
+    b: usize,
+) -> Vec<f32> {
+    let mut out = Vec::with_capacity(layers * (b - a) * hidden);
+    for l in 0..layers {
+        out.extend_from_slice(&state[(l * batch + a) * hidden..(l * batch + b) * hidden]);
+    }
+    out
+}
+
+/// How many parts a batch of `batch` rows is split into.
+pub fn parts(batch: usize, threads: usize, min_rows: usize) -> usize {
+    (batch / min_rows.max(1)).clamp(1, threads.max(1))
+}
+
+impl<M: StepModel + ?Sized> StepModel for SplitStep<'_, M> {
+    fn input_dim(&self) -> usize {
+        self.inner.input_dim()
+    }
+    fn layers(&self) -> usize {
+        self.inner.layers()
+    }
+    fn hidden(&self) -> usize {
+        self.inner.hidden()
+    }
+
+    fn step(&self, features: &[f32], batch: usize, h: &[f32], c: &[f32]) -> Result<StepOutput> {
+        let n = parts(batch, self.pool.current_num_threads(), self.min_rows);
+        if n <= 1 {
+            return self.inner.step(features, batch, h, c);
+        }
+        let (f, l, hd) = (self.input_dim(), self.layers(), self.hidden());
+        if features.len() != batch * f || h.len() != l * batch * hd || c.len() != h.len() {
+            return Err(Error::Inference(format!(
+                "step sizes: features {} (want {}), h {} and c {} (want {})",
+                features.len(),
+                batch * f,
+                h.len(),
+                c.len(),
+                l * batch * hd
+            )));
+        }
+        let bounds: Vec<(usize, usize)> = (0..n)
+            .map(|p| (batch * p / n, batch * (p + 1) / n))
+            .collect();
+        let outs: Vec<Result<StepOutput>> = self.pool.install(|| {
+            bounds
+                .par_iter()
+                .map(|&(a, b)| {
+                    self.inner.step(
+                        &features[a * f..b * f],
+                        b - a,
+                        &rows_of(h, l, batch, hd, a, b),
+                        &rows_of(c, l, batch, hd, a, b),
+                    )
+                })
+                .collect()
+        });
+        let outs: Vec<StepOutput> = outs.into_iter().collect::<Result<_>>()?;
+        let mut out = StepOutput {
+            params: Vec::with_capacity(batch * PARAMS),
+            h: Vec::with_capacity(h.len()),
+            c: Vec::with_capacity(c.len()),
+        };
+        for o in &outs {
+            out.params.extend_from_slice(&o.params);
+        }
+        for layer in 0..l {
+            for (o, &(a, b)) in outs.iter().zip(&bounds) {
+                let rows = (b - a) * hd;
+                out.h.extend_from_slice(&o.h[layer * rows..][..rows]);
+                out.c.extend_from_slice(&o.c[layer * rows..][..rows]);
+            }
+        }
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parts_respect_threads_and_minimum() {
+        assert_eq!(parts(1, 2, 8), 1);
+        assert_eq!(parts(15, 2, 8), 1);
+        assert_eq!(parts(16, 2, 8), 2);
+        assert_eq!(parts(1000, 2, 8), 2);
+        assert_eq!(parts(1000, 1, 8), 1);
+    }
+
+    #[test]
+    fn rows_of_takes_each_layer_block() {
+        // L=2, B=3, H=2: values are 100·l + 10·row + k.
+        let s: Vec<f32> = (0..2)
+            .flat_map(|l| {
+                (0..3).flat_map(move |r| (0..2).map(move |k| (100 * l + 10 * r + k) as f32))
+            })
+            .collect();
+        assert_eq!(
+            rows_of(&s, 2, 3, 2, 1, 3),
+            [10., 11., 20., 21., 110., 111., 120., 121.]
+        );
+    }
+}
