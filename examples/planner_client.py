@@ -10,11 +10,11 @@ import grpc
 
 from tpose.v1 import tpose_pb2 as pb, tpose_pb2_grpc as rpc
 
-HISTORY = 20  # the server's ring: enough history to re-warm a track
+HISTORY_S = 16.0  # seconds of history to re-warm a track: the server's ring, 40 steps of 0.4 s
 
 
 def main(addr):
-    recent = collections.defaultdict(lambda: collections.deque(maxlen=HISTORY))
+    recent = collections.defaultdict(collections.deque)
     state = {"t": 0.0}
     while state["t"] < 8.0:
         stub = rpc.PredictorStub(grpc.insecure_channel(addr))
@@ -33,6 +33,8 @@ def main(addr):
                     if first:  # re-warm after a (re)connect
                         o.history.extend(recent[pid])
                     recent[pid].append(pb.TimedPose(t=t, x=x, y=y))
+                    while recent[pid][0].t < t - HISTORY_S:
+                        recent[pid].popleft()
                 first = False
                 yield req
 

@@ -13,8 +13,9 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic::Request;
 use tpose::api::{self, predictor_client::PredictorClient, track_result::Result as R};
 
-/// Recent poses per track, sent as re-warm history after a reconnect (the server's ring is 20).
-const HISTORY: usize = 20;
+/// Seconds of recent poses kept per track and sent as re-warm history after a reconnect: the
+/// server's ring (40 grid steps of 0.4 s).
+const HISTORY_S: f64 = 16.0;
 
 #[tokio::main]
 async fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -59,7 +60,7 @@ async fn main() -> Result<(), Box<dyn std::error::Error>> {
                     history,
                 });
                 hist.push_back(api::TimedPose { t, x, y, yaw: None });
-                if hist.len() > HISTORY {
+                while hist.front().is_some_and(|p| p.t < t - HISTORY_S) {
                     hist.pop_front();
                 }
             }

@@ -4,25 +4,11 @@
 
 mod common;
 
-use std::net::TcpListener;
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
+
+use common::{Killer, free_port};
 use std::time::{Duration, Instant};
-
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .unwrap_or_else(|e| panic!("{e}"))
-}
-
-struct Killer(Child);
-
-impl Drop for Killer {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-    }
-}
 
 fn python() -> String {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -57,21 +43,7 @@ fn python_grpcurl_metrics_and_sigterm() {
         .spawn()
         .unwrap_or_else(|e| panic!("{e}"));
     let mut server = Killer(server);
-    let t0 = Instant::now();
-    loop {
-        let ok = Command::new(env!("CARGO_BIN_EXE_tpose-server"))
-            .args(["healthcheck", &addr])
-            .stderr(Stdio::null())
-            .status();
-        if ok.is_ok_and(|s| s.success()) {
-            break;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(30),
-            "server never became SERVING"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    common::wait_serving(&addr);
     let data = common::data_root().join("eth-ucy/hotel/test/biwi_hotel.txt");
     let out = Command::new(&py)
         .arg(root.join("tests/py/client_test.py"))

@@ -302,9 +302,9 @@ async fn predict_equals_track_and_rewarm_equals_a_fresh_stream() {
     let tracks = zara1();
     let tr = tracks
         .iter()
-        .find(|t| t.len() >= 40)
+        .find(|t| t.len() >= 50)
         .unwrap_or_else(|| panic!("no long track"));
-    let ring = 20; // the server's default ring_len
+    let ring = 40; // the server's default ring_len
     let hist = &tr.poses[10..10 + ring];
     let o = opts(12, 20, api::RolloutMode::Sampled);
     // Track: the history as frames, one pose each.
@@ -354,35 +354,55 @@ async fn predict_equals_track_and_rewarm_equals_a_fresh_stream() {
         rewarmed.steps, streamed.steps,
         "re-warm differs from a fresh stream of the same history"
     );
-    // Against the unbroken stream, which has seen the track from its start.
-    let all = &tr.poses[..10 + ring];
-    let frames: Vec<_> = track_frames("p", all, opts(12, 1, api::RolloutMode::Mean));
-    let unbroken = prediction(&stream(&mut c, frames).await[all.len() - 1].results[0]).clone();
-    let mut mean_opts = opts(12, 1, api::RolloutMode::Mean);
-    if let Some(m) = mean_opts.as_mut() {
-        m.seed = Some(7);
+    // Against the unbroken stream, which has seen the whole track, over every long zara1 track:
+    // Predict with the whole history is that stream (Predict = Track above); re-warm sends the
+    // last `ring` poses.
+    let timed = |poses: &[Pose]| -> Vec<api::TimedPose> {
+        poses
+            .iter()
+            .map(|p| api::TimedPose {
+                t: p.t,
+                x: p.x,
+                y: p.y,
+                yaw: Some(p.yaw),
+            })
+            .collect()
+    };
+    let mut diffs = Vec::new();
+    for tr in tracks.iter().filter(|t| t.len() >= ring + 10) {
+        let mut means = Vec::new();
+        for h in [&tr.poses[..], &tr.poses[tr.len() - ring..]] {
+            let p = c
+                .predict(api::PredictRequest {
+                    options: opts(12, 1, api::RolloutMode::Mean),
+                    track_id: "p".into(),
+                    history: timed(h),
+                })
+                .await
+                .unwrap_or_else(|e| panic!("{e}"))
+                .into_inner()
+                .prediction
+                .unwrap_or_default();
+            means.push(p.steps);
+        }
+        let diff = means[0]
+            .iter()
+            .zip(&means[1])
+            .map(|(a, b)| (a.x - b.x).hypot(a.y - b.y))
+            .fold(0.0, f64::max);
+        diffs.push(diff);
     }
-    let rewarm_mean = c
-        .predict(api::PredictRequest {
-            options: mean_opts,
-            track_id: "p".into(),
-            history,
-        })
-        .await
-        .unwrap_or_else(|e| panic!("{e}"))
-        .into_inner()
-        .prediction
-        .unwrap_or_default();
-    let diff = unbroken
-        .steps
-        .iter()
-        .zip(&rewarm_mean.steps)
-        .map(|(a, b)| (a.x - b.x).hypot(a.y - b.y))
-        .fold(0.0, f64::max);
+    diffs.sort_by(f64::total_cmp);
+    let n = diffs.len();
+    assert!(n >= 10, "{n} long tracks");
+    let (median, p95, max) = (diffs[n / 2], diffs[n * 95 / 100], diffs[n - 1]);
     println!(
-        "re-warm with {ring} grid poses vs the unbroken stream: max mean difference {diff:.4} m over 12 steps"
+        "re-warm with {ring} grid poses vs the unbroken stream, {n} tracks: max mean difference over 12 steps median {median:.4} m, p95 {p95:.4} m, max {max:.4} m"
     );
-    assert!(diff < 0.05, "re-warm tolerance: {diff} m");
+    assert!(
+        max < common::REWARM_TOLERANCE_M,
+        "re-warm tolerance: {max} m"
+    );
     server.stop().await;
 }
 

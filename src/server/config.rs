@@ -35,7 +35,7 @@ impl Default for Limits {
             max_horizon_steps: 50,
             max_samples: 100,
             max_frame_poses: 1024,
-            max_history: 64,
+            max_history: 200,
         }
     }
 }
@@ -93,7 +93,7 @@ impl Default for ServerConfig {
             samples: 20,
             track_ttl_s: 10.0,
             max_gap_s: 2.0,
-            ring_len: 20,
+            ring_len: 40,
             inference_threads: 2,
             shutdown_grace_s: 5.0,
             log_format: "pretty".into(),

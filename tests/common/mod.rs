@@ -1,4 +1,5 @@
-//! Helpers shared by the integration tests: where the real data are.
+//! Helpers shared by the integration tests: where the real data are, free ports, child
+//! processes that die with the test.
 
 #![allow(dead_code)]
 
@@ -20,4 +21,47 @@ pub fn fixture(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("tests/fixtures")
         .join(name)
+}
+
+/// How far a re-warmed track's mean prediction may stray from the unbroken stream's (m, worst
+/// step of 12, worst track), with the server's default ring of 40 grid poses: measured in
+/// `tests/server.rs` (max 1.4 mm on zara1), held by failover through nginx (`tests/deploy.rs`).
+pub const REWARM_TOLERANCE_M: f64 = 0.05;
+
+/// A port that was free a moment ago (for processes that need a fixed port on their command line).
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// A child process killed when the test ends, however it ends.
+#[derive(Debug)]
+pub struct Killer(pub std::process::Child);
+
+impl Drop for Killer {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Waits until the `tpose-server` at `addr` reports SERVING (its own `healthcheck` subcommand).
+pub fn wait_serving(addr: &str) {
+    let t0 = std::time::Instant::now();
+    loop {
+        let ok = std::process::Command::new(env!("CARGO_BIN_EXE_tpose-server"))
+            .args(["healthcheck", addr])
+            .stderr(std::process::Stdio::null())
+            .status();
+        if ok.is_ok_and(|s| s.success()) {
+            return;
+        }
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(30),
+            "server at {addr} never became SERVING"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
 }

@@ -1,0 +1,22 @@
+# The server's configuration file (README, "Configuration"); mounted at /etc/tpose/tpose.toml.
+apiVersion: v1
+kind: ConfigMap
+metadata:
+  name: tpose-config
+  namespace: tpose
+data:
+  tpose.toml: |
+    listen = "0.0.0.0:50051"
+    metrics_listen = "0.0.0.0:9090"
+    log_format = "json"
+    # Two cores per pod (deployment.yaml's CPU request): two inference threads.
+    inference_threads = 2
+    # In-flight frames get this long after SIGTERM; terminationGracePeriodSeconds is longer.
+    shutdown_grace_s = 10.0
+    track_ttl_s = 10.0
+    horizon_steps = 12
+    samples = 20
+
+    [limits]
+    max_sessions = 256
+    max_tracks_per_session = 256

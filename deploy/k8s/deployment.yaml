@@ -1,0 +1,73 @@
+# tpose replicas. Sessions hold LSTM state: a front proxy pins each client to one pod by the
+# `x-session-key` header (deploy/envoy, deploy/nginx); losing a pod costs its clients a reconnect
+# with re-warm, not their tracks (deploy/README.md).
+apiVersion: apps/v1
+kind: Deployment
+metadata:
+  name: tpose
+  namespace: tpose
+  labels: { app.kubernetes.io/name: tpose }
+spec:
+  replicas: 2
+  selector:
+    matchLabels: { app.kubernetes.io/name: tpose }
+  strategy:
+    type: RollingUpdate
+    rollingUpdate: { maxUnavailable: 0, maxSurge: 1 }
+  template:
+    metadata:
+      labels: { app.kubernetes.io/name: tpose }
+      annotations:
+        prometheus.io/scrape: "true"
+        prometheus.io/port: "9090"
+    spec:
+      # Longer than shutdown_grace_s (10 s in configmap.yaml) plus the readiness probe's period,
+      # so the drain finishes before the kubelet's SIGKILL.
+      terminationGracePeriodSeconds: 20
+      automountServiceAccountToken: false
+      securityContext:
+        runAsNonRoot: true
+        runAsUser: 10001
+        runAsGroup: 10001
+        fsGroup: 10001
+        seccompProfile: { type: RuntimeDefault }
+      containers:
+        - name: tpose
+          image: tpose:latest
+          imagePullPolicy: IfNotPresent
+          args: ["--config", "/etc/tpose/tpose.toml"]
+          env:
+            - name: TPOSE_REPLICA_ID
+              valueFrom: { fieldRef: { fieldPath: metadata.name } }
+          ports:
+            - { name: grpc, containerPort: 50051, protocol: TCP }
+            - { name: metrics, containerPort: 9090, protocol: TCP }
+          # Native gRPC probes (grpc.health.v1): NOT_SERVING until the model loaded and a test
+          # step passed, and again from SIGTERM on.
+          startupProbe:
+            grpc: { port: 50051 }
+            periodSeconds: 2
+            failureThreshold: 30
+          livenessProbe:
+            grpc: { port: 50051 }
+            periodSeconds: 10
+            timeoutSeconds: 3
+            failureThreshold: 3
+          readinessProbe:
+            grpc: { port: 50051, service: tpose.v1.Predictor }
+            periodSeconds: 5
+            timeoutSeconds: 2
+            failureThreshold: 1
+          resources:
+            requests: { cpu: "2", memory: 256Mi }
+            limits: { cpu: "2", memory: 1Gi }
+          securityContext:
+            readOnlyRootFilesystem: true
+            allowPrivilegeEscalation: false
+            privileged: false
+            capabilities: { drop: ["ALL"] }
+          volumeMounts:
+            - { name: config, mountPath: /etc/tpose, readOnly: true }
+      volumes:
+        - name: config
+          configMap: { name: tpose-config }

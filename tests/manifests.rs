@@ -1,0 +1,231 @@
+//! The deployment files no cluster runs here: the Kubernetes manifests, the Envoy config, the
+//! compose file and the Dockerfile, parsed and checked against each other and against the
+//! server's own configuration loader (probes, ports, security context, drain, hash policy).
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use serde_json::Value;
+use tpose::server::config::ServerConfig;
+
+fn file(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
+}
+
+/// Every YAML document of a file, as JSON values.
+fn docs(rel: &str) -> Vec<Value> {
+    let text = std::fs::read_to_string(file(rel)).unwrap_or_else(|e| panic!("{rel}: {e}"));
+    serde_yaml_ng::Deserializer::from_str(&text)
+        .map(|d| Value::deserialize(d).unwrap_or_else(|e| panic!("{rel}: {e}")))
+        .collect()
+}
+
+fn one(rel: &str, kind: &str) -> Value {
+    docs(rel)
+        .into_iter()
+        .find(|d| d["kind"] == kind)
+        .unwrap_or_else(|| panic!("{rel}: no {kind}"))
+}
+
+/// The configuration the ConfigMap ships, loaded by the server's own loader.
+fn configmap_config() -> ServerConfig {
+    let cm = one("deploy/k8s/configmap.yaml", "ConfigMap");
+    let toml = cm["data"]["tpose.toml"].as_str().unwrap_or_default();
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let path = dir.path().join("tpose.toml");
+    std::fs::write(&path, toml).unwrap_or_else(|e| panic!("{e}"));
+    ServerConfig::load(Some(&path), &[]).unwrap_or_else(|e| panic!("configmap.yaml: {e}"))
+}
+
+/// The `USER uid` and `EXPOSE` ports of the Dockerfile's final stage.
+fn dockerfile() -> (i64, Vec<i64>) {
+    let text = std::fs::read_to_string(file("deploy/Dockerfile")).unwrap_or_else(|e| panic!("{e}"));
+    let last = text.rsplit("\nFROM ").next().unwrap_or_default();
+    let word = |key: &str| {
+        last.lines()
+            .find_map(|l| l.strip_prefix(key))
+            .unwrap_or_else(|| panic!("Dockerfile: no {key}"))
+            .trim()
+            .to_string()
+    };
+    let uid = word("USER ")
+        .split(':')
+        .next()
+        .and_then(|u| u.parse().ok())
+        .unwrap_or(-1);
+    let ports = word("EXPOSE ")
+        .split_whitespace()
+        .filter_map(|p| p.parse().ok())
+        .collect();
+    (uid, ports)
+}
+
+#[test]
+fn deployment_probes_ports_security_and_drain() {
+    let cfg = configmap_config();
+    let d = one("deploy/k8s/deployment.yaml", "Deployment");
+    let pod = &d["spec"]["template"]["spec"];
+    let c = &pod["containers"][0];
+    let port = |name: &str| {
+        c["ports"]
+            .as_array()
+            .and_then(|ps| ps.iter().find(|p| p["name"] == name))
+            .and_then(|p| p["containerPort"].as_i64())
+            .unwrap_or_else(|| panic!("no {name} port"))
+    };
+    let grpc: u16 = cfg
+        .listen
+        .rsplit(':')
+        .next()
+        .and_then(|p| p.parse().ok())
+        .unwrap_or(0);
+    let metrics: u16 = cfg
+        .metrics_listen
+        .rsplit(':')
+        .next()
+        .and_then(|p| p.parse().ok())
+        .unwrap_or(0);
+    assert_eq!(
+        port("grpc"),
+        i64::from(grpc),
+        "container port = configured listen"
+    );
+    assert_eq!(port("metrics"), i64::from(metrics));
+    assert!(
+        cfg.listen.starts_with("0.0.0.0:"),
+        "a pod must listen beyond loopback"
+    );
+    let (uid, exposed) = dockerfile();
+    assert_eq!(
+        exposed,
+        [port("grpc"), port("metrics")],
+        "Dockerfile EXPOSE"
+    );
+    // Native gRPC probes on the gRPC port; readiness on the service's own health entry.
+    for probe in ["startupProbe", "livenessProbe", "readinessProbe"] {
+        assert_eq!(c[probe]["grpc"]["port"], port("grpc"), "{probe}");
+    }
+    assert_eq!(c["readinessProbe"]["grpc"]["service"], "tpose.v1.Predictor");
+    // Non-root, the image's user, nothing writable, nothing escalates.
+    assert_eq!(pod["securityContext"]["runAsNonRoot"], true);
+    assert_eq!(
+        pod["securityContext"]["runAsUser"], uid,
+        "the Dockerfile's USER"
+    );
+    let sc = &c["securityContext"];
+    assert_eq!(sc["readOnlyRootFilesystem"], true);
+    assert_eq!(sc["allowPrivilegeEscalation"], false);
+    assert_eq!(sc["capabilities"]["drop"][0], "ALL");
+    // Resources: CPU for the inference threads, a memory limit.
+    let res = &c["resources"];
+    assert_eq!(
+        res["requests"]["cpu"]
+            .as_str()
+            .and_then(|v| v.parse::<usize>().ok()),
+        Some(cfg.inference_threads),
+        "one CPU per inference thread"
+    );
+    assert!(res["limits"]["memory"].is_string());
+    // SIGTERM: the kubelet waits longer than the server drains.
+    let grace = pod["terminationGracePeriodSeconds"].as_f64().unwrap_or(0.0);
+    assert!(
+        grace > cfg.shutdown_grace_s + 5.0,
+        "terminationGracePeriodSeconds {grace} vs shutdown_grace_s {}",
+        cfg.shutdown_grace_s
+    );
+    // The config comes from the ConfigMap, where the server is told to read it.
+    let args: Vec<&str> = c["args"]
+        .as_array()
+        .map(|a| a.iter().filter_map(Value::as_str).collect())
+        .unwrap_or_default();
+    let mount = c["volumeMounts"][0]["mountPath"]
+        .as_str()
+        .unwrap_or_default();
+    assert_eq!(args, ["--config", &format!("{mount}/tpose.toml")]);
+    assert_eq!(pod["volumes"][0]["configMap"]["name"], "tpose-config");
+}
+
+#[test]
+fn services_autoscaler_and_disruption_budget_select_the_deployment() {
+    let d = one("deploy/k8s/deployment.yaml", "Deployment");
+    let labels = &d["spec"]["template"]["metadata"]["labels"];
+    assert_eq!(&d["spec"]["selector"]["matchLabels"], labels);
+    let services = docs("deploy/k8s/service.yaml");
+    assert_eq!(services.len(), 2);
+    for s in &services {
+        assert_eq!(&s["spec"]["selector"], labels, "{}", s["metadata"]["name"]);
+        assert_eq!(s["spec"]["ports"][0]["targetPort"], "grpc");
+    }
+    assert!(
+        services
+            .iter()
+            .any(|s| s["spec"]["clusterIP"] == "None" && s["metadata"]["name"] == "tpose-headless"),
+        "a headless Service gives the pinning proxy one address per pod"
+    );
+    let hpa = one("deploy/k8s/hpa.yaml", "HorizontalPodAutoscaler");
+    assert_eq!(hpa["spec"]["scaleTargetRef"]["name"], d["metadata"]["name"]);
+    assert!(hpa["spec"]["minReplicas"].as_i64() >= Some(2));
+    let pdb = one("deploy/k8s/pdb.yaml", "PodDisruptionBudget");
+    assert_eq!(&pdb["spec"]["selector"]["matchLabels"], labels);
+    assert_eq!(pdb["spec"]["maxUnavailable"], 1);
+    for f in ["configmap", "deployment", "service", "hpa", "pdb"] {
+        for doc in docs(&format!("deploy/k8s/{f}.yaml")) {
+            assert_eq!(doc["metadata"]["namespace"], "tpose", "{f}.yaml");
+        }
+    }
+}
+
+#[test]
+fn envoy_hashes_on_the_session_key_to_the_pods() {
+    let e = &docs("deploy/envoy/envoy.yaml")[0]["static_resources"];
+    let hcm = &e["listeners"][0]["filter_chains"][0]["filters"][0]["typed_config"];
+    assert_eq!(hcm["codec_type"], "HTTP2");
+    assert_eq!(
+        hcm["stream_idle_timeout"], "0s",
+        "quiet sessions must not be cut"
+    );
+    let route = &hcm["route_config"]["virtual_hosts"][0]["routes"][0]["route"];
+    assert_eq!(
+        route["hash_policy"][0]["header"]["header_name"],
+        "x-session-key"
+    );
+    assert_eq!(route["timeout"], "0s", "a stream has no deadline");
+    let cluster = &e["clusters"][0];
+    assert_eq!(route["cluster"], cluster["name"]);
+    assert_eq!(cluster["lb_policy"], "RING_HASH");
+    let opts = &cluster["typed_extension_protocol_options"]["envoy.extensions.upstreams.http.v3.HttpProtocolOptions"];
+    assert!(opts["explicit_http_config"]["http2_protocol_options"].is_object());
+    let ep = &cluster["load_assignment"]["endpoints"][0]["lb_endpoints"][0]["endpoint"]["address"]
+        ["socket_address"];
+    assert!(
+        ep["address"]
+            .as_str()
+            .is_some_and(|a| a.starts_with("tpose-headless.")),
+        "{ep}"
+    );
+    assert_eq!(ep["port_value"], 50051);
+    assert_eq!(
+        cluster["health_checks"][0]["grpc_health_check"]["service_name"],
+        "tpose.v1.Predictor"
+    );
+}
+
+#[test]
+fn compose_builds_the_dockerfile_and_mounts_the_prometheus_config() {
+    let c = &docs("deploy/compose.yaml")[0]["services"];
+    let build = &c["tpose"]["build"];
+    let context = file("deploy").join(build["context"].as_str().unwrap_or_default());
+    assert!(
+        context
+            .join(build["dockerfile"].as_str().unwrap_or_default())
+            .is_file()
+    );
+    let vol = c["prometheus"]["volumes"][0].as_str().unwrap_or_default();
+    let host = vol.split(':').next().unwrap_or_default();
+    assert!(file("deploy").join(host).is_file(), "{vol}");
+    let prom = &docs("deploy/prometheus/prometheus.yml")[0];
+    assert_eq!(
+        prom["scrape_configs"][0]["static_configs"][0]["targets"][0],
+        "tpose:9090"
+    );
+}
