@@ -5,14 +5,15 @@
 FROM rust:1.95-slim-bookworm AS build
 WORKDIR /src
 COPY . .
-# The trainer (burn) is not built: --no-default-features leaves only the server's dependencies.
+# The trainer (burn) is not built: --no-default-features leaves only the server's dependencies;
+# `install -s` strips the symbols and line tables (the binary shrinks about tenfold).
 RUN --mount=type=cache,target=/src/target \
     cargo build --release --locked --no-default-features --bin tpose-server \
-    && install -m 0755 target/release/tpose-server /usr/local/bin/tpose-server
+    && install -s -m 0755 target/release/tpose-server /usr/local/bin/tpose-server
 
 FROM debian:bookworm-slim
-RUN groupadd --system --gid 10001 tpose \
-    && useradd --system --uid 10001 --gid tpose --home-dir /opt/tpose --shell /usr/sbin/nologin tpose
+RUN groupadd --gid 10001 tpose \
+    && useradd --uid 10001 --gid tpose --no-create-home --home-dir /nonexistent --shell /usr/sbin/nologin tpose
 COPY --from=build /usr/local/bin/tpose-server /usr/local/bin/tpose-server
 COPY --chown=root:root models/default.onnx models/default-l3.onnx /opt/tpose/models/
 WORKDIR /opt/tpose

@@ -2,7 +2,7 @@
 # Builds deploy/Dockerfile unchanged with podman on a machine with no Docker engine and no image
 # registry, runs the image, and checks it like a user would: health SERVING (the image's own
 # HEALTHCHECK), the grpcurl smoke test (reflection only) and a Python client streaming real
-# tracks, then SIGTERM and exit code 0. Prints the image size. Slow (minutes), so not in .ci/run;
+# tracks, then SIGTERM and exit code 0. Built in Docker format: OCI images drop HEALTHCHECK. Prints the image size. Slow (minutes), so not in .ci/run;
 # its output is recorded in deploy/README.md.
 #
 #   deploy/test-image.sh            (as root; reads $TPOSE_DATA, default ../shared/data)
@@ -59,17 +59,16 @@ fi
 rust=docker.io/library/rust:1.95-slim-bookworm
 if ! podman image exists "$rust"; then
   base "$rust" "$work/rust" ca-certificates,gcc,libc6-dev
-  tc="$(rustup toolchain list -v | sed -n 's/^1\.95\.0-[^ ]* *//p' | head -1)"
-  tc="${tc:-$(rustc --print sysroot)}"
+  tc="$(rustc --print sysroot)" # the repository's rust-toolchain.toml picks 1.95.0
+  "$tc/bin/rustc" --version | grep -q '^rustc 1\.95\.' || { echo "need rustc 1.95 here"; exit 1; }
   dest="$work/rust/usr/local/rustup/toolchains/1.95.0-x86_64-unknown-linux-gnu"
   mkdir -p "$dest" "$work/rust/usr/local/cargo/bin"
   (cd "$(readlink -f "$tc")" && tar -c --exclude=./share/doc .) | tar -C "$dest" -x
-  cp "$(command -v rustup)" "$work/rust/usr/local/cargo/bin/rustup"
+  # The tools themselves on PATH, not rustup's proxies: a proxy would try to sync the channel
+  # over the network (the official image's rustup has it installed already).
   for p in cargo rustc rustdoc rustfmt cargo-fmt cargo-clippy clippy-driver; do
-    ln -sf rustup "$work/rust/usr/local/cargo/bin/$p"
+    ln -sf "/usr/local/rustup/toolchains/1.95.0-x86_64-unknown-linux-gnu/bin/$p" "$work/rust/usr/local/cargo/bin/$p"
   done
-  printf 'default_toolchain = "1.95.0-x86_64-unknown-linux-gnu"\nprofile = "minimal"\nversion = "12"\n' \
-    > "$work/rust/usr/local/rustup/settings.toml"
   tar -C "$work/rust" -c . | podman import \
     --change 'ENV RUSTUP_HOME=/usr/local/rustup' --change 'ENV CARGO_HOME=/usr/local/cargo' \
     --change 'ENV PATH=/usr/local/cargo/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin' \
@@ -79,7 +78,7 @@ fi
 step "build deploy/Dockerfile (offline crates from ~/.cargo/registry)"
 printf '[net]\noffline = true\n' > "$work/cargo-offline.toml"
 t0=$(date +%s)
-podman build --pull=never -f deploy/Dockerfile -t "$image" \
+podman build --pull=never --format docker -f deploy/Dockerfile -t "$image" \
   -v "$HOME/.cargo/registry:/usr/local/cargo/registry:O" \
   -v "$work/cargo-offline.toml:/usr/local/cargo/config.toml:ro" \
   . > "$work/build.log" 2>&1 || { tail -40 "$work/build.log"; exit 1; }

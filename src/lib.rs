@@ -14,7 +14,9 @@
 //! - [`train`] (feature `train`): the burn trainer, validation through the exported file.
 //! - [`api`]: the generated `tpose.v1` gRPC types; [`server`]: the prediction service
 //!   (`serve(listener, state, shutdown)`), sessions, configuration, metrics.
-//! - Binaries in `src/bin/` are thin: `tpose-train` (eval, train, info), `tpose-server`.
+//! - [`loadgen`]: the load generator of the benchmarks (N streams × M tracks at R Hz).
+//! - Binaries in `src/bin/` are thin: `tpose-train` (eval, train, info), `tpose-server`,
+//!   `tpose-load`.
 #![forbid(unsafe_code)]
 
 pub mod api;
@@ -23,6 +25,7 @@ pub mod error;
 pub mod eval;
 pub mod features;
 pub mod forecast;
+pub mod loadgen;
 pub mod metrics;
 pub mod model;
 #[cfg(feature = "train")]

@@ -108,6 +108,9 @@ struct TrainArgs {
     /// At most this many validation windows per epoch (0: all).
     #[arg(long, default_value_t = 3000)]
     val_windows: usize,
+    /// Rotate each training slice by a random angle about its first pose (augmentation).
+    #[arg(long)]
+    rotate: bool,
     /// Where to write the model.
     #[arg(long)]
     out: PathBuf,
@@ -324,6 +327,7 @@ fn run_train(a: &TrainArgs) -> Result<()> {
         val_obs: a.val_obs,
         val_pred: a.val_pred,
         val_windows: a.val_windows,
+        rotate: a.rotate,
         ..TrainConfig::default()
     };
     let checkpoint = a

@@ -27,6 +27,8 @@ use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 
 use crate::data::Dataset;
+use std::f64::consts::PI;
+
 use crate::error::{Error, Result};
 
 use crate::features::{FeatureSpec, PositionMode, Variant};
@@ -63,6 +65,10 @@ pub struct TrainConfig {
     pub val_pred: usize,
     /// At most this many validation windows (evenly spaced) per epoch; 0: all.
     pub val_windows: usize,
+    /// Rotate each training slice by a random angle about its first pose (augmentation, not in
+    /// the paper): scenes differ in their main directions, and people walk alike in all of them.
+    #[serde(default)]
+    pub rotate: bool,
 }
 
 impl Default for TrainConfig {
@@ -89,6 +95,7 @@ impl Default for TrainConfig {
             val_obs: 8,
             val_pred: 12,
             val_windows: 3000,
+            rotate: false,
         }
     }
 }
@@ -287,7 +294,18 @@ pub fn train(
         let batches = order.len().div_ceil(cfg.batch);
         let (mut loss_sum, mut loss_n) = (0.0, 0usize);
         for (bi, idx) in order.chunks(cfg.batch).enumerate() {
-            let batch_seqs: Vec<_> = idx.iter().map(|&i| seqs[i]).collect();
+            let rotated: Vec<Vec<crate::pose::Pose>> = if cfg.rotate {
+                idx.iter()
+                    .map(|&i| batch::rotated(seqs[i], rng.random_range(-PI..PI)))
+                    .collect()
+            } else {
+                Vec::new()
+            };
+            let batch_seqs: Vec<&[crate::pose::Pose]> = if cfg.rotate {
+                rotated.iter().map(Vec::as_slice).collect()
+            } else {
+                idx.iter().map(|&i| seqs[i]).collect()
+            };
             let lens: Vec<usize> = idx
                 .iter()
                 .map(|_| {
