@@ -42,6 +42,12 @@ pub mod windows;
 
 pub use error::{Error, Result};
 
+/// mimalloc instead of the system allocator: tract allocates each op's output afresh every
+/// step, and glibc hands blocks of this size back to the kernel and faults them in again each
+/// time (a [1024, 128] matmul of the model took 690 µs with it, 355 µs with mimalloc).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// Where the real data sets live: `$TPOSE_DATA`, else `../shared/data` (beside the repository).
 pub fn data_root() -> std::path::PathBuf {
     std::env::var_os("TPOSE_DATA")

@@ -27,6 +27,9 @@ pub struct LoadSpec {
     pub horizon_steps: u32,
     /// Δt between a track's replayed poses, the stamps' spacing (s).
     pub dt: f64,
+    /// Keep every stream (and so its tracks) open this long after the load (s): for measuring
+    /// the memory of idle tracks.
+    pub hold_s: f64,
 }
 
 /// What the load achieved.
@@ -139,6 +142,10 @@ async fn one_stream(
         }
         k += 1;
     }
+    if spec.hold_s > 0.0 && !out.failed {
+        tokio::time::sleep(Duration::from_secs_f64(spec.hold_s)).await;
+    }
+    drop(inbound);
     out
 }
 

@@ -44,6 +44,9 @@ struct Cli {
     /// JSON lines instead of a markdown table.
     #[arg(long)]
     json: bool,
+    /// Keep the streams (and their tracks) open this long after the load (s).
+    #[arg(long, default_value_t = 0.0)]
+    hold: f64,
     /// A label for the rows (e.g. the server's name).
     #[arg(long, default_value = "")]
     label: String,
@@ -108,6 +111,7 @@ async fn main() -> ExitCode {
             samples: cli.samples,
             horizon_steps: cli.horizon,
             dt: 0.4,
+            hold_s: cli.hold,
         };
         let r = run(spec, tracks.clone()).await;
         if cli.json {

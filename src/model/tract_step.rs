@@ -75,7 +75,12 @@ impl TractModel {
         }
         let plan = tract_onnx::onnx()
             .model_for_proto_model(&proto)
-            .and_then(|m| m.into_optimized())
+            .and_then(|m| {
+                // Without it tract cannot prove that a [B, H] operand has more than a few
+                // elements and keeps its generic element-wise Add/Mul: 2.5× slower per step.
+                m.symbols.add_assertion("B >= 1")?;
+                m.into_optimized()
+            })
             .and_then(|m| m.into_runnable())
             .map_err(|e| err(format!("tract cannot load the graph: {e:#}")))?;
         let model = TractModel {

@@ -1,0 +1,95 @@
+"""Writes the markdown results table of benches/run.sh from its raw JSON lines.
+
+Usage: report.py RAW_DIR > benches/results/README.md
+"""
+import json
+import os
+import sys
+
+
+def lines(raw, name):
+    path = os.path.join(raw, name)
+    if not os.path.exists(path):
+        return []
+    return [json.loads(x) for x in open(path) if x.strip().startswith("{")]
+
+
+def sustained(rows, max_p99=100.0):
+    """Largest level with p99 < max_p99, no errors and every offered frame sent."""
+    best = None
+    for r in rows:
+        ok = (r["p99_ms"] < max_p99 and r["stream_errors"] + r["track_errors"] == 0
+              and r["frames_per_s"] >= 0.95 * r["offered_frames_per_s"])
+        if not ok:
+            break
+        best = r
+    return best
+
+
+def main():
+    raw = sys.argv[1]
+    out = []
+    p = out.append
+    p("# Benchmarks (`benches/run.sh`)\n")
+    p(open(os.path.join(raw, "machine.txt")).read().strip().replace("\n", "; ") + "\n")
+    peak = next((r for r in lines(raw, "step-tract.jsonl") if r.get("peak")), None)
+    tract = [r for r in lines(raw, "step-tract.jsonl") if not r.get("peak")]
+    ort = lines(raw, "step-ort.jsonl")
+    p("## Model step, one thread (median per call)\n")
+    if peak:
+        p(f"fp32 peak of one core: {peak['fma_pipes']} FMA pipes × {peak['lanes']} lanes × 2 FLOP × "
+          f"{peak['mhz']:.0f} MHz = **{peak['gflops_per_core']:.1f} GFLOP/s** ({peak['cpu']}, "
+          f"family {peak['family']} model {peak['model']}; the derivation is in `benches/step.rs`).\n")
+    p("| model | batch | tract (µs) | onnxruntime (µs) | tract / onnxruntime | tract GFLOP/s | of peak |")
+    p("|---|---|---|---|---|---|---|")
+    for t in tract:
+        o = next((r for r in ort if r["model"] == t["model"] and r["batch"] == t["batch"]), None)
+        gf = 2 * t["macs_per_row"] * t["batch"] / t["median_us"] / 1e3
+        frac = gf / peak["gflops_per_core"] if peak and peak["gflops_per_core"] else float("nan")
+        ratio = t["median_us"] / o["median_us"] if o else float("nan")
+        p(f"| {t['model']} ({t['layers']} layer{'s' if t['layers'] > 1 else ''}) | {t['batch']} | "
+          f"{t['median_us']:.0f} | {o['median_us'] if o else float('nan'):.0f} | {ratio:.2f}× | "
+          f"{gf:.1f} | {100 * frac:.0f} % |")
+    if ort:
+        p(f"\nonnxruntime: `{ort[0]['engine']}`, CPU provider, intra- and inter-op threads 1.\n")
+    p("## End to end: tpose-server against the Python peer (default model, 20 samples × 12 steps)\n")
+    parity = os.path.join(raw, "parity.txt")
+    if os.path.exists(parity):
+        p(f"Same predictions: {open(parity).read().strip()}.\n")
+    p("| server | one track p50 (ms) | one track p99 (ms) |")
+    p("|---|---|---|")
+    for name in ("tpose", "peer"):
+        for r in lines(raw, f"one-{name}.jsonl"):
+            p(f"| {name} | {r['p50_ms']:.2f} | {r['p99_ms']:.2f} |")
+    p("")
+    p("| server | tracks | streams | frames/s (offered) | predictions/s | p50 (ms) | p95 (ms) | p99 (ms) | errors |")
+    p("|---|---|---|---|---|---|---|---|---|")
+    best = {}
+    for name in ("tpose", "peer"):
+        rows = lines(raw, f"load-{name}.jsonl")
+        best[name] = sustained(rows)
+        for r in rows:
+            p(f"| {name} | {r['tracks']} | {r['streams']} | {r['frames_per_s']:.1f} "
+              f"({r['offered_frames_per_s']:.1f}) | {r['predictions_per_s']:.0f} | {r['p50_ms']:.1f} | "
+              f"{r['p95_ms']:.1f} | {r['p99_ms']:.1f} | {r['stream_errors'] + r['track_errors']} |")
+    p("")
+    bt, bp = best.get("tpose"), best.get("peer")
+    nt, npeer = (bt or {}).get("tracks", 0), (bp or {}).get("tracks", 0)
+    p(f"Sustained at 2.5 Hz with p99 < 100 ms, no errors, every offered frame sent: "
+      f"**tpose-server {nt} tracks**, Python peer {npeer} tracks"
+      + (f": **{nt / npeer:.1f}×**." if npeer else ".") + "\n")
+    mem = lines(raw, "mem.jsonl")
+    if mem:
+        p("## Memory per active track (RSS with 10 000 idle tracks minus with none)\n")
+        p("| server | RSS before (MiB) | RSS with 10 000 tracks (MiB) | per track | active-tracks gauge |")
+        p("|---|---|---|---|---|")
+        for m in mem:
+            per = (m["rss_after_kb"] - m["rss_before_kb"]) * 1024 / m["tracks"]
+            p(f"| {m['server']} | {m['rss_before_kb'] / 1024:.1f} | {m['rss_after_kb'] / 1024:.1f} | "
+              f"{per / 1024:.2f} KiB | {m['gauge'] or '–'} |")
+        p("")
+    print("\n".join(out))
+
+
+if __name__ == "__main__":
+    main()

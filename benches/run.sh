@@ -1,0 +1,84 @@
+#!/usr/bin/env bash
+# Every benchmark in one run, side by side, then the results table:
+#   benches/run.sh            → benches/results/README.md (+ raw JSON lines in benches/results/raw/)
+# 1. the model step: tract (benches/step.rs) and onnxruntime (benches/peer/ort_bench.py), one
+#    thread each, batch 1/20/256/1024, both shipped models; FLOP/s against this CPU's fp32 peak;
+# 2. tpose-server and the Python peer (benches/peer/server.py) on the default model, checked to
+#    predict alike; one track back to back; tracks at 2.5 Hz (10 per stream) until p99 ≥ 100 ms;
+# 3. memory: server RSS with 10 000 idle tracks minus without.
+# Reads $TPOSE_DATA (default ../shared/data). Takes about 10 minutes; run it on an idle machine.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export TPOSE_DATA="${TPOSE_DATA:-$(cd .. && pwd)/shared/data}"
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$PWD/target}"
+raw=benches/results/raw
+mkdir -p "$raw"
+step() { echo "== $*" >&2; }
+
+step "build"
+cargo build --release --locked --bins >&2
+cargo bench --locked --bench step --no-run >&2
+py="$(tests/py/venv.sh)"
+bin="$CARGO_TARGET_DIR/release"
+port() { "$py" -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])'; }
+rss_kb() { awk '/^VmRSS/ {print $2}' "/proc/$1/status"; }
+pids=()
+trap 'for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done' EXIT
+
+step "model step: tract, then onnxruntime (one thread each)"
+models=(models/default.onnx models/default-l3.onnx)
+cargo bench --locked --bench step -- "${models[@]}" > "$raw/step-tract.jsonl"
+"$py" benches/peer/ort_bench.py "${models[@]}" > "$raw/step-ort.jsonl"
+
+step "servers: tpose-server and the Python peer on models/default.onnx"
+pt=$(port); pp=$(port); pm=$(port)
+"$bin/tpose-server" --listen "127.0.0.1:$pt" --metrics-listen "127.0.0.1:$pm" \
+  --model default=models/default.onnx --set log_format=json 2>/dev/null &
+pids+=($!); tpose_pid=$!
+"$py" benches/peer/server.py models/default.onnx "127.0.0.1:$pp" > "$raw/peer.log" 2>&1 &
+pids+=($!); peer_pid=$!
+for _ in $(seq 100); do
+  "$bin/tpose-server" healthcheck "127.0.0.1:$pt" 2>/dev/null && grep -q ready "$raw/peer.log" && break
+  sleep 0.2
+done
+"$py" benches/peer/parity.py "127.0.0.1:$pt" "127.0.0.1:$pp" \
+  "$TPOSE_DATA/eth-ucy/zara1/test/crowds_zara01.txt" > "$raw/parity.txt"
+cat "$raw/parity.txt" >&2
+
+step "one track, back to back (20 samples × 12 steps)"
+for s in tpose:$pt peer:$pp; do
+  "$bin/tpose-load" --addr "http://127.0.0.1:${s#*:}" --streams 1 --tracks 1 --rate 0 --seconds 5 \
+    --json > "$raw/one-${s%%:*}.jsonl"
+done
+
+step "tracks at 2.5 Hz, 10 per stream, 10 s per level, until p99 ≥ 100 ms"
+"$bin/tpose-load" --addr "http://127.0.0.1:$pt" --levels 50,100,150,200,250,300,350,400,500 \
+  --seconds 10 --json > "$raw/load-tpose.jsonl"
+"$bin/tpose-load" --addr "http://127.0.0.1:$pp" --levels 10,20,30,40,50,60,80,100,150,200 \
+  --seconds 10 --json > "$raw/load-peer.jsonl"
+
+step "memory: RSS with 10 000 idle tracks (10 streams × 1000) minus with none"
+mem() { # name, pid, addr
+  local before after
+  sleep 1
+  before=$(rss_kb "$2")
+  "$bin/tpose-load" --addr "$3" --streams 10 --tracks 1000 --rate 0 --seconds 2 --samples 1 \
+    --horizon 1 --hold 6 --json > "$raw/mem-load-$1.jsonl" &
+  local load=$!
+  sleep 6
+  after=$(rss_kb "$2")
+  local gauge=""
+  [ "$1" = tpose ] && gauge=$(curl -s "127.0.0.1:$pm/metrics" | awk '/^tpose_active_tracks / {print $2}')
+  wait "$load"
+  echo "{\"server\":\"$1\",\"rss_before_kb\":$before,\"rss_after_kb\":$after,\"tracks\":10000,\"gauge\":\"$gauge\"}"
+}
+mem tpose "$tpose_pid" "http://127.0.0.1:$pt" > "$raw/mem.jsonl"
+mem peer "$peer_pid" "http://127.0.0.1:$pp" >> "$raw/mem.jsonl"
+
+step "table"
+{
+  echo "machine: $(lscpu | sed -n 's/^Model name: *//p'), $(nproc) cores, $(free -g | awk '/^Mem/ {print $2}') GiB; $(date -u +%Y-%m-%d)"
+  echo "commit: $(git rev-parse --short HEAD)$(git diff --quiet || echo ' (modified)')"
+} > "$raw/machine.txt"
+"$py" benches/report.py "$raw" > benches/results/README.md
+cat benches/results/README.md

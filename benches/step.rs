@@ -1,0 +1,125 @@
+//! Model-step benchmark (not a test): the exported step model in tract on one thread, at batch 1,
+//! 20, 256 and 1024, as the server calls it (`TractModel::step`: inputs copied in, outputs out).
+//! `cargo bench --bench step [-- MODEL.onnx…]` prints JSON lines, one per model and batch, and one
+//! with this CPU's fp32 peak; `benches/run.sh` puts them beside onnxruntime's.
+//!
+//! The peak of one core: FMA pipes × fp32 lanes per pipe × 2 FLOP × clock. Lanes come from
+//! `/proc/cpuinfo` (`avx512f` → 16 lanes, else `avx2`+`fma` → 8); AMD's Zen 4 (family 25) runs
+//! AVX-512 as two 256-bit halves, so it counts 8. FMA pipes are not reported by the machine: 2 on
+//! every x86-64 core with FMA since Haswell and Zen 2. The clock: `cpu MHz` is the nominal one,
+//! and a VM's cores run faster under load (boost), so the clock is also measured: a chain of
+//! dependent scalar f64 additions takes 3 cycles each on AMD Zen (4 on Intel since Skylake);
+//! the peak uses the larger of the two clocks.
+
+use std::time::Instant;
+
+use tpose::model::{StepModel, TractModel};
+
+/// Multiply-accumulates of one step of one row: embedding, L shared-cell layers, head.
+fn macs(f: usize, l: usize, h: usize) -> usize {
+    f * h + l * (h + h) * 4 * h + h * 7
+}
+
+fn cpuinfo(key: &str) -> Option<String> {
+    let text = std::fs::read_to_string("/proc/cpuinfo").ok()?;
+    text.lines()
+        .find(|l| l.starts_with(key))
+        .and_then(|l| l.split_once(':'))
+        .map(|(_, v)| v.trim().to_string())
+}
+
+/// The clock a busy core runs at (MHz), from a chain of dependent additions.
+fn measured_mhz(add_latency_cycles: f64) -> f64 {
+    let n = 300_000_000u64;
+    let d = std::hint::black_box(1e-9f64);
+    let mut x = std::hint::black_box(1.0f64);
+    let t = Instant::now();
+    for _ in 0..n {
+        x += d;
+    }
+    let secs = t.elapsed().as_secs_f64();
+    std::hint::black_box(x);
+    n as f64 * add_latency_cycles / secs / 1e6
+}
+
+fn peak_json() -> String {
+    let flags = cpuinfo("flags").unwrap_or_default();
+    let has = |f: &str| flags.split_whitespace().any(|x| x == f);
+    let family: u32 = cpuinfo("cpu family")
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
+    let model: u32 = cpuinfo("model\t").and_then(|v| v.parse().ok()).unwrap_or(0);
+    let amd = cpuinfo("vendor_id").is_some_and(|v| v == "AuthenticAMD");
+    let lanes = if has("avx512f") && !(amd && family == 25) {
+        16
+    } else if has("avx2") && has("fma") {
+        8
+    } else {
+        4
+    };
+    let nominal: f64 = cpuinfo("cpu MHz")
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0.0);
+    let measured = measured_mhz(if amd { 3.0 } else { 4.0 });
+    let mhz = nominal.max(measured);
+    let fma_pipes = 2;
+    let per_core = fma_pipes as f64 * lanes as f64 * 2.0 * mhz / 1e3;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    format!(
+        "{{\"peak\":true,\"cpu\":{:?},\"family\":{family},\"model\":{model},\"mhz\":{mhz:.0},\"nominal_mhz\":{nominal},\"measured_mhz\":{measured:.0},\"lanes\":{lanes},\"fma_pipes\":{fma_pipes},\"cores\":{cores},\"gflops_per_core\":{per_core:.1}}}",
+        cpuinfo("model name").unwrap_or_default()
+    )
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| a.ends_with(".onnx"))
+        .collect();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let models: Vec<std::path::PathBuf> = if args.is_empty() {
+        vec![
+            root.join("models/default.onnx"),
+            root.join("models/default-l3.onnx"),
+        ]
+    } else {
+        args.iter().map(std::path::PathBuf::from).collect()
+    };
+    println!("{}", peak_json());
+    for path in models {
+        let m = match TractModel::load(&path) {
+            Ok(m) => m,
+            Err(e) => {
+                eprintln!("{e}");
+                continue;
+            }
+        };
+        let (f, l, h) = (m.input_dim(), m.layers(), m.hidden());
+        for b in [1usize, 20, 256, 1024] {
+            let x: Vec<f32> = (0..b * f).map(|i| ((i % 7) as f32 - 3.0) * 0.3).collect();
+            let st: Vec<f32> = (0..l * b * h)
+                .map(|i| ((i % 11) as f32 - 5.0) * 0.05)
+                .collect();
+            for _ in 0..5 {
+                let _ = m.step(&x, b, &st, &st);
+            }
+            // At least 50 calls and 0.5 s.
+            let mut t = Vec::new();
+            let t0 = Instant::now();
+            while t.len() < 50 || t0.elapsed().as_secs_f64() < 0.5 {
+                let s = Instant::now();
+                let _ = m.step(&x, b, &st, &st);
+                t.push(s.elapsed().as_secs_f64() * 1e6);
+            }
+            let med = tpose::loadgen::quantile(&mut t, 0.5);
+            println!(
+                "{{\"engine\":\"tract\",\"model\":{:?},\"layers\":{l},\"batch\":{b},\"median_us\":{med:.1},\"calls\":{},\"macs_per_row\":{}}}",
+                path.file_name()
+                    .map(|n| n.to_string_lossy())
+                    .unwrap_or_default(),
+                t.len(),
+                macs(f, l, h)
+            );
+        }
+    }
+}
