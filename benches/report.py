@@ -80,13 +80,17 @@ def main():
       + (f": **{nt / npeer:.1f}×**." if npeer else ".") + "\n")
     mem = lines(raw, "mem.jsonl")
     if mem:
-        p("## Memory per active track (RSS with 10 000 idle tracks minus with none)\n")
-        p("| server | RSS before (MiB) | RSS with 10 000 tracks (MiB) | per track | active-tracks gauge |")
-        p("|---|---|---|---|---|")
+        p("## Memory per active track\n")
+        p("RSS of the server process while streams of 1000 tracks each stay open and idle. Literal: "
+          "(RSS with 10 000 tracks − RSS with none) / 10 000, which also counts what the first "
+          "frames allocated once; marginal: (10 000 − 2 000 tracks, same frame size) / 8 000.\n")
+        p("| server | RSS empty (MiB) | 2 000 tracks (MiB) | 10 000 tracks (MiB) | per track, literal | per track, marginal | active-tracks gauge |")
+        p("|---|---|---|---|---|---|---|")
         for m in mem:
-            per = (m["rss_after_kb"] - m["rss_before_kb"]) * 1024 / m["tracks"]
-            p(f"| {m['server']} | {m['rss_before_kb'] / 1024:.1f} | {m['rss_after_kb'] / 1024:.1f} | "
-              f"{per / 1024:.2f} KiB | {m['gauge'] or '–'} |")
+            lit = (m["rss_10000_kb"] - m["rss_empty_kb"]) / 10000
+            marg = (m["rss_10000_kb"] - m["rss_2000_kb"]) / 8000
+            p(f"| {m['server']} | {m['rss_empty_kb'] / 1024:.1f} | {m['rss_2000_kb'] / 1024:.1f} | "
+              f"{m['rss_10000_kb'] / 1024:.1f} | {lit:.2f} KiB | {marg:.2f} KiB | {m['gauge'] or '–'} |")
         p("")
     print("\n".join(out))
 

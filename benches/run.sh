@@ -5,7 +5,7 @@
 #    thread each, batch 1/20/256/1024, both shipped models; FLOP/s against this CPU's fp32 peak;
 # 2. tpose-server and the Python peer (benches/peer/server.py) on the default model, checked to
 #    predict alike; one track back to back; tracks at 2.5 Hz (10 per stream) until p99 ≥ 100 ms;
-# 3. memory: server RSS with 10 000 idle tracks minus without.
+# 3. memory: server RSS with 10 000 idle tracks minus without (and minus with 2 000).
 # Reads $TPOSE_DATA (default ../shared/data). Takes about 10 minutes; run it on an idle machine.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -52,25 +52,30 @@ for s in tpose:$pt peer:$pp; do
 done
 
 step "tracks at 2.5 Hz, 10 per stream, 10 s per level, until p99 ≥ 100 ms"
-"$bin/tpose-load" --addr "http://127.0.0.1:$pt" --levels 50,100,150,200,250,300,350,400,500 \
+"$bin/tpose-load" --addr "http://127.0.0.1:$pt" --levels 100,200,400,600,800,1000,1200,1500,2000 \
   --seconds 10 --json > "$raw/load-tpose.jsonl"
-"$bin/tpose-load" --addr "http://127.0.0.1:$pp" --levels 10,20,30,40,50,60,80,100,150,200 \
+"$bin/tpose-load" --addr "http://127.0.0.1:$pp" --levels 50,100,200,300,400,500,600,800,1000 \
   --seconds 10 --json > "$raw/load-peer.jsonl"
 
-step "memory: RSS with 10 000 idle tracks (10 streams × 1000) minus with none"
-mem() { # name, pid, addr
-  local before after
-  sleep 1
-  before=$(rss_kb "$2")
-  "$bin/tpose-load" --addr "$3" --streams 10 --tracks 1000 --rate 0 --seconds 2 --samples 1 \
-    --horizon 1 --hold 6 --json > "$raw/mem-load-$1.jsonl" &
+step "memory: RSS with 10 000 idle tracks minus with none, and minus with 2 000 (same frames)"
+hold() { # pid, addr, streams → RSS (kB) while streams × 1000 idle tracks are held
+  "$bin/tpose-load" --addr "$2" --streams "$3" --tracks 1000 --rate 0 --seconds 2 --samples 1 \
+    --horizon 1 --hold 6 --json > /dev/null &
   local load=$!
   sleep 6
-  after=$(rss_kb "$2")
-  local gauge=""
-  [ "$1" = tpose ] && gauge=$(curl -s "127.0.0.1:$pm/metrics" | awk '/^tpose_active_tracks / {print $2}')
+  rss_kb "$1"
   wait "$load"
-  echo "{\"server\":\"$1\",\"rss_before_kb\":$before,\"rss_after_kb\":$after,\"tracks\":10000,\"gauge\":\"$gauge\"}"
+}
+mem() { # name, pid, addr
+  sleep 1
+  local empty two ten gauge=""
+  empty=$(rss_kb "$2")
+  two=$(hold "$2" "$3" 2)
+  sleep 1
+  ten=$(hold "$2" "$3" 10 &
+        sleep 5; [ "$1" = tpose ] && curl -s "127.0.0.1:$pm/metrics" | awk '/^tpose_active_tracks / {print $2}' > "$raw/gauge.txt"; wait)
+  [ "$1" = tpose ] && gauge=$(cat "$raw/gauge.txt")
+  echo "{\"server\":\"$1\",\"rss_empty_kb\":$empty,\"rss_2000_kb\":$two,\"rss_10000_kb\":$ten,\"gauge\":\"$gauge\"}"
 }
 mem tpose "$tpose_pid" "http://127.0.0.1:$pt" > "$raw/mem.jsonl"
 mem peer "$peer_pid" "http://127.0.0.1:$pp" >> "$raw/mem.jsonl"
