@@ -244,8 +244,11 @@ pub fn rollout_full(
     let mut params: Vec<[f32; PARAMS]> = (0..n).map(|r| warm[r / k].params).collect();
     let mut cur: Vec<Pose> = (0..n).map(|r| warm[r / k].last).collect();
     let mut prev: Vec<Pose> = (0..n).map(|r| warm[r / k].prev).collect();
-    let mut h: Vec<Vec<f32>> = (0..n).map(|r| warm[r / k].h.clone()).collect();
-    let mut c: Vec<Vec<f32>> = (0..n).map(|r| warm[r / k].c.clone()).collect();
+    // The batch's recurrent state stays `[L, n, H]` from step to step: rows never change.
+    let rows_h: Vec<&[f32]> = (0..n).map(|r| warm[r / k].h.as_slice()).collect();
+    let rows_c: Vec<&[f32]> = (0..n).map(|r| warm[r / k].c.as_slice()).collect();
+    let mut h = gather(&rows_h, l, hd);
+    let mut c = gather(&rows_c, l, hd);
     let mut out: Vec<Vec<Vec<Pose>>> = vec![vec![Vec::with_capacity(o.horizon); k]; warm.len()];
     let mut covs: Vec<Vec<Matrix2<f64>>> = vec![Vec::with_capacity(o.horizon); warm.len()];
     let mut feats = vec![0.0f32; f];
@@ -290,14 +293,11 @@ pub fn rollout_full(
         if step + 1 == o.horizon {
             break;
         }
-        let hs: Vec<&[f32]> = h.iter().map(Vec::as_slice).collect();
-        let cs: Vec<&[f32]> = c.iter().map(Vec::as_slice).collect();
-        let res = model.step(&x, n, &gather(&hs, l, hd), &gather(&cs, l, hd))?;
-        for r in 0..n {
-            params[r].copy_from_slice(&res.params[r * PARAMS..][..PARAMS]);
-            h[r] = scatter(&res.h, r, n, l, hd);
-            c[r] = scatter(&res.c, r, n, l, hd);
+        let res = model.step(&x, n, &h, &c)?;
+        for (r, p) in params.iter_mut().enumerate() {
+            p.copy_from_slice(&res.params[r * PARAMS..][..PARAMS]);
         }
+        (h, c) = (res.h, res.c);
     }
     Ok(out
         .into_iter()

@@ -112,16 +112,20 @@ fn tensor(shape: &[usize], data: &[f32]) -> Result<TValue> {
 }
 
 fn values(v: &TValue, want: usize, what: &str) -> Result<Vec<f32>> {
-    let view = v
-        .to_plain_array_view::<f32>()
+    // A contiguous slice: one memcpy (an ndarray iterator over dynamic dims is far slower).
+    let plain = v
+        .try_as_plain_ram()
         .map_err(|e| Error::Inference(format!("{what}: {e}")))?;
-    if view.len() != want {
+    let slice = plain
+        .as_slice::<f32>()
+        .map_err(|e| Error::Inference(format!("{what}: {e}")))?;
+    if slice.len() != want {
         return Err(Error::Inference(format!(
             "{what} has {} values, expected {want}",
-            view.len()
+            slice.len()
         )));
     }
-    Ok(view.iter().copied().collect())
+    Ok(slice.to_vec())
 }
 
 impl StepModel for TractModel {
