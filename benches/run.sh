@@ -52,9 +52,9 @@ for s in tpose:$pt peer:$pp; do
 done
 
 step "tracks at 2.5 Hz, 10 per stream, 10 s per level, until p99 ≥ 100 ms"
-"$bin/tpose-load" --addr "http://127.0.0.1:$pt" --levels 100,200,400,600,800,1000,1200,1500,2000 \
+"$bin/tpose-load" --addr "http://127.0.0.1:$pt" --levels 100,200,300,400,450,500,550,600,700,800,1000 \
   --seconds 10 --json > "$raw/load-tpose.jsonl"
-"$bin/tpose-load" --addr "http://127.0.0.1:$pp" --levels 50,100,200,300,400,500,600,800,1000 \
+"$bin/tpose-load" --addr "http://127.0.0.1:$pp" --levels 50,100,150,200,250,300,350,400,500,600 \
   --seconds 10 --json > "$raw/load-peer.jsonl"
 
 step "memory: RSS with 10 000 idle tracks minus with none, and minus with 2 000 (same frames)"

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Trains the shipped models, one command each (the model cards quote them). Usage:
-#   models/train.sh default | default-l3 | eth-ucy-pose | eth-ucy-2d | lcas | atc | all
+#   models/train.sh default | default-l3 | eth-ucy-pose | eth-ucy-2d | lcas | atc | ablation | all
 # Reads $TPOSE_DATA (default ../shared/data); writes models/; logs to models/logs/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -30,6 +30,22 @@ fold() { # fold, variant
 
 eth_ucy() { for f in eth hotel univ zara1 zara2; do fold "$f" "$1"; done; }
 
+# Ablations chosen on the validation splits (logs only; the models go to /tmp): one layer, and
+# one layer with random rotations of the training slices.
+ablation() {
+  local out="${TPOSE_ABLATION_OUT:-/tmp/tpose-ablation}" f
+  mkdir -p models/logs/ablation "$out"
+  for f in eth hotel univ zara1 zara2; do
+    for extra in "" "--rotate"; do
+      local name="$f-pose-l1${extra:+-rotate}"
+      echo "== ablation $name" >&2
+      $T train --data "$D/eth-ucy/$f/train" --val "$D/eth-ucy/$f/val" --variant pose --layers 1 $extra \
+        --out "$out/$name.onnx" --epochs 10 --epochs2 4 --stride 3 --patience 4 --seed 0 --quiet \
+        > "models/logs/ablation/$name.json" 2> "models/logs/ablation/$name.log"
+    done
+  done
+}
+
 lcas() {
   run lcas-pose --data "$D/lcas" --val-fraction 0.33 --variant pose --out models/lcas-pose.onnx \
     --epochs 14 --epochs2 6 --stride 2 --patience 5 --seed 0
@@ -50,6 +66,7 @@ case "${1:-all}" in
   eth-ucy-2d) eth_ucy 2d ;;
   lcas) lcas ;;
   atc) atc ;;
+  ablation) ablation ;;
   all) general default 1; general default-l3 3; eth_ucy pose; eth_ucy 2d; lcas; atc ;;
-  *) echo "usage: $0 default|default-l3|eth-ucy-pose|eth-ucy-2d|lcas|atc|all" >&2; exit 2 ;;
+  *) echo "usage: $0 default|default-l3|eth-ucy-pose|eth-ucy-2d|lcas|atc|ablation|all" >&2; exit 2 ;;
 esac
