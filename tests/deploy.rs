@@ -249,12 +249,35 @@ async fn nginx_pins_session_keys_and_a_lost_replica_costs_a_reconnect_not_the_tr
     // server's ring (40 grid poses).
     let (keys, per_key, before, ring) = (16usize, 2usize, 45usize, 40usize);
     let tracks = long_tracks(keys * per_key, before + 1);
-    let clients: Vec<(String, Tracks)> = (0..keys)
-        .map(|k| {
+    // Where the proxy sends each of 64 candidate keys (GetModelInfo names the replica); take 8
+    // keys of each replica, so that both serve sessions whatever the ring looks like for
+    // this run's ports (ketama over two servers can split the keys 1:3).
+    let mut by_replica: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    for k in 0..64 {
+        let key = format!("robot-{k}");
+        let r = model_info_replica(&mut c, &key).await;
+        by_replica.entry(r).or_default().push(key);
+    }
+    assert_eq!(
+        by_replica.len(),
+        2,
+        "64 keys all on one replica: {by_replica:?}"
+    );
+    let chosen: Vec<String> = by_replica
+        .values()
+        .flat_map(|ks| {
+            assert!(ks.len() >= keys / 2, "{} keys on one replica", ks.len());
+            ks.iter().take(keys / 2).cloned()
+        })
+        .collect();
+    let clients: Vec<(String, Tracks)> = chosen
+        .into_iter()
+        .enumerate()
+        .map(|(k, key)| {
             let mine = (0..per_key)
                 .map(|j| (format!("p{j}"), tracks[k * per_key + j].clone()))
                 .collect();
-            (format!("robot-{k}"), mine)
+            (key, mine)
         })
         .collect();
     let mut sessions = Vec::new();
@@ -273,14 +296,18 @@ async fn nginx_pins_session_keys_and_a_lost_replica_costs_a_reconnect_not_the_tr
             }
         }
     }
-    // Every call of a key reaches the replica of its stream; the keys use both replicas.
+    // Every call of a key reaches the replica of its stream (and of the first GetModelInfo).
     for ((key, _), s) in clients.iter().zip(&sessions) {
         assert_eq!(model_info_replica(&mut c, key).await, s.replica, "{key}");
         let again = open(&mut c, Some(key)).await;
         assert_eq!(again.replica, s.replica, "{key}: a second stream moved");
     }
     let used: BTreeSet<&str> = sessions.iter().map(|s| s.replica.as_str()).collect();
-    assert_eq!(used.len(), 2, "16 keys all on one replica: {used:?}");
+    assert_eq!(
+        used.len(),
+        2,
+        "the streams did not follow GetModelInfo: {used:?}"
+    );
 
     // Kill the replica of the first key, mid-session.
     let dead = sessions[0].replica.clone();
