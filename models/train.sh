@@ -43,7 +43,15 @@ ablation() {
         --out "$out/$name.onnx" --epochs 10 --epochs2 4 --stride 3 --patience 4 --seed 0 --quiet \
         > "models/logs/ablation/$name.json" 2> "models/logs/ablation/$name.log"
     done
+    # Half the learning rates, longer, more patience.
+    echo "== ablation $f-pose-l1-slow" >&2
+    $T train --data "$D/eth-ucy/$f/train" --val "$D/eth-ucy/$f/val" --variant pose --layers 1 \
+      --lr 0.0005 --lr2 0.0003 --out "$out/$f-pose-l1-slow.onnx" --epochs 24 --epochs2 6 --stride 3 \
+      --patience 8 --seed 0 --quiet \
+      > "models/logs/ablation/$f-pose-l1-slow.json" 2> "models/logs/ablation/$f-pose-l1-slow.log"
   done
+  $T eval --benchmark eth-ucy --predictor "$out/{fold}-pose-l1-slow.onnx" --json \
+    > models/logs/ablation/benchmark-eth-ucy-pose-l1-slow.json
 }
 
 lcas() {
