@@ -577,6 +577,39 @@ async fn limits_answer_with_the_limit_named() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_message_over_max_message_bytes_names_the_limit() {
+    let mut cfg = config();
+    cfg.limits.max_message_bytes = 65536;
+    let server = start(cfg).await;
+    let mut c = server.client().await;
+    let p = Pose::new(0.0, 1.0, 2.0, 0.0);
+    // Track ids of 100 bytes: about 130 bytes per pose.
+    let big = |n: usize| {
+        let poses = (0..n).map(|i| obs(&format!("{i:0>100}"), &p)).collect();
+        frame(0.0, poses, None)
+    };
+    let fits = stream(&mut c, vec![big(300)]).await;
+    assert_eq!(fits[0].results.len(), 300, "a 40 kB frame fits");
+    let resp = c
+        .track(tokio_stream::iter(vec![big(800)]))
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut s = resp.into_inner();
+    match s.next().await {
+        Some(Err(st)) => {
+            assert_eq!(st.code(), tonic::Code::ResourceExhausted, "{st}");
+            assert!(
+                st.message()
+                    .contains("limit limits.max_message_bytes = 65536"),
+                "{st}"
+            );
+        }
+        other => panic!("a 100 kB frame over a 64 KiB limit: {other:?}"),
+    }
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn ended_and_idle_tracks_are_freed() {
     use tpose::server::session::Session;
     let server = start(config()).await;

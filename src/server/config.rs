@@ -25,6 +25,9 @@ pub struct Limits {
     pub max_samples: usize,
     pub max_frame_poses: usize,
     pub max_history: usize,
+    /// Largest request message (bytes): a frame of `max_frame_poses` tracks, each re-warmed with
+    /// `max_history` poses, is about 8 MB, over gRPC's usual 4 MiB.
+    pub max_message_bytes: usize,
 }
 
 impl Default for Limits {
@@ -36,6 +39,7 @@ impl Default for Limits {
             max_samples: 100,
             max_frame_poses: 1024,
             max_history: 200,
+            max_message_bytes: 16 << 20,
         }
     }
 }
@@ -181,6 +185,7 @@ impl ServerConfig {
             ("limits.max_horizon_steps", l.max_horizon_steps),
             ("limits.max_samples", l.max_samples),
             ("limits.max_frame_poses", l.max_frame_poses),
+            ("limits.max_message_bytes", l.max_message_bytes),
             ("inference_threads", self.inference_threads),
             ("ring_len", self.ring_len),
         ] {

@@ -90,12 +90,15 @@ pub async fn serve(
         set_health(&drain_health, tonic_health::ServingStatus::NotServing).await;
         token.cancel();
     };
+    let max_message = state.cfg.limits.max_message_bytes;
     let server = tonic::transport::Server::builder()
         .http2_keepalive_interval(Some(Duration::from_secs(30)))
         .add_service(health_service)
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)
-        .add_service(api::predictor_server::PredictorServer::new(svc))
+        .add_service(
+            api::predictor_server::PredictorServer::new(svc).max_decoding_message_size(max_message),
+        )
         // Without TCP_NODELAY a small answer waits for the client's delayed ACK: 40 ms tails.
         .serve_with_incoming_shutdown(
             tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),

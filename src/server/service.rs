@@ -58,6 +58,19 @@ async fn run_frame(
     .map_err(|e| Status::internal(format!("frame task failed: {e}")))
 }
 
+/// A decoding error of an inbound message, with an over-size one named as the limit it hit.
+fn transport_status(st: Status, state: &AppState) -> Status {
+    if st.code() == tonic::Code::OutOfRange && st.message().contains("message length too large") {
+        let limit = state.cfg.limits.max_message_bytes;
+        Status::resource_exhausted(format!(
+            "{}: limit limits.max_message_bytes = {limit}",
+            st.message()
+        ))
+    } else {
+        st
+    }
+}
+
 type TrackStream = Pin<Box<dyn Stream<Item = Result<api::TrackResponse, Status>> + Send>>;
 
 #[tonic::async_trait]
@@ -115,7 +128,13 @@ impl api::predictor_server::Predictor for PredictorService {
                                 }
                             }
                         }
-                        Ok(None) | Err(_) => break,
+                        Ok(None) => break,
+                        // A message the transport could not take (too large, malformed): say
+                        // why, then end the stream (its framing is lost).
+                        Err(st) => {
+                            let _ = tx.send(Err(transport_status(st, &state))).await;
+                            break;
+                        }
                     }
                 }
                 drop(session);
