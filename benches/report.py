@@ -14,6 +14,16 @@ def lines(raw, name):
     return [json.loads(x) for x in open(path) if x.strip().startswith("{")]
 
 
+def fastest(rows):
+    """Per (model, batch), the round with the lowest median, in first-seen order."""
+    out = {}
+    for r in rows:
+        k = (r["model"], r["batch"])
+        if k not in out or r["median_us"] < out[k]["median_us"]:
+            out[k] = r
+    return list(out.values())
+
+
 def sustained(rows, max_p99=100.0):
     """Largest level with p99 < max_p99, no errors and every offered frame sent."""
     best = None
@@ -32,10 +42,12 @@ def main():
     p = out.append
     p("# Benchmarks (`benches/run.sh`)\n")
     p(open(os.path.join(raw, "machine.txt")).read().strip().replace("\n", "; ") + "\n")
-    peak = next((r for r in lines(raw, "step-tract.jsonl") if r.get("peak")), None)
-    tract = [r for r in lines(raw, "step-tract.jsonl") if not r.get("peak")]
-    ort = lines(raw, "step-ort.jsonl")
-    p("## Model step, one thread (median per call)\n")
+    peaks = [r for r in lines(raw, "step-tract.jsonl") if r.get("peak")]
+    peak = max(peaks, key=lambda r: r["gflops_per_core"]) if peaks else None
+    tract = fastest(r for r in lines(raw, "step-tract.jsonl") if not r.get("peak"))
+    ort = fastest(lines(raw, "step-ort.jsonl"))
+    rounds = max(1, len(peaks))
+    p(f"## Model step, one thread (median per call; the best of {rounds} alternating rounds)\n")
     if peak:
         p(f"fp32 peak of one core: {peak['fma_pipes']} FMA pipes × {peak['lanes']} lanes × 2 FLOP × "
           f"{peak['mhz']:.0f} MHz = **{peak['gflops_per_core']:.1f} GFLOP/s** ({peak['cpu']}, "

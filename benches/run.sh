@@ -27,8 +27,13 @@ trap 'for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done' EXIT
 
 step "model step: tract, then onnxruntime (one thread each)"
 models=(models/default.onnx models/default-l3.onnx)
-cargo bench --locked --bench step -- "${models[@]}" > "$raw/step-tract.jsonl"
-"$py" benches/peer/ort_bench.py "${models[@]}" > "$raw/step-ort.jsonl"
+# Three rounds, alternating, so that both see the same moods of this machine; the table takes
+# each engine's best median.
+: > "$raw/step-tract.jsonl"; : > "$raw/step-ort.jsonl"
+for _ in 1 2 3; do
+  cargo bench --locked --bench step -- "${models[@]}" >> "$raw/step-tract.jsonl"
+  "$py" benches/peer/ort_bench.py "${models[@]}" >> "$raw/step-ort.jsonl"
+done
 
 step "servers: tpose-server and the Python peer on models/default.onnx"
 pt=$(port); pp=$(port); pm=$(port)
