@@ -36,6 +36,7 @@ async fn main() {
         Ok(r) => r,
         Err(e) => return eprintln!("{e}"),
     };
+    let served = registry.get(None).cloned();
     let state = match AppState::new(cfg, registry) {
         Ok(s) => s,
         Err(e) => return eprintln!("{e}"),
@@ -73,15 +74,7 @@ async fn main() {
         model_path().display()
     );
     // 0. The model step alone, as the server calls it (median of 200 calls).
-    if let Some(m) = Registry::load(&{
-        let mut c = ServerConfig::default();
-        c.models.truncate(1);
-        c.models[0].path = model_path();
-        c
-    })
-    .ok()
-    .and_then(|r| r.get(None).cloned())
-    {
+    if let Some(m) = served {
         use tpose::model::StepModel;
         println!("| model step | batch | median (µs) | GFLOP/s |\n|---|---|---|---|");
         for b in [1usize, 20, 200, 1000] {
@@ -96,8 +89,7 @@ async fn main() {
                 })
                 .collect();
             let med = quantile(&mut t, 0.5);
-            // 2·MACs: embedding F·H, per layer 2·H·4H, head H·7.
-            let flop = 2.0 * (f * h + l * 8 * h * h + h * 7) as f64 * b as f64;
+            let flop = 2.0 * (m.model.macs_per_row() * b) as f64;
             println!(
                 "| tract, symbolic batch | {b} | {med:.0} | {:.1} |",
                 flop / med / 1e3

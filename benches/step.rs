@@ -15,11 +15,6 @@ use std::time::Instant;
 
 use tpose::model::{StepModel, TractModel};
 
-/// Multiply-accumulates of one step of one row: embedding, L shared-cell layers, head.
-fn macs(f: usize, l: usize, h: usize) -> usize {
-    f * h + l * (h + h) * 4 * h + h * 7
-}
-
 fn cpuinfo(key: &str) -> Option<String> {
     let text = std::fs::read_to_string("/proc/cpuinfo").ok()?;
     text.lines()
@@ -118,7 +113,7 @@ fn main() {
                     .map(|n| n.to_string_lossy())
                     .unwrap_or_default(),
                 t.len(),
-                macs(f, l, h)
+                m.macs_per_row()
             );
         }
     }

@@ -68,12 +68,7 @@ fn python_grpcurl_metrics_and_sigterm() {
         String::from_utf8_lossy(&out.stderr)
     );
     // Metrics: the frames and tracks the clients produced are counted.
-    let mut sock =
-        std::net::TcpStream::connect(("127.0.0.1", mport)).unwrap_or_else(|e| panic!("{e}"));
-    use std::io::{Read, Write};
-    let _ = sock.write_all(b"GET /metrics HTTP/1.1\r\nHost: x\r\n\r\n");
-    let mut body = String::new();
-    let _ = sock.read_to_string(&mut body);
+    let body = common::http_get(mport, "/metrics");
     assert!(
         body.contains("tpose_active_tracks 0"),
         "streams ended, tracks freed:\n{body}"

@@ -15,7 +15,7 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic::transport::Channel;
 use tonic::{Code, Request, Streaming};
 use tpose::api::{self, predictor_client::PredictorClient, track_result::Result as R};
-use tpose::data::{LoadOptions, load};
+use tpose::loadgen::replay_tracks;
 use tpose::pose::Pose;
 
 fn root() -> &'static Path {
@@ -72,21 +72,9 @@ fn wait_port(port: u16) {
 
 /// Long real tracks (ETH/UCY zara1, zara2 test scenes), `n` of them with at least `len` poses.
 fn long_tracks(n: usize, len: usize) -> Vec<Vec<Pose>> {
-    let mut t = Vec::new();
-    for scene in ["zara1", "zara2"] {
-        let ds = load(
-            &common::data_root().join(format!("eth-ucy/{scene}/test")),
-            None,
-            &LoadOptions::default(),
-        )
+    let eth = common::data_root().join("eth-ucy");
+    let mut t = replay_tracks(&[eth.join("zara1/test"), eth.join("zara2/test")], len)
         .unwrap_or_else(|e| panic!("{e}"));
-        t.extend(
-            ds.tracks
-                .into_iter()
-                .filter(|t| t.len() >= len)
-                .map(|t| t.poses),
-        );
-    }
     t.truncate(n);
     assert_eq!(t.len(), n, "not enough long tracks");
     t
@@ -377,21 +365,13 @@ async fn nginx_pins_session_keys_and_a_lost_replica_costs_a_reconnect_not_the_tr
     assert!(moved > 0, "no session was on the killed replica");
 }
 
-/// A GET on the prometheus HTTP API, its JSON body.
+/// A query of the prometheus HTTP API, its JSON answer.
 fn prometheus_query(port: u16, query: &str) -> serde_json::Value {
-    use std::io::{Read, Write};
-    let Ok(mut sock) = std::net::TcpStream::connect(("127.0.0.1", port)) else {
-        return serde_json::Value::Null;
-    };
-    let _ = write!(
-        sock,
-        "GET /api/v1/query?query={query} HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n"
-    );
-    let mut text = String::new();
-    let _ = sock.read_to_string(&mut text);
-    text.split_once("\r\n\r\n")
-        .and_then(|(_, body)| serde_json::from_str(body).ok())
-        .unwrap_or(serde_json::Value::Null)
+    serde_json::from_str(&common::http_get(
+        port,
+        &format!("/api/v1/query?query={query}"),
+    ))
+    .unwrap_or(serde_json::Value::Null)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

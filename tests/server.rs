@@ -85,6 +85,19 @@ fn obs(id: &str, p: &Pose) -> api::Observation {
     }
 }
 
+/// A track's poses as a re-warm / Predict history.
+fn timed(poses: &[Pose]) -> Vec<api::TimedPose> {
+    poses
+        .iter()
+        .map(|p| api::TimedPose {
+            t: p.t,
+            x: p.x,
+            y: p.y,
+            yaw: Some(p.yaw),
+        })
+        .collect()
+}
+
 fn opts(horizon: u32, samples: u32, mode: api::RolloutMode) -> Option<api::PredictionOptions> {
     Some(api::PredictionOptions {
         horizon_steps: Some(horizon),
@@ -311,15 +324,7 @@ async fn predict_equals_track_and_rewarm_equals_a_fresh_stream() {
     let frames: Vec<_> = track_frames("p", hist, o.clone());
     let streamed = prediction(&stream(&mut c, frames).await[ring - 1].results[0]).clone();
     // Predict: the same history in one request.
-    let history: Vec<api::TimedPose> = hist
-        .iter()
-        .map(|p| api::TimedPose {
-            t: p.t,
-            x: p.x,
-            y: p.y,
-            yaw: Some(p.yaw),
-        })
-        .collect();
+    let history = timed(hist);
     let predicted = c
         .predict(api::PredictRequest {
             options: o.clone(),
@@ -357,17 +362,6 @@ async fn predict_equals_track_and_rewarm_equals_a_fresh_stream() {
     // Against the unbroken stream, which has seen the whole track, over every long zara1 track:
     // Predict with the whole history is that stream (Predict = Track above); re-warm sends the
     // last `ring` poses.
-    let timed = |poses: &[Pose]| -> Vec<api::TimedPose> {
-        poses
-            .iter()
-            .map(|p| api::TimedPose {
-                t: p.t,
-                x: p.x,
-                y: p.y,
-                yaw: Some(p.yaw),
-            })
-            .collect()
-    };
     let mut diffs = Vec::new();
     for tr in tracks.iter().filter(|t| t.len() >= ring + 10) {
         let mut means = Vec::new();

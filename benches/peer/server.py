@@ -13,9 +13,7 @@ import argparse
 import json
 import math
 import os
-import subprocess
 import sys
-import tempfile
 from concurrent import futures
 
 import grpc
@@ -23,23 +21,9 @@ import numpy as np
 import onnxruntime as ort
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+sys.path.insert(0, os.path.join(ROOT, "tests", "py"))
+from tpose_stubs import pb, rpc  # noqa: E402
 
-
-def stubs():
-    out = tempfile.mkdtemp()
-    subprocess.run(
-        [sys.executable, "-m", "grpc_tools.protoc", "-I", os.path.join(ROOT, "proto"),
-         f"--python_out={out}", f"--grpc_python_out={out}", "tpose/v1/tpose.proto"],
-        check=True,
-    )
-    for d in ("tpose", "tpose/v1"):
-        open(os.path.join(out, d, "__init__.py"), "a").close()
-    sys.path.insert(0, out)
-    from tpose.v1 import tpose_pb2, tpose_pb2_grpc  # noqa: E402
-    return tpose_pb2, tpose_pb2_grpc
-
-
-pb, rpc = stubs()
 Code = pb.Error.Code
 
 

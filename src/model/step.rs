@@ -22,6 +22,13 @@ pub trait StepModel: Send + Sync {
     /// `features` `[B, F]`, `h` and `c` `[L, B, H]`, all row-major.
     fn step(&self, features: &[f32], batch: usize, h: &[f32], c: &[f32]) -> Result<StepOutput>;
 
+    /// Multiply-accumulates of one step of one row: embedding F·H, each of the L layers
+    /// (H + H)·4H, the head H·7 (biases and element-wise work not counted).
+    fn macs_per_row(&self) -> usize {
+        let (f, l, h) = (self.input_dim(), self.layers(), self.hidden());
+        f * h + l * 2 * h * 4 * h + h * super::PARAMS
+    }
+
     /// Length of one track's state (h or c): L·H.
     fn state_len(&self) -> usize {
         self.layers() * self.hidden()

@@ -28,6 +28,20 @@ pub fn fixture(name: &str) -> PathBuf {
 /// `tests/server.rs` (max 1.4 mm on zara1), held by failover through nginx (`tests/deploy.rs`).
 pub const REWARM_TOLERANCE_M: f64 = 0.05;
 
+/// The body of an HTTP/1.0 GET of `path` on 127.0.0.1:`port`; empty when nothing answers.
+pub fn http_get(port: u16, path: &str) -> String {
+    use std::io::{Read, Write};
+    let Ok(mut sock) = std::net::TcpStream::connect(("127.0.0.1", port)) else {
+        return String::new();
+    };
+    let _ = write!(sock, "GET {path} HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n");
+    let mut text = String::new();
+    let _ = sock.read_to_string(&mut text);
+    text.split_once("\r\n\r\n")
+        .map(|(_, body)| body.to_string())
+        .unwrap_or_default()
+}
+
 /// A port that was free a moment ago (for processes that need a fixed port on their command line).
 pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")

@@ -1,32 +1,15 @@
 """A Python grpcio client against a running tpose-server: the way a planner team would call it.
 
-Usage: client_test.py HOST:PORT DATA_FILE. Generates the stubs from proto/ with grpcio-tools,
+Usage: client_test.py HOST:PORT DATA_FILE. Uses the stubs of tpose_stubs.py (generated from proto/),
 streams real ETH/UCY tracks (eth-ucy format) frame by frame, checks the predictions, calls
 Predict and GetModelInfo, and exits non-zero on any failure.
 """
 import math
-import os
-import subprocess
 import sys
-import tempfile
 
 import grpc
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-
-def stubs():
-    out = tempfile.mkdtemp()
-    subprocess.run(
-        [sys.executable, "-m", "grpc_tools.protoc", "-I", os.path.join(ROOT, "proto"),
-         f"--python_out={out}", f"--grpc_python_out={out}", "tpose/v1/tpose.proto"],
-        check=True,
-    )
-    for d in ("tpose", "tpose/v1"):
-        open(os.path.join(out, d, "__init__.py"), "a").close()
-    sys.path.insert(0, out)
-    from tpose.v1 import tpose_pb2, tpose_pb2_grpc  # noqa: E402
-    return tpose_pb2, tpose_pb2_grpc
+from tpose_stubs import pb, rpc
 
 
 def tracks(path):
@@ -42,7 +25,6 @@ def tracks(path):
 
 def main():
     addr, data = sys.argv[1], sys.argv[2]
-    pb, rpc = stubs()
     ch = grpc.insecure_channel(addr)
     stub = rpc.PredictorStub(ch)
     info = stub.GetModelInfo(pb.GetModelInfoRequest())
