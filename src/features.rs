@@ -2,9 +2,12 @@
 //! trainer and by the server alike so that training and serving cannot drift apart.
 //!
 //! Feature spec version 1 (`FEATURE_SPEC_VERSION`), per observed pose o_t:
-//! - position: `absolute` (x, y in the world frame: the paper; the model learns one site) or
-//!   `relative` (x_t − x_{t−1}, y_t − y_{t−1}: what transfers between scenes);
-//! - `pose` and `tpose` add the yaw as a quaternion's z and w: (sin(yaw/2), cos(yaw/2));
+//! - position: `absolute` (x, y in the world frame: the paper; the model learns one site),
+//!   `relative` (x_t − x_{t−1}, y_t − y_{t−1}: what transfers between scenes) or `heading` (that
+//!   displacement in the body frame of o_{t−1}, forward and left, so that a scene's main walking
+//!   directions are not part of the input: not in the paper, chosen by cross-scene validation);
+//! - `pose` and `tpose` add the yaw as a quaternion's z and w: (sin(yaw/2), cos(yaw/2)); in
+//!   `heading` mode the yaw relative to o_{t−1}'s (the turn), which is what stays rotation-free;
 //! - `tpose` adds the time context of encoding `day-hours/1`: t_day = local day of week
 //!   (Monday 0 … Sunday 6) and t_hms = local hours since midnight (0 ≤ t_hms < 24), the paper's
 //!   calendar day and hour-minute-second, in the site's time zone (`utc_offset_s`);
@@ -13,14 +16,15 @@
 //!
 //! The target of step t is o_{t+1} relative to what constant velocity predicts from o_{t−1}, o_t:
 //! (Δx, Δy) = (x_{t+1} − x_t) − (x_t − x_{t−1}) in metres, and the quaternion (qz, qw) of the
-//! turn from o_t's yaw to o_{t+1}'s (so that (0, 1) is constant heading). The model predicts a Gaussian of that correction in both position modes, so the
-//! predicted spread is in metres whatever the input, and a model that outputs zero is constant
-//! velocity. (The paper regresses the next position itself; measured here, that one-step fit was
+//! turn from o_t's yaw to o_{t+1}'s (so that (0, 1) is constant heading); in `heading` mode
+//! (Δx, Δy) are in o_t's body frame ([`FeatureSpec::output_frame`]). The model predicts a Gaussian
+//! of that correction in every position mode, so the predicted spread is in metres whatever the
+//! input, and a model that outputs zero is constant velocity. (The paper regresses the next position itself; measured here, that one-step fit was
 //! three times worse than constant velocity after the epochs this machine affords: see the model
 //! cards.) Every prediction therefore needs two observed poses.
 
 use crate::error::{Error, Result};
-use crate::pose::{Pose, yaw_to_quat};
+use crate::pose::{Pose, wrap_angle, yaw_to_quat};
 use crate::track::Track;
 
 /// Version of this feature definition; stored in every model and checked on load.
@@ -46,6 +50,7 @@ pub enum Variant {
 pub enum PositionMode {
     Absolute,
     Relative,
+    Heading,
 }
 
 impl Variant {
@@ -74,8 +79,9 @@ impl PositionMode {
         match s {
             "absolute" => Ok(PositionMode::Absolute),
             "relative" => Ok(PositionMode::Relative),
+            "heading" => Ok(PositionMode::Heading),
             _ => Err(Error::InvalidArgument(format!(
-                "unknown position mode `{s}`: expected absolute or relative"
+                "unknown position mode `{s}`: expected absolute, relative or heading"
             ))),
         }
     }
@@ -84,6 +90,7 @@ impl PositionMode {
         match self {
             PositionMode::Absolute => "absolute",
             PositionMode::Relative => "relative",
+            PositionMode::Heading => "heading",
         }
     }
 }
@@ -127,10 +134,14 @@ impl FeatureSpec {
         let pos = match self.position_mode {
             PositionMode::Absolute => ["x", "y"],
             PositionMode::Relative => ["dx", "dy"],
+            PositionMode::Heading => ["forward", "left"],
         };
         let mut n = pos.to_vec();
         if self.variant != Variant::TwoD {
-            n.extend(["qz", "qw"]);
+            match self.position_mode {
+                PositionMode::Heading => n.extend(["turn_qz", "turn_qw"]),
+                _ => n.extend(["qz", "qw"]),
+            }
         }
         if self.variant == Variant::TPose {
             n.extend(["t_day", "t_hms"]);
@@ -138,24 +149,45 @@ impl FeatureSpec {
         n
     }
 
-    /// Poses needed before the first feature vector and the first prediction: the target is
-    /// relative to the last displacement, so two in both position modes.
-    pub fn min_history(&self) -> usize {
-        2
+    /// Poses one feature vector reads, ending with the pose it describes: 1 (absolute),
+    /// 2 (relative: a displacement) or 3 (heading: a displacement in the previous one's frame).
+    pub fn context(&self) -> usize {
+        match self.position_mode {
+            PositionMode::Absolute => 1,
+            PositionMode::Relative => 2,
+            PositionMode::Heading => 3,
+        }
     }
 
-    /// Unnormalised features of `cur`; `prev` is the pose one Δt before (needed in relative mode).
-    pub fn raw(&self, prev: Option<&Pose>, cur: &Pose) -> Option<Vec<f64>> {
+    /// Poses needed before the first prediction: a feature vector, and a displacement for the
+    /// constant-velocity base the target is relative to.
+    pub fn min_history(&self) -> usize {
+        self.context().max(2)
+    }
+
+    /// Unnormalised features of the last pose of `ctx` (oldest first); `None` when `ctx` holds
+    /// fewer than [`FeatureSpec::context`] poses.
+    pub fn raw(&self, ctx: &[Pose]) -> Option<Vec<f64>> {
+        let n = self.context();
+        let ctx = ctx.get(ctx.len().checked_sub(n)?..)?;
+        let cur = ctx.last()?;
         let mut f = Vec::with_capacity(self.dim());
+        let mut yaw = cur.yaw;
         match self.position_mode {
             PositionMode::Absolute => f.extend([cur.x, cur.y]),
-            PositionMode::Relative => {
-                let p = prev?;
-                f.extend([cur.x - p.x, cur.y - p.y]);
+            PositionMode::Relative => f.extend([cur.x - ctx[0].x, cur.y - ctx[0].y]),
+            PositionMode::Heading => {
+                let (before, prev) = (&ctx[0], &ctx[1]);
+                f.extend(to_frame(
+                    motion_frame(before, prev),
+                    cur.x - prev.x,
+                    cur.y - prev.y,
+                ));
+                yaw = wrap_angle(cur.yaw - motion_frame(prev, cur));
             }
         }
         if self.variant != Variant::TwoD {
-            let (qz, qw) = yaw_to_quat(cur.yaw);
+            let (qz, qw) = yaw_to_quat(yaw);
             f.extend([qz, qw]);
         }
         if self.variant == Variant::TPose {
@@ -165,10 +197,10 @@ impl FeatureSpec {
         Some(f)
     }
 
-    /// Normalised features of `cur` written into `out` (length `dim()`), as f32 for the model.
-    /// Returns `false` (and leaves `out` alone) when `prev` is needed and missing.
-    pub fn encode_into(&self, prev: Option<&Pose>, cur: &Pose, out: &mut [f32]) -> bool {
-        let Some(raw) = self.raw(prev, cur) else {
+    /// Normalised features of the last pose of `ctx` written into `out` (length `dim()`), as f32
+    /// for the model. Returns `false` (and leaves `out` alone) when `ctx` is too short.
+    pub fn encode_into(&self, ctx: &[Pose], out: &mut [f32]) -> bool {
+        let Some(raw) = self.raw(ctx) else {
             return false;
         };
         for (((o, r), m), s) in out.iter_mut().zip(&raw).zip(&self.mean).zip(&self.std) {
@@ -177,17 +209,40 @@ impl FeatureSpec {
         true
     }
 
-    /// Normalised feature vectors of a whole history: one per pose from `min_history() − 1` on.
+    /// Normalised feature vectors of a whole history: one per pose from `min_history() − 1` on
+    /// (the model is fed from there, in training and serving alike).
     pub fn encode_history(&self, poses: &[Pose]) -> Vec<Vec<f32>> {
-        let skip = self.min_history() - 1;
-        (skip..poses.len())
+        (self.min_history() - 1..poses.len())
             .map(|i| {
                 let mut v = vec![0.0; self.dim()];
-                let prev = i.checked_sub(1).map(|j| &poses[j]);
-                self.encode_into(prev, &poses[i], &mut v);
+                self.encode_into(&poses[..=i], &mut v);
                 v
             })
             .collect()
+    }
+
+    /// The angle of the frame the model's (Δx, Δy) of the step after `cur` is in: the world's (0)
+    /// or, in `heading` mode, the direction of the last displacement `prev` → `cur`
+    /// ([`motion_frame`]). A prediction is rotated by it into the world.
+    pub fn output_frame(&self, prev: &Pose, cur: &Pose) -> f64 {
+        match self.position_mode {
+            PositionMode::Heading => motion_frame(prev, cur),
+            PositionMode::Absolute | PositionMode::Relative => 0.0,
+        }
+    }
+
+    /// The training target of step `cur` → `next` (with `prev` one step before `cur`): the change
+    /// of displacement against constant velocity in the [`FeatureSpec::output_frame`] of `cur`,
+    /// and the quaternion of the turn to the next yaw: (Δx, Δy, qz, qw).
+    pub fn target(&self, prev: &Pose, cur: &Pose, next: &Pose) -> [f64; 4] {
+        let (qz, qw) = yaw_to_quat(wrap_angle(next.yaw - cur.yaw));
+        let (bx, by) = base_displacement(prev, cur);
+        let [dx, dy] = to_frame(
+            self.output_frame(prev, cur),
+            next.x - cur.x - bx,
+            next.y - cur.y - by,
+        );
+        [dx, dy, qz, qw]
     }
 
     /// Fits the normalisation to every pose of the training tracks (never validation or test).
@@ -196,9 +251,8 @@ impl FeatureSpec {
         let dim = self.dim();
         let (mut n, mut sum, mut sq) = (0usize, vec![0.0; dim], vec![0.0; dim]);
         for tr in tracks {
-            for (i, cur) in tr.poses.iter().enumerate() {
-                let prev = i.checked_sub(1).map(|j| &tr.poses[j]);
-                if let Some(raw) = self.raw(prev, cur) {
+            for end in 1..=tr.poses.len() {
+                if let Some(raw) = self.raw(&tr.poses[..end]) {
                     n += 1;
                     for d in 0..dim {
                         sum[d] += raw[d];
@@ -251,13 +305,26 @@ impl FeatureSpec {
     }
 }
 
-/// The training target of step `cur` → `next` (with `prev` one step before `cur`): the change of
-/// displacement against constant velocity, and the quaternion of the turn to the next yaw:
-/// (Δx, Δy, qz, qw).
-pub fn target(prev: &Pose, cur: &Pose, next: &Pose) -> [f64; 4] {
-    let (qz, qw) = yaw_to_quat(crate::pose::wrap_angle(next.yaw - cur.yaw));
-    let (bx, by) = base_displacement(prev, cur);
-    [next.x - cur.x - bx, next.y - cur.y - by, qz, qw]
+/// Displacements shorter than this (m) have no direction of their own: a standing person's frame
+/// is their yaw (which the data derives from motion where the files have none, so it is the
+/// direction they last walked in).
+pub const HEADING_MIN_STEP_M: f64 = 0.05;
+
+/// The direction of motion from `prev` to `cur`, or `cur`'s yaw when it moved less than
+/// [`HEADING_MIN_STEP_M`].
+pub fn motion_frame(prev: &Pose, cur: &Pose) -> f64 {
+    let (dx, dy) = (cur.x - prev.x, cur.y - prev.y);
+    if dx.hypot(dy) >= HEADING_MIN_STEP_M {
+        dy.atan2(dx)
+    } else {
+        cur.yaw
+    }
+}
+
+/// World vector (x, y) in the frame turned by `angle`.
+fn to_frame(angle: f64, x: f64, y: f64) -> [f64; 2] {
+    let (s, c) = angle.sin_cos();
+    [c * x + s * y, -s * x + c * y]
 }
 
 /// The displacement constant velocity predicts for the step after `cur`; the model's (Δx, Δy)
@@ -311,11 +378,11 @@ mod tests {
             let yaw = f64::to_radians(deg);
             let a = Pose::new(0.0, 1.0, 2.0, 0.0);
             let b = Pose::new(0.4, 1.5, 1.0, yaw);
-            let f = spec.raw(Some(&a), &b).unwrap_or_default();
+            let f = spec.raw(&[a, b]).unwrap_or_default();
             assert_eq!(&f[..2], &[0.5, -1.0]);
             assert!(angle_distance(quat_to_yaw(f[2], f[3]), yaw) < 1e-12);
         }
-        assert!(spec.raw(None, &Pose::new(0.0, 0.0, 0.0, 0.0)).is_none());
+        assert!(spec.raw(&[Pose::new(0.0, 0.0, 0.0, 0.0)]).is_none());
     }
 
     #[test]
@@ -349,6 +416,47 @@ mod tests {
             "relative mode needs one pose before"
         );
         assert!(rel.validate().is_ok());
+    }
+
+    #[test]
+    fn heading_features_and_targets_do_not_change_when_the_scene_turns() {
+        let spec = FeatureSpec::new(Variant::Pose, PositionMode::Heading, 0);
+        assert_eq!(spec.min_history(), 3);
+        // Walking +x, then turning left; yaw from motion as the loaders derive it.
+        let walk = [(0.0, 0.0), (0.5, 0.0), (1.0, 0.1), (1.4, 0.4)];
+        let poses = |turn: f64| -> Vec<Pose> {
+            let (s, c) = turn.sin_cos();
+            let mut out: Vec<Pose> = Vec::new();
+            for (i, &(x, y)) in walk.iter().enumerate() {
+                let (x, y) = (c * x - s * y + 3.0, s * x + c * y - 1.0);
+                let yaw = out.last().map_or(turn, |p| (y - p.y).atan2(x - p.x));
+                out.push(Pose::new(i as f64 * 0.4, x, y, yaw));
+            }
+            out
+        };
+        let (a, b) = (poses(0.0), poses(2.0));
+        let fa = spec.raw(&a[..3]).unwrap_or_default();
+        let fb = spec.raw(&b[..3]).unwrap_or_default();
+        assert_eq!(fa.len(), 4);
+        assert!(
+            fa.iter().zip(&fb).all(|(x, y)| (x - y).abs() < 1e-12),
+            "{fa:?} {fb:?}"
+        );
+        // The second displacement, in the first one's frame: forward 0.5, left 0.1.
+        assert!((fa[0] - 0.5).abs() < 1e-12 && (fa[1] - 0.1).abs() < 1e-12);
+        let (ta, tb) = (
+            spec.target(&a[1], &a[2], &a[3]),
+            spec.target(&b[1], &b[2], &b[3]),
+        );
+        assert!(ta.iter().zip(&tb).all(|(x, y)| (x - y).abs() < 1e-12));
+        assert!(spec.raw(&a[..2]).is_none(), "three poses per feature");
+        // A relative spec sees the turn of the scene.
+        let rel = FeatureSpec::new(Variant::Pose, PositionMode::Relative, 0);
+        assert!(
+            (rel.raw(&a[..3]).unwrap_or_default()[0] - rel.raw(&b[..3]).unwrap_or_default()[0])
+                .abs()
+                > 0.1
+        );
     }
 
     #[test]

@@ -42,10 +42,24 @@ pub struct WarmState {
     pub h: Vec<f32>,
     pub c: Vec<f32>,
     pub params: [f32; PARAMS],
-    /// The two latest poses the state has seen (the prediction is relative to their
-    /// displacement).
-    pub prev: Pose,
-    pub last: Pose,
+    /// The latest poses the state has seen, oldest first: at least two (the prediction is
+    /// relative to their displacement) and at most [`RECENT`].
+    pub recent: Vec<Pose>,
+}
+
+/// Poses a [`WarmState`] keeps: the most any feature's context reads.
+pub const RECENT: usize = 3;
+
+impl WarmState {
+    /// The latest pose seen.
+    pub fn last(&self) -> Option<&Pose> {
+        self.recent.last()
+    }
+}
+
+/// The last `RECENT` poses of `poses`.
+fn recent_of(poses: &[Pose]) -> Vec<Pose> {
+    poses[poses.len().saturating_sub(RECENT)..].to_vec()
 }
 
 /// Copies per-track `[L, H]` states into one `[L, B, H]` batch.
@@ -90,53 +104,47 @@ pub fn advance(
             model.input_dim()
         )));
     }
-    // Per track: the poses that produce a feature, each with its predecessor.
+    // Per track: its recent poses then the new ones; the new ones from `first` on produce a
+    // feature each (a new track's first poses only give the context of its first feature).
     struct Job {
         h: Vec<f32>,
         c: Vec<f32>,
         params: Option<[f32; PARAMS]>,
-        steps: Vec<(Option<Pose>, Pose)>,
-        prev: Option<Pose>,
-        last: Option<Pose>,
+        poses: Vec<Pose>,
+        first: usize,
     }
     let mut jobs: Vec<Job> = starts
         .into_iter()
         .zip(sequences)
         .map(|(start, seq)| {
-            let (h, c, params, mut before, mut prev) = match start {
-                Some(w) => (w.h, w.c, Some(w.params), Some(w.prev), Some(w.last)),
-                None => (zero_state(model), zero_state(model), None, None, None),
+            let (h, c, params, mut poses) = match start {
+                Some(w) => (w.h, w.c, Some(w.params), w.recent),
+                None => (zero_state(model), zero_state(model), None, Vec::new()),
             };
-            let mut steps = Vec::with_capacity(seq.len());
-            for p in seq.iter() {
-                steps.push((prev, *p));
-                before = prev;
-                prev = Some(*p);
-            }
-            // Every step needs a predecessor; a new track's first pose only records it.
-            steps.retain(|(p, _)| p.is_some());
+            let first = poses.len().max(spec.min_history() - 1);
+            poses.extend_from_slice(seq);
             Job {
                 h,
                 c,
                 params,
-                steps,
-                prev: before,
-                last: prev,
+                first: first.min(poses.len()),
+                poses,
             }
         })
         .collect();
-    let longest = jobs.iter().map(|j| j.steps.len()).max().unwrap_or(0);
+    let steps = |j: &Job| j.poses.len() - j.first;
+    let longest = jobs.iter().map(steps).max().unwrap_or(0);
     let mut feats = vec![0.0f32; f];
     for s in 0..longest {
         let active: Vec<usize> = (0..jobs.len())
-            .filter(|&i| longest - jobs[i].steps.len() <= s)
+            .filter(|&i| longest - steps(&jobs[i]) <= s)
             .collect();
         let b = active.len();
         let mut x = Vec::with_capacity(b * f);
         for &i in &active {
             let j = &jobs[i];
-            let (prev, cur) = j.steps[s - (longest - j.steps.len())];
-            if !spec.encode_into(prev.as_ref(), &cur, &mut feats) {
+            let at = j.first + s - (longest - steps(j));
+            if !spec.encode_into(&j.poses[..=at], &mut feats) {
                 return Err(Error::Inference("a feature needs a previous pose".into()));
             }
             x.extend_from_slice(&feats);
@@ -153,13 +161,12 @@ pub fn advance(
         }
     }
     jobs.into_iter()
-        .map(|j| match (j.params, j.prev, j.last) {
-            (Some(params), Some(prev), Some(last)) => Ok(WarmState {
+        .map(|j| match j.params {
+            Some(params) if j.poses.len() >= 2 => Ok(WarmState {
                 h: j.h,
                 c: j.c,
                 params,
-                prev,
-                last,
+                recent: recent_of(&j.poses),
             }),
             _ => Err(Error::InvalidArgument(format!(
                 "a history needs at least {} poses before the model can predict",
@@ -176,6 +183,16 @@ fn gaussian(p: &[f32; PARAMS], sigma_scale: f64) -> (Vector2<f64>, Matrix2<f64>)
     let mean = Vector2::new(f64::from(p[0]), f64::from(p[1]));
     let cov = Matrix2::new(sx * sx, rho * sx * sy, rho * sx * sy, sy * sy);
     (mean, cov)
+}
+
+/// A Gaussian given in the frame turned by `angle`, in the world frame.
+fn in_world((mean, cov): (Vector2<f64>, Matrix2<f64>), angle: f64) -> (Vector2<f64>, Matrix2<f64>) {
+    if angle == 0.0 {
+        return (mean, cov);
+    }
+    let (s, c) = angle.sin_cos();
+    let r = Matrix2::new(c, -s, s, c);
+    (r * mean, r * cov * r.transpose())
 }
 
 fn draw(mean: Vector2<f64>, cov: Matrix2<f64>, rng: &mut StdRng) -> Vector2<f64> {
@@ -242,8 +259,7 @@ pub fn rollout_full(
     // Rollout r = track i, copy j at index i * k + j.
     let n = warm.len() * k;
     let mut params: Vec<[f32; PARAMS]> = (0..n).map(|r| warm[r / k].params).collect();
-    let mut cur: Vec<Pose> = (0..n).map(|r| warm[r / k].last).collect();
-    let mut prev: Vec<Pose> = (0..n).map(|r| warm[r / k].prev).collect();
+    let mut recent: Vec<Vec<Pose>> = (0..n).map(|r| warm[r / k].recent.clone()).collect();
     // The batch's recurrent state stays `[L, n, H]` from step to step: rows never change.
     let rows_h: Vec<&[f32]> = (0..n).map(|r| warm[r / k].h.as_slice()).collect();
     let rows_c: Vec<&[f32]> = (0..n).map(|r| warm[r / k].c.as_slice()).collect();
@@ -255,13 +271,21 @@ pub fn rollout_full(
     for step in 0..o.horizon {
         let mut x = Vec::with_capacity(n * f);
         for r in 0..n {
-            let (mean, cov) = gaussian(&params[r], o.sigma_scale);
+            let [.., prev, cur] = recent[r][..] else {
+                return Err(Error::InvalidArgument(
+                    "a warm state holds fewer than two poses".into(),
+                ));
+            };
+            let (mean, cov) = in_world(
+                gaussian(&params[r], o.sigma_scale),
+                spec.output_frame(&prev, &cur),
+            );
             if r % k == 0 {
                 let acc = covs[r / k].last().copied().unwrap_or_else(Matrix2::zeros) + cov;
                 covs[r / k].push(acc);
             }
             let rng = &mut rngs[r / k];
-            let (bx, by) = base_displacement(&prev[r], &cur[r]);
+            let (bx, by) = base_displacement(&prev, &cur);
             let d = Vector2::new(bx, by)
                 + match o.mode {
                     RolloutMode::Sampled { .. } => draw(mean, cov, rng),
@@ -276,19 +300,22 @@ pub fn rollout_full(
                 if d.norm() >= o.standstill_step {
                     wrap_angle(d.y.atan2(d.x))
                 } else {
-                    cur[r].yaw
+                    cur.yaw
                 }
             } else {
-                wrap_angle(cur[r].yaw + quat_to_yaw(f64::from(p[5]), f64::from(p[6])))
+                wrap_angle(cur.yaw + quat_to_yaw(f64::from(p[5]), f64::from(p[6])))
             };
-            let next = Pose::new(cur[r].t + o.dt, cur[r].x + d.x, cur[r].y + d.y, yaw);
+            let next = Pose::new(cur.t + o.dt, cur.x + d.x, cur.y + d.y, yaw);
             out[r / k][r % k].push(next);
+            let tail = &mut recent[r];
+            if tail.len() >= RECENT {
+                tail.remove(0);
+            }
+            tail.push(next);
             if step + 1 < o.horizon {
-                spec.encode_into(Some(&cur[r]), &next, &mut feats);
+                spec.encode_into(tail, &mut feats);
                 x.extend_from_slice(&feats);
             }
-            prev[r] = cur[r];
-            cur[r] = next;
         }
         if step + 1 == o.horizon {
             break;

@@ -17,7 +17,9 @@ use tpose::{Error, Result, data_root};
 #[command(
     name = "tpose-train",
     version,
-    about = "T-Pose-LSTM: evaluate, train and export"
+    about = "T-Pose-LSTM: evaluate, train and export",
+    // A later flag overrides an earlier one (scripts add a configuration's flags to defaults).
+    args_override_self = true
 )]
 struct Cli {
     #[command(subcommand)]

@@ -3,7 +3,7 @@
 
 use burn::tensor::{Device, Tensor, TensorData};
 
-use crate::features::{FeatureSpec, target};
+use crate::features::FeatureSpec;
 use crate::pose::{Pose, wrap_angle};
 
 /// A batch: inputs `[T, B, F]`, targets `[T, B, 4]`, mask `[T, B]`.
@@ -31,10 +31,13 @@ pub fn make_batch(
     for (j, (seq, &len)) in seqs.iter().zip(lens).enumerate() {
         for s in 0..len.min(t) {
             let i = m - 1 + s; // ≥ 1: every step has a predecessor
-            let prev = i.checked_sub(1).map(|k| &seq[k]);
             let at = s * b + j;
-            spec.encode_into(prev, &seq[i], &mut x[at * f..(at + 1) * f]);
-            for (d, v) in target(&seq[i - 1], &seq[i], &seq[i + 1]).iter().enumerate() {
+            spec.encode_into(&seq[..=i], &mut x[at * f..(at + 1) * f]);
+            for (d, v) in spec
+                .target(&seq[i - 1], &seq[i], &seq[i + 1])
+                .iter()
+                .enumerate()
+            {
                 y[at * 4 + d] = *v as f32;
             }
             mask[at] = 1.0;
