@@ -113,6 +113,13 @@ struct TrainArgs {
     /// Rotate each training slice by a random angle about its first pose (augmentation).
     #[arg(long)]
     rotate: bool,
+    /// Rollout training: score the last N positions of every slice predicted from the model's
+    /// own predictions, as the server rolls out (0: teacher forcing only, the paper's).
+    #[arg(long, default_value_t = 0)]
+    rollout_steps: usize,
+    /// Weight of the rollout's mean distance (m) in the loss.
+    #[arg(long, default_value_t = 10.0)]
+    rollout_weight: f64,
     /// Where to write the model.
     #[arg(long)]
     out: PathBuf,
@@ -330,6 +337,8 @@ fn run_train(a: &TrainArgs) -> Result<()> {
         val_pred: a.val_pred,
         val_windows: a.val_windows,
         rotate: a.rotate,
+        rollout_steps: a.rollout_steps,
+        rollout_weight: a.rollout_weight,
         ..TrainConfig::default()
     };
     let checkpoint = a

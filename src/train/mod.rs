@@ -6,6 +6,7 @@
 mod batch;
 mod loss;
 mod net;
+mod rollout_loss;
 mod validate;
 
 pub use batch::batch_inputs;
@@ -69,6 +70,13 @@ pub struct TrainConfig {
     /// the paper): scenes differ in their main directions, and people walk alike in all of them.
     #[serde(default)]
     pub rotate: bool,
+    /// Rollout training (not in the paper; `rollout_loss`): the last this many positions of
+    /// every slice predicted by feeding the model its own predictions, their mean distance to
+    /// the truth added to the loss with weight `rollout_weight`. 0: teacher forcing only.
+    #[serde(default)]
+    pub rollout_steps: usize,
+    #[serde(default)]
+    pub rollout_weight: f64,
 }
 
 impl Default for TrainConfig {
@@ -96,6 +104,8 @@ impl Default for TrainConfig {
             val_pred: 12,
             val_windows: 3000,
             rotate: false,
+            rollout_steps: 0,
+            rollout_weight: 0.0,
         }
     }
 }
@@ -221,6 +231,11 @@ pub fn train(
             "need 0 < min_len ≤ seq_len, batch > 0, layers > 0".into(),
         ));
     }
+    if cfg.rollout_steps > 0 && cfg.position_mode != PositionMode::Relative {
+        return Err(Error::InvalidArgument(
+            "rollout training needs relative positions (--position-mode relative)".into(),
+        ));
+    }
     if cfg.variant == Variant::TPose && !job.train.absolute_time {
         return Err(Error::InvalidArgument(
             "variant tpose needs wall-clock time stamps (atc, or csv with unix times)".into(),
@@ -317,9 +332,25 @@ pub fn train(
                 })
                 .collect();
             let t = *lens.iter().max().unwrap_or(&cfg.seq_len);
-            let b = batch::make_batch(&spec, &batch_seqs, &lens, t, &device);
-            let raw = net.forward_seq(b.x);
-            let loss = sequence_loss(raw, b.y, b.mask, yaw_weight);
+            let loss = if cfg.rollout_steps > 0 {
+                let b = rollout_loss::make_rollout_batch(
+                    &spec,
+                    &batch_seqs,
+                    &lens,
+                    t,
+                    cfg.rollout_steps,
+                    &device,
+                );
+                let (raw, dist) = rollout_loss::forward_rollout(&net, &b, &spec);
+                let n = b.scored.clone().sum().clamp_min(1.0);
+                let ade = (dist * b.scored).sum() / n;
+                sequence_loss(raw, b.y, b.observed, yaw_weight)
+                    + ade.mul_scalar(cfg.rollout_weight)
+            } else {
+                let b = batch::make_batch(&spec, &batch_seqs, &lens, t, &device);
+                let raw = net.forward_seq(b.x);
+                sequence_loss(raw, b.y, b.mask, yaw_weight)
+            };
             let value: f64 = loss.clone().into_scalar::<f32>().into();
             if !value.is_finite() {
                 return Err(Error::Inference(format!(

@@ -144,6 +144,32 @@ impl TPoseNet {
         (params, Tensor::stack(hs, 0), Tensor::stack(cs, 0))
     }
 
+    /// One step of the stacked cell on per-layer states `h[l]`, `c[l]` `[B, H]` (updated in
+    /// place): `x` `[B, F]` → raw head outputs `[B, 7]`, as [`TPoseNet::forward_seq`] gives them.
+    pub(super) fn raw_step(
+        &self,
+        x: Tensor<2>,
+        h: &mut [Tensor<2>],
+        c: &mut [Tensor<2>],
+    ) -> Tensor<2> {
+        let mut input = activation::relu(self.embed.forward(x));
+        for l in 0..self.layers {
+            let (hn, cn) = self.cell(self.w_ih.forward(input), h[l].clone(), c[l].clone());
+            h[l] = hn.clone();
+            c[l] = cn;
+            input = hn;
+        }
+        self.head.forward(input)
+    }
+
+    pub(super) fn layers(&self) -> usize {
+        self.layers
+    }
+
+    pub(super) fn hidden(&self) -> usize {
+        self.hidden
+    }
+
     /// Runs whole sequences from a zero state: `x` `[T, B, F]` → raw head outputs `[T, B, 7]`
     /// (μx, μy, log σx, log σy, atanh-space ρ, qz, qw).
     pub fn forward_seq(&self, x: Tensor<3>) -> Tensor<3> {

@@ -1,0 +1,243 @@
+//! Rollout training (not in the paper): the last steps of each training slice are fed with the
+//! model's own predictions, as the server's rollout feeds them, and the distance of each
+//! predicted position to the true one is added to the loss, with gradients through the whole
+//! rollout. Teacher forcing alone fits one step; measured here, its small biases add up over a
+//! 12-step rollout (a noisy last displacement predicts a shorter next one, and the rollout keeps
+//! shortening), so the mean rollout lost to constant velocity. Relative positions only: their
+//! features are a differentiable function of the predicted displacement.
+
+use burn::tensor::{Device, Tensor, TensorData};
+
+use super::batch::make_batch;
+use super::net::TPoseNet;
+use crate::features::{FeatureSpec, PositionMode, Variant};
+use crate::pose::{Pose, yaw_to_quat};
+
+/// Observed input steps a slice keeps before its rollout (8 observed poses: the benchmark's).
+pub const MIN_OBSERVED_STEPS: usize = 7;
+
+/// Input steps of a slice of `len` steps fed with predictions when `predict` positions are
+/// scored: `predict − 1`, leaving [`MIN_OBSERVED_STEPS`] observed.
+pub fn free_inputs(len: usize, predict: usize) -> usize {
+    predict
+        .saturating_sub(1)
+        .min(len.saturating_sub(MIN_OBSERVED_STEPS))
+}
+
+/// A batch for rollout training, time-major like [`super::batch::Batch`].
+#[derive(Debug)]
+pub struct RolloutBatch {
+    /// Features of the observed poses `[T, B, F]` and one-step targets `[T, B, 4]`.
+    pub x: Tensor<3>,
+    pub y: Tensor<3>,
+    /// `[T, B]`: 1 where the step's input is an observed pose (the one-step loss's mask).
+    pub observed: Tensor<2>,
+    /// `[T, B]`: 1 where the step's output is a rollout position scored against the truth.
+    pub scored: Tensor<2>,
+    /// `[T, B, 1]`: 1 where the step reads the observed pose (observed or padding), 0 where it
+    /// reads the rollout's.
+    teacher: Tensor<3>,
+    /// The input pose's position (relative to the slice's first), displacement and yaw
+    /// quaternion, and the true next position: `[T, B, 2]` each.
+    pos: Tensor<3>,
+    disp: Tensor<3>,
+    quat: Tensor<3>,
+    next: Tensor<3>,
+}
+
+/// Builds a [`RolloutBatch`]; slices and lengths as for [`make_batch`].
+pub fn make_rollout_batch(
+    spec: &FeatureSpec,
+    seqs: &[&[Pose]],
+    lens: &[usize],
+    t: usize,
+    predict: usize,
+    device: &Device,
+) -> RolloutBatch {
+    let base = make_batch(spec, seqs, lens, t, device);
+    let (b, m) = (seqs.len(), spec.min_history());
+    let mut observed = vec![0.0f32; t * b];
+    let mut scored = vec![0.0f32; t * b];
+    let mut teacher = vec![1.0f32; t * b];
+    let (mut pos, mut disp, mut quat, mut next) = (
+        vec![0.0f32; t * b * 2],
+        vec![0.0f32; t * b * 2],
+        vec![0.0f32; t * b * 2],
+        vec![0.0f32; t * b * 2],
+    );
+    for (j, (seq, &len)) in seqs.iter().zip(lens).enumerate() {
+        let len = len.min(t);
+        let free = free_inputs(len, predict);
+        let first_free = len - free;
+        let o = &seq[0];
+        for s in 0..len {
+            let (i, at) = (m - 1 + s, s * b + j);
+            let (p, q) = (&seq[i], &seq[i - 1]);
+            let (qz, qw) = yaw_to_quat(p.yaw);
+            pos[2 * at..2 * at + 2].copy_from_slice(&[(p.x - o.x) as f32, (p.y - o.y) as f32]);
+            disp[2 * at..2 * at + 2].copy_from_slice(&[(p.x - q.x) as f32, (p.y - q.y) as f32]);
+            quat[2 * at..2 * at + 2].copy_from_slice(&[qz as f32, qw as f32]);
+            let n = &seq[i + 1];
+            next[2 * at..2 * at + 2].copy_from_slice(&[(n.x - o.x) as f32, (n.y - o.y) as f32]);
+            if s < first_free {
+                observed[at] = 1.0;
+            } else {
+                teacher[at] = 0.0;
+            }
+            if free > 0 && s + 1 >= first_free {
+                scored[at] = 1.0;
+            }
+        }
+    }
+    let t2 = |v: Vec<f32>| Tensor::<2>::from_data(TensorData::new(v, [t, b]), device);
+    let t3 = |v: Vec<f32>, d: usize| Tensor::<3>::from_data(TensorData::new(v, [t, b, d]), device);
+    RolloutBatch {
+        x: base.x,
+        y: base.y,
+        observed: t2(observed),
+        scored: t2(scored),
+        teacher: t3(teacher, 1),
+        pos: t3(pos, 2),
+        disp: t3(disp, 2),
+        quat: t3(quat, 2),
+        next: t3(next, 2),
+    }
+}
+
+/// Runs the batch, feeding each unobserved step with the rollout so far: raw head outputs
+/// `[T, B, 7]` (as [`TPoseNet::forward_seq`] gives them) and the distance (m) of every step's
+/// predicted next position to the true one `[T, B]`.
+pub fn forward_rollout(
+    net: &TPoseNet,
+    b: &RolloutBatch,
+    spec: &FeatureSpec,
+) -> (Tensor<3>, Tensor<2>) {
+    debug_assert_eq!(spec.position_mode, PositionMode::Relative);
+    let [t, n, f] = b.x.dims();
+    let device = b.x.device();
+    let (layers, hd) = (net.layers(), net.hidden());
+    let at = |x: &Tensor<3>, s: usize, w: usize| x.clone().narrow(0, s, 1).reshape([n, w]);
+    let row = |v: &[f64]| -> Tensor<2> {
+        let v: Vec<f32> = v.iter().map(|&x| x as f32).collect();
+        let w = v.len();
+        Tensor::<2>::from_data(TensorData::new(v, [1, w]), &device).expand([n, w])
+    };
+    let yaw = spec.variant != Variant::TwoD;
+    let fed_dims = if yaw { 4 } else { 2 };
+    let (d_mean, d_std) = (row(&spec.mean[..2]), row(&spec.std[..2]));
+    let (q_mean, q_std) = if yaw {
+        (row(&spec.mean[2..4]), row(&spec.std[2..4]))
+    } else {
+        (d_mean.clone(), d_std.clone())
+    };
+    let mut h: Vec<Tensor<2>> = (0..layers)
+        .map(|_| Tensor::zeros([n, hd], &device))
+        .collect();
+    let mut c = h.clone();
+    let (mut pos, mut disp, mut quat) = (at(&b.pos, 0, 2), at(&b.disp, 0, 2), at(&b.quat, 0, 2));
+    let (mut raws, mut dists) = (Vec::with_capacity(t), Vec::with_capacity(t));
+    for s in 0..t {
+        let teach = at(&b.teacher, s, 1);
+        let fed_w = teach.clone().neg().add_scalar(1.0);
+        let blend = |obs: Tensor<2>, fed: Tensor<2>, w: usize| {
+            obs * teach.clone().expand([n, w]) + fed * fed_w.clone().expand([n, w])
+        };
+        if s > 0 {
+            pos = blend(at(&b.pos, s, 2), pos, 2);
+            disp = blend(at(&b.disp, s, 2), disp, 2);
+            quat = blend(at(&b.quat, s, 2), quat, 2);
+        }
+        let x_obs = at(&b.x, s, f);
+        let mut parts = vec![(disp.clone() - d_mean.clone()) / d_std.clone()];
+        if yaw {
+            parts.push((quat.clone() - q_mean.clone()) / q_std.clone());
+        }
+        if f > fed_dims {
+            // Time context: the same instants as the observed poses'.
+            parts.push(x_obs.clone().narrow(1, fed_dims, f - fed_dims));
+        }
+        let x = blend(x_obs, Tensor::cat(parts, 1), f);
+        let raw = net.raw_step(x, &mut h, &mut c);
+        disp = disp + raw.clone().narrow(1, 0, 2);
+        pos = pos + disp.clone();
+        let err = (pos.clone() - at(&b.next, s, 2)).square().sum_dim(1);
+        dists.push(err.add_scalar(1e-9).sqrt().reshape([n]));
+        if yaw {
+            // Turn by the predicted quaternion (normalised), then back to qw ≥ 0 as the
+            // features write a yaw.
+            let turn = raw.clone().narrow(1, 5, 2);
+            let norm = turn.clone().square().sum_dim(1).add_scalar(1e-12).sqrt();
+            let turn = turn / norm.expand([n, 2]);
+            let (tz, tw) = (turn.clone().narrow(1, 0, 1), turn.narrow(1, 1, 1));
+            let (qz, qw) = (quat.clone().narrow(1, 0, 1), quat.narrow(1, 1, 1));
+            let z = qw.clone() * tz.clone() + qz.clone() * tw.clone();
+            let w = qw * tw - qz * tz;
+            let sign = w.clone().greater_equal_elem(0.0).float().mul_scalar(2.0).sub_scalar(1.0);
+            quat = Tensor::cat(vec![z * sign.clone(), w * sign], 1);
+        }
+        raws.push(raw);
+    }
+    (Tensor::stack(raws, 0), Tensor::stack(dists, 0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::LstmWeights;
+    use crate::rollout::{RolloutMode, RolloutOptions, advance, rollout};
+
+    #[test]
+    fn every_slice_keeps_eight_observed_poses() {
+        assert_eq!(free_inputs(20, 12), 11);
+        assert_eq!(free_inputs(10, 12), 3);
+        assert_eq!(free_inputs(7, 12), 0);
+        assert_eq!(free_inputs(20, 0), 0);
+    }
+
+    /// The rollout inside the training graph is the server's rollout: the same positions from
+    /// the same weights, for a random (untrained) network whose corrections are large.
+    #[test]
+    fn the_training_rollout_is_the_serving_rollout() {
+        let device = Device::flex();
+        let mut spec = FeatureSpec::new(Variant::Pose, PositionMode::Relative, 0);
+        spec.mean = vec![0.1, -0.05, 0.2, 0.7];
+        spec.std = vec![0.3, 0.25, 0.5, 0.3];
+        let mut w: LstmWeights = super::super::init_weights(4, 16, 2, 3);
+        let mut k = 0.37f32;
+        for v in w.head_w.iter_mut() {
+            k = (k * 7.13).fract();
+            *v = (k - 0.5) * 0.2;
+        }
+        let net = TPoseNet::from_weights(&w, &device);
+        // A curved walk of 21 poses with yaw from motion.
+        let poses: Vec<Pose> = (0..22)
+            .map(|i| {
+                let a = i as f64 * 0.15;
+                Pose::new(i as f64 * 0.4, 3.0 * a.sin(), 2.0 * (1.0 - a.cos()), a + 0.3)
+            })
+            .collect();
+        let (len, predict) = (20, 12);
+        let b = make_rollout_batch(&spec, &[&poses], &[len], len, predict, &device);
+        let (_, dist) = forward_rollout(&net, &b, &spec);
+        let dist: Vec<f32> = super::super::net::values(dist);
+        // Serving: observe the first 1 + 9 poses (inputs 1..=8 plus the first), roll 12 out.
+        let observed = &poses[..=len - free_inputs(len, predict)];
+        let warm = advance(&w, &spec, vec![None], &[observed]).unwrap_or_else(|e| panic!("{e}"));
+        let opts = RolloutOptions {
+            horizon: predict,
+            dt: 0.4,
+            mode: RolloutMode::Mean,
+            sigma_scale: 1.0,
+            standstill_step: 0.08,
+        };
+        let traj = rollout(&w, &spec, &warm, &[0], &opts).unwrap_or_else(|e| panic!("{e}"));
+        let first = observed.len() - 2; // the step whose output is the first prediction
+        for (k, p) in traj[0][0].iter().enumerate() {
+            let truth = &poses[observed.len() + k];
+            let want = (p.x - truth.x).hypot(p.y - truth.y);
+            let got = f64::from(dist[first + k]);
+            assert!((got - want).abs() < 1e-3, "step {k}: {got} vs {want}");
+        }
+        assert!(dist[first + 11] > 0.05, "a random head drifts away");
+    }
+}
