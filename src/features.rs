@@ -276,6 +276,29 @@ impl FeatureSpec {
         self
     }
 
+    /// The statistics of the same training set turned by uniformly random angles (what
+    /// `--rotate` trains on): in relative mode (dx, dy) get mean 0 and their pooled root mean
+    /// square as std, and the yaw quaternion (qz, qw) the moments of a uniform yaw. Other modes
+    /// and dimensions are left as fitted.
+    pub fn isotropic(mut self) -> Self {
+        if self.position_mode != PositionMode::Relative {
+            return self;
+        }
+        let second = |d: usize| self.std[d].powi(2) + self.mean[d].powi(2);
+        let rms = (0.5 * (second(0) + second(1))).sqrt();
+        if rms > 1e-6 {
+            self.mean[..2].copy_from_slice(&[0.0, 0.0]);
+            self.std[..2].copy_from_slice(&[rms, rms]);
+        }
+        if self.variant != Variant::TwoD {
+            // yaw ~ U(−π, π]: E[sin(yaw/2)] = 0, E[sin²] = 1/2; E[cos(yaw/2)] = 2/π.
+            let pi = std::f64::consts::PI;
+            self.mean[2..4].copy_from_slice(&[0.0, 2.0 / pi]);
+            self.std[2..4].copy_from_slice(&[0.5f64.sqrt(), (0.5 - 4.0 / (pi * pi)).sqrt()]);
+        }
+        self
+    }
+
     /// Checks a spec read from a model file.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(Error::InvalidArgument(m));
@@ -456,6 +479,31 @@ mod tests {
             (rel.raw(&a[..3]).unwrap_or_default()[0] - rel.raw(&b[..3]).unwrap_or_default()[0])
                 .abs()
                 > 0.1
+        );
+    }
+
+    #[test]
+    fn isotropic_statistics_are_those_of_every_direction() {
+        // Walking +x only: dx has mean 0.5 and std 0, dy nothing.
+        let tr = Track {
+            id: "a".into(),
+            poses: (0..6)
+                .map(|i| Pose::new(i as f64, 0.5 * i as f64, 0.0, 0.0))
+                .collect(),
+        };
+        let spec = FeatureSpec::new(Variant::Pose, PositionMode::Relative, 0)
+            .fit(std::slice::from_ref(&tr));
+        let iso = spec.clone().isotropic();
+        assert_eq!(&iso.mean[..2], &[0.0, 0.0]);
+        // E[dx² + dy²] / 2 = 0.25 / 2 per axis.
+        assert!((iso.std[0] - 0.125f64.sqrt()).abs() < 1e-12 && iso.std[0] == iso.std[1]);
+        assert!((iso.mean[3] - 2.0 / std::f64::consts::PI).abs() < 1e-12);
+        assert!(iso.validate().is_ok());
+        let abs = FeatureSpec::new(Variant::Pose, PositionMode::Absolute, 0);
+        assert_eq!(
+            abs.clone().isotropic(),
+            abs,
+            "absolute positions keep their statistics"
         );
     }
 

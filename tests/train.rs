@@ -94,3 +94,64 @@ fn a_short_run_learns_and_the_seed_decides_the_weights() {
     );
     assert_ne!(a.weights.embed_w[..8], c.weights.embed_w[..8]);
 }
+
+#[test]
+fn rollout_training_learns_and_heading_mode_trains() {
+    let tr = slice("eth-ucy/zara1/train", 3);
+    let val = slice("eth-ucy/zara1/val", 2);
+    let cfg = TrainConfig {
+        rollout_steps: 12,
+        rollout_weight: 10.0,
+        epochs: 2,
+        epochs2: 1,
+        ..small(5)
+    };
+    let a = run(&cfg, &tr, &val);
+    let (first, last) = (&a.log[0], &a.log[a.log.len() - 1]);
+    assert!(
+        last.loss < first.loss,
+        "loss {} → {}",
+        first.loss,
+        last.loss
+    );
+    let stat = evaluate(
+        &val,
+        &ConstantPosition,
+        &EvalOptions {
+            samples: 0,
+            ..EvalOptions::default()
+        },
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    assert!(a.meta.validation.ade < stat.ade.unwrap_or(0.0));
+
+    // Heading mode trains teacher-forced; rollout training refuses it by name.
+    let heading = TrainConfig {
+        position_mode: PositionMode::Heading,
+        epochs: 1,
+        epochs2: 0,
+        ..small(5)
+    };
+    let h = run(&heading, &tr, &val);
+    assert!(h.meta.validation.ade.is_finite() && h.meta.features.min_history() == 3);
+    let job = TrainJob {
+        train: &tr,
+        val: &val,
+        data_desc: String::new(),
+        split_desc: String::new(),
+        checkpoint: None,
+        resume: false,
+    };
+    let err = train(
+        &TrainConfig {
+            rollout_steps: 12,
+            ..heading
+        },
+        job,
+        &mut |_| {},
+    )
+    .err()
+    .map(|e| e.to_string())
+    .unwrap_or_default();
+    assert!(err.contains("relative"), "{err}");
+}

@@ -113,6 +113,9 @@ struct TrainArgs {
     /// Rotate each training slice by a random angle about its first pose (augmentation).
     #[arg(long)]
     rotate: bool,
+    /// Normalise (dx, dy, qz, qw) with the statistics of the training set turned every way.
+    #[arg(long)]
+    isotropic_norm: bool,
     /// Rollout training: score the last N positions of every slice predicted from the model's
     /// own predictions, as the server rolls out (0: teacher forcing only, the paper's).
     #[arg(long, default_value_t = 0)]
@@ -337,6 +340,7 @@ fn run_train(a: &TrainArgs) -> Result<()> {
         val_pred: a.val_pred,
         val_windows: a.val_windows,
         rotate: a.rotate,
+        isotropic_norm: a.isotropic_norm,
         rollout_steps: a.rollout_steps,
         rollout_weight: a.rollout_weight,
         ..TrainConfig::default()

@@ -73,6 +73,10 @@ pub struct TrainConfig {
     /// Rollout training (not in the paper; `rollout_loss`): the last this many positions of
     /// every slice predicted by feeding the model its own predictions, their mean distance to
     /// the truth added to the loss with weight `rollout_weight`. 0: teacher forcing only.
+    /// Normalise with the statistics of the training set turned every way
+    /// ([`FeatureSpec::isotropic`]): for `rotate`, and for scenes whose main directions differ.
+    #[serde(default)]
+    pub isotropic_norm: bool,
     #[serde(default)]
     pub rollout_steps: usize,
     #[serde(default)]
@@ -104,6 +108,7 @@ impl Default for TrainConfig {
             val_pred: 12,
             val_windows: 3000,
             rotate: false,
+            isotropic_norm: false,
             rollout_steps: 0,
             rollout_weight: 0.0,
         }
@@ -242,8 +247,11 @@ pub fn train(
         ));
     }
     let dt = job.train.dt;
-    let spec =
+    let mut spec =
         FeatureSpec::new(cfg.variant, cfg.position_mode, cfg.utc_offset_s).fit(&job.train.tracks);
+    if cfg.isotropic_norm {
+        spec = spec.isotropic();
+    }
     let m = spec.min_history();
     let seqs = seq2seq(&job.train.tracks, cfg.seq_len + m - 1, cfg.stride);
     if seqs.is_empty() {
@@ -341,11 +349,11 @@ pub fn train(
                     cfg.rollout_steps,
                     &device,
                 );
-                let (raw, dist) = rollout_loss::forward_rollout(&net, &b, &spec);
+                let out = rollout_loss::forward_rollout(&net, &b, &spec);
                 let n = b.scored.clone().sum().clamp_min(1.0);
-                let ade = (dist * b.scored).sum() / n;
-                sequence_loss(raw, b.y, b.observed, yaw_weight)
-                    + ade.mul_scalar(cfg.rollout_weight)
+                let scored = (out.dist + out.yaw_err.mul_scalar(yaw_weight)) * b.scored;
+                sequence_loss(out.raw, b.y, b.observed, yaw_weight)
+                    + (scored.sum() / n).mul_scalar(cfg.rollout_weight)
             } else {
                 let b = batch::make_batch(&spec, &batch_seqs, &lens, t, &device);
                 let raw = net.forward_seq(b.x);

@@ -38,11 +38,12 @@ pub struct RolloutBatch {
     /// reads the rollout's.
     teacher: Tensor<3>,
     /// The input pose's position (relative to the slice's first), displacement and yaw
-    /// quaternion, and the true next position: `[T, B, 2]` each.
+    /// quaternion, and the true next position and yaw quaternion: `[T, B, 2]` each.
     pos: Tensor<3>,
     disp: Tensor<3>,
     quat: Tensor<3>,
     next: Tensor<3>,
+    next_quat: Tensor<3>,
 }
 
 /// Builds a [`RolloutBatch`]; slices and lengths as for [`make_batch`].
@@ -59,7 +60,8 @@ pub fn make_rollout_batch(
     let mut observed = vec![0.0f32; t * b];
     let mut scored = vec![0.0f32; t * b];
     let mut teacher = vec![1.0f32; t * b];
-    let (mut pos, mut disp, mut quat, mut next) = (
+    let (mut pos, mut disp, mut quat, mut next, mut next_quat) = (
+        vec![0.0f32; t * b * 2],
         vec![0.0f32; t * b * 2],
         vec![0.0f32; t * b * 2],
         vec![0.0f32; t * b * 2],
@@ -79,6 +81,8 @@ pub fn make_rollout_batch(
             quat[2 * at..2 * at + 2].copy_from_slice(&[qz as f32, qw as f32]);
             let n = &seq[i + 1];
             next[2 * at..2 * at + 2].copy_from_slice(&[(n.x - o.x) as f32, (n.y - o.y) as f32]);
+            let (nz, nw) = yaw_to_quat(n.yaw);
+            next_quat[2 * at..2 * at + 2].copy_from_slice(&[nz as f32, nw as f32]);
             if s < first_free {
                 observed[at] = 1.0;
             } else {
@@ -101,17 +105,22 @@ pub fn make_rollout_batch(
         disp: t3(disp, 2),
         quat: t3(quat, 2),
         next: t3(next, 2),
+        next_quat: t3(next_quat, 2),
     }
 }
 
-/// Runs the batch, feeding each unobserved step with the rollout so far: raw head outputs
-/// `[T, B, 7]` (as [`TPoseNet::forward_seq`] gives them) and the distance (m) of every step's
-/// predicted next position to the true one `[T, B]`.
-pub fn forward_rollout(
-    net: &TPoseNet,
-    b: &RolloutBatch,
-    spec: &FeatureSpec,
-) -> (Tensor<3>, Tensor<2>) {
+/// What [`forward_rollout`] gives: `raw` head outputs `[T, B, 7]` (as [`TPoseNet::forward_seq`]
+/// gives them), and per step `[T, B]` the distance (m) of the predicted next position to the true
+/// one and the yaw error `2 − 2|q̂·q|` of the unit quaternions (≈ Δyaw²/4; zero for `2d`).
+#[derive(Debug)]
+pub struct RolloutOutput {
+    pub raw: Tensor<3>,
+    pub dist: Tensor<2>,
+    pub yaw_err: Tensor<2>,
+}
+
+/// Runs the batch, feeding each unobserved step with the rollout so far.
+pub fn forward_rollout(net: &TPoseNet, b: &RolloutBatch, spec: &FeatureSpec) -> RolloutOutput {
     debug_assert_eq!(spec.position_mode, PositionMode::Relative);
     let [t, n, f] = b.x.dims();
     let device = b.x.device();
@@ -135,7 +144,7 @@ pub fn forward_rollout(
         .collect();
     let mut c = h.clone();
     let (mut pos, mut disp, mut quat) = (at(&b.pos, 0, 2), at(&b.disp, 0, 2), at(&b.quat, 0, 2));
-    let (mut raws, mut dists) = (Vec::with_capacity(t), Vec::with_capacity(t));
+    let (mut raws, mut dists, mut yaw_errs) = (Vec::new(), Vec::new(), Vec::new());
     for s in 0..t {
         let teach = at(&b.teacher, s, 1);
         let fed_w = teach.clone().neg().add_scalar(1.0);
@@ -172,12 +181,25 @@ pub fn forward_rollout(
             let (qz, qw) = (quat.clone().narrow(1, 0, 1), quat.narrow(1, 1, 1));
             let z = qw.clone() * tz.clone() + qz.clone() * tw.clone();
             let w = qw * tw - qz * tz;
-            let sign = w.clone().greater_equal_elem(0.0).float().mul_scalar(2.0).sub_scalar(1.0);
+            let sign = w
+                .clone()
+                .greater_equal_elem(0.0)
+                .float()
+                .mul_scalar(2.0)
+                .sub_scalar(1.0);
             quat = Tensor::cat(vec![z * sign.clone(), w * sign], 1);
+            let dot = (quat.clone() * at(&b.next_quat, s, 2)).sum_dim(1).abs();
+            yaw_errs.push(dot.mul_scalar(-2.0).add_scalar(2.0).reshape([n]));
+        } else {
+            yaw_errs.push(Tensor::zeros([n], &device));
         }
         raws.push(raw);
     }
-    (Tensor::stack(raws, 0), Tensor::stack(dists, 0))
+    RolloutOutput {
+        raw: Tensor::stack(raws, 0),
+        dist: Tensor::stack(dists, 0),
+        yaw_err: Tensor::stack(yaw_errs, 0),
+    }
 }
 
 #[cfg(test)]
@@ -213,13 +235,19 @@ mod tests {
         let poses: Vec<Pose> = (0..22)
             .map(|i| {
                 let a = i as f64 * 0.15;
-                Pose::new(i as f64 * 0.4, 3.0 * a.sin(), 2.0 * (1.0 - a.cos()), a + 0.3)
+                Pose::new(
+                    i as f64 * 0.4,
+                    3.0 * a.sin(),
+                    2.0 * (1.0 - a.cos()),
+                    a + 0.3,
+                )
             })
             .collect();
         let (len, predict) = (20, 12);
         let b = make_rollout_batch(&spec, &[&poses], &[len], len, predict, &device);
-        let (_, dist) = forward_rollout(&net, &b, &spec);
-        let dist: Vec<f32> = super::super::net::values(dist);
+        let out = forward_rollout(&net, &b, &spec);
+        let dist: Vec<f32> = super::super::net::values(out.dist);
+        let yaw_err: Vec<f32> = super::super::net::values(out.yaw_err);
         // Serving: observe the first 1 + 9 poses (inputs 1..=8 plus the first), roll 12 out.
         let observed = &poses[..=len - free_inputs(len, predict)];
         let warm = advance(&w, &spec, vec![None], &[observed]).unwrap_or_else(|e| panic!("{e}"));
@@ -237,6 +265,13 @@ mod tests {
             let want = (p.x - truth.x).hypot(p.y - truth.y);
             let got = f64::from(dist[first + k]);
             assert!((got - want).abs() < 1e-3, "step {k}: {got} vs {want}");
+            let dyaw = crate::pose::wrap_angle(p.yaw - truth.yaw);
+            let want = 2.0 - 2.0 * (0.5 * dyaw).cos().abs();
+            let got = f64::from(yaw_err[first + k]);
+            assert!(
+                (got - want).abs() < 1e-3,
+                "yaw at step {k}: {got} vs {want}"
+            );
         }
         assert!(dist[first + 11] > 0.05, "a random head drifts away");
     }
