@@ -17,18 +17,25 @@ run() { # name, args...
 # Every ETH/UCY scene's training part: the eth fold's train/ has all but biwi_eth's.
 # default: one layer (a third of the compute, no worse on validation); default-l3: the paper's
 # triple-layer shared cell.
-general() { # name, layers
-  run "$1" --data "$D/eth-ucy/eth/train" --data "$D/eth-ucy/hotel/train/biwi_eth_train.txt" \
+general() { # name, layers, extra flags…
+  local name=$1 layers=$2; shift 2
+  run "$name" --data "$D/eth-ucy/eth/train" --data "$D/eth-ucy/hotel/train/biwi_eth_train.txt" \
     --val "$D/eth-ucy/eth/val" --val "$D/eth-ucy/hotel/val/biwi_eth_val.txt" \
-    --variant pose --layers "$2" --out "models/$1.onnx" --epochs 14 --epochs2 6 --stride 2 --patience 5 --seed 0
+    --variant pose --layers "$layers" --out "models/$name.onnx" --epochs 14 --epochs2 6 --stride 2 --patience 5 --seed 0 "$@"
 }
 
+# default and the pose folds: one layer, rollout training and random rotations (chosen by
+# cross-scene validation, models/README.md "Ablations"); default-l3 and the 2d folds: teacher
+# forcing only, as in the paper.
+ROLLOUT=(--layers 1 --rollout-steps 12 --rollout-weight 30 --rotate)
 fold() { # fold, variant
+  local extra=()
+  [ "$2" = pose ] && extra=("${ROLLOUT[@]}")
   run "eth-ucy-$1-$2" --data "$D/eth-ucy/$1/train" --val "$D/eth-ucy/$1/val" --variant "$2" \
-    --out "models/eth-ucy/$1-$2.onnx" --epochs 10 --epochs2 4 --stride 3 --patience 4 --seed 0
+    --out "models/eth-ucy/$1-$2.onnx" --epochs 10 --epochs2 4 --stride 3 --patience 4 --seed 0 "${extra[@]}"
 }
 
-eth_ucy() { for f in eth hotel univ zara1 zara2; do fold "$f" "$1"; done; }
+eth_ucy() { for f in ${FOLDS:-eth hotel univ zara1 zara2}; do fold "$f" "$1"; done; }
 
 # Ablations chosen on the validation splits (logs only; the models go to /tmp): one layer, and
 # one layer with random rotations of the training slices.
@@ -56,7 +63,7 @@ ablation() {
 
 lcas() {
   run lcas-pose --data "$D/lcas" --val-fraction 0.33 --variant pose --out models/lcas-pose.onnx \
-    --epochs 14 --epochs2 6 --stride 2 --patience 5 --seed 0
+    --epochs 14 --epochs2 6 --stride 2 --patience 5 --seed 0 "${ROLLOUT[@]}"
 }
 
 atc() {
@@ -68,13 +75,13 @@ atc() {
 }
 
 case "${1:-all}" in
-  default) general default 1 ;;
+  default) general default 1 "${ROLLOUT[@]}" ;;
   default-l3) general default-l3 3 ;;
   eth-ucy-pose) eth_ucy pose ;;
   eth-ucy-2d) eth_ucy 2d ;;
   lcas) lcas ;;
   atc) atc ;;
   ablation) ablation ;;
-  all) general default 1; general default-l3 3; eth_ucy pose; eth_ucy 2d; lcas; atc ;;
+  all) general default 1 "${ROLLOUT[@]}"; general default-l3 3; eth_ucy pose; eth_ucy 2d; lcas; atc ;;
   *) echo "usage: $0 default|default-l3|eth-ucy-pose|eth-ucy-2d|lcas|atc|ablation|all" >&2; exit 2 ;;
 esac

@@ -484,19 +484,27 @@ mod tests {
 
     #[test]
     fn isotropic_statistics_are_those_of_every_direction() {
-        // Walking +x only: dx has mean 0.5 and std 0, dy nothing.
+        // Walking +x with uneven steps and a sway in y.
+        let steps = [(0.4, 0.1), (0.6, -0.1), (0.4, 0.1), (0.6, -0.1), (0.5, 0.1)];
+        let mut poses = vec![Pose::new(0.0, 0.0, 0.0, 0.0)];
+        for (i, (dx, dy)) in steps.iter().enumerate() {
+            let p = poses[i];
+            poses.push(Pose::new(p.t + 1.0, p.x + dx, p.y + dy, 0.0));
+        }
         let tr = Track {
             id: "a".into(),
-            poses: (0..6)
-                .map(|i| Pose::new(i as f64, 0.5 * i as f64, 0.0, 0.0))
-                .collect(),
+            poses,
         };
         let spec = FeatureSpec::new(Variant::Pose, PositionMode::Relative, 0)
             .fit(std::slice::from_ref(&tr));
         let iso = spec.clone().isotropic();
         assert_eq!(&iso.mean[..2], &[0.0, 0.0]);
-        // E[dx² + dy²] / 2 = 0.25 / 2 per axis.
-        assert!((iso.std[0] - 0.125f64.sqrt()).abs() < 1e-12 && iso.std[0] == iso.std[1]);
+        // The root mean square of one axis of a displacement turned every way: E[dx² + dy²] / 2.
+        let want = (steps.iter().map(|(x, y)| x * x + y * y).sum::<f64>() / 10.0).sqrt();
+        assert!(
+            (iso.std[0] - want).abs() < 1e-12 && iso.std[0] == iso.std[1],
+            "{iso:?}"
+        );
         assert!((iso.mean[3] - 2.0 / std::f64::consts::PI).abs() < 1e-12);
         assert!(iso.validate().is_ok());
         let abs = FeatureSpec::new(Variant::Pose, PositionMode::Absolute, 0);
