@@ -62,6 +62,39 @@ fn recent_of(poses: &[Pose]) -> Vec<Pose> {
     poses[poses.len().saturating_sub(RECENT)..].to_vec()
 }
 
+/// A rollout row's latest poses, oldest first, in place (no allocation per row and step).
+#[derive(Clone, Copy)]
+struct RecentPoses {
+    poses: [Pose; RECENT],
+    len: usize,
+}
+
+impl RecentPoses {
+    fn new(from: &[Pose]) -> Self {
+        let from = &from[from.len().saturating_sub(RECENT)..];
+        let mut poses = [Pose::new(0.0, 0.0, 0.0, 0.0); RECENT];
+        poses[..from.len()].copy_from_slice(from);
+        RecentPoses {
+            poses,
+            len: from.len(),
+        }
+    }
+
+    fn push(&mut self, p: Pose) {
+        if self.len == RECENT {
+            self.poses.copy_within(1.., 0);
+            self.poses[RECENT - 1] = p;
+        } else {
+            self.poses[self.len] = p;
+            self.len += 1;
+        }
+    }
+
+    fn as_slice(&self) -> &[Pose] {
+        &self.poses[..self.len]
+    }
+}
+
 /// Copies per-track `[L, H]` states into one `[L, B, H]` batch.
 fn gather(states: &[&[f32]], layers: usize, hidden: usize) -> Vec<f32> {
     let b = states.len();
@@ -259,7 +292,9 @@ pub fn rollout_full(
     // Rollout r = track i, copy j at index i * k + j.
     let n = warm.len() * k;
     let mut params: Vec<[f32; PARAMS]> = (0..n).map(|r| warm[r / k].params).collect();
-    let mut recent: Vec<Vec<Pose>> = (0..n).map(|r| warm[r / k].recent.clone()).collect();
+    let mut recent: Vec<RecentPoses> = (0..n)
+        .map(|r| RecentPoses::new(&warm[r / k].recent))
+        .collect();
     // The batch's recurrent state stays `[L, n, H]` from step to step: rows never change.
     let rows_h: Vec<&[f32]> = (0..n).map(|r| warm[r / k].h.as_slice()).collect();
     let rows_c: Vec<&[f32]> = (0..n).map(|r| warm[r / k].c.as_slice()).collect();
@@ -271,7 +306,7 @@ pub fn rollout_full(
     for step in 0..o.horizon {
         let mut x = Vec::with_capacity(n * f);
         for r in 0..n {
-            let [.., prev, cur] = recent[r][..] else {
+            let [.., prev, cur] = *recent[r].as_slice() else {
                 return Err(Error::InvalidArgument(
                     "a warm state holds fewer than two poses".into(),
                 ));
@@ -307,13 +342,9 @@ pub fn rollout_full(
             };
             let next = Pose::new(cur.t + o.dt, cur.x + d.x, cur.y + d.y, yaw);
             out[r / k][r % k].push(next);
-            let tail = &mut recent[r];
-            if tail.len() >= RECENT {
-                tail.remove(0);
-            }
-            tail.push(next);
+            recent[r].push(next);
             if step + 1 < o.horizon {
-                spec.encode_into(tail, &mut feats);
+                spec.encode_into(recent[r].as_slice(), &mut feats);
                 x.extend_from_slice(&feats);
             }
         }
@@ -339,6 +370,18 @@ pub fn rollout_full(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn recent_poses_keep_the_latest_three() {
+        let p = |t: f64| Pose::new(t, t, 0.0, 0.0);
+        let mut r = RecentPoses::new(&[p(0.0), p(1.0)]);
+        assert_eq!(r.as_slice(), &[p(0.0), p(1.0)]);
+        r.push(p(2.0));
+        r.push(p(3.0));
+        assert_eq!(r.as_slice(), &[p(1.0), p(2.0), p(3.0)]);
+        let long = RecentPoses::new(&[p(0.0), p(1.0), p(2.0), p(3.0), p(4.0)]);
+        assert_eq!(long.as_slice(), &[p(2.0), p(3.0), p(4.0)]);
+    }
 
     #[test]
     fn gather_and_scatter_are_inverse() {
