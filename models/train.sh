@@ -24,13 +24,12 @@ general() { # name, layers, extra flags…
     --variant pose --layers "$layers" --out "models/$name.onnx" --epochs 14 --epochs2 6 --stride 2 --patience 5 --seed 0 "$@"
 }
 
-# default and the pose folds: one layer, rollout training and random rotations (chosen by
-# cross-scene validation, models/README.md "Ablations"); default-l3 and the 2d folds: teacher
-# forcing only, as in the paper.
+# default, lcas and the ETH/UCY folds: one layer, rollout training and random rotations (chosen
+# by cross-scene validation, models/README.md "Ablations"); default-l3 and atc: teacher forcing
+# only, as in the paper.
 ROLLOUT=(--layers 1 --rollout-steps 12 --rollout-weight 30 --rotate)
 fold() { # fold, variant
-  local extra=()
-  [ "$2" = pose ] && extra=("${ROLLOUT[@]}")
+  local extra=("${ROLLOUT[@]}")
   run "eth-ucy-$1-$2" --data "$D/eth-ucy/$1/train" --val "$D/eth-ucy/$1/val" --variant "$2" \
     --out "models/eth-ucy/$1-$2.onnx" --epochs 10 --epochs2 4 --stride 3 --patience 4 --seed 0 "${extra[@]}"
 }
