@@ -707,3 +707,87 @@ async fn model_info_health_and_shutdown() {
         .unwrap_or_else(|e| panic!("{e}"));
     assert!(state.shutdown.is_cancelled());
 }
+
+/// A `heading`-features model (three poses per feature) served beside the default: its tracks
+/// warm up until their third pose, a new track's two poses do not fail the frame's other tracks,
+/// and the mean prediction equals the offline evaluator's.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_heading_model_warms_up_on_three_poses() {
+    use tpose::features::{FeatureSpec, PositionMode, Variant};
+    use tpose::model::{TractModel, export_onnx};
+    use tpose::predictor::{LstmPredictor, PredictOptions, Predictor};
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut meta = TractModel::load(&root.join("models/default.onnx"))
+        .unwrap_or_else(|e| panic!("{e}"))
+        .meta;
+    let tracks = zara1();
+    meta.features = FeatureSpec::new(Variant::Pose, PositionMode::Heading, 0).fit(&tracks[..20]);
+    meta.layers = 1;
+    let mut w = tpose::train::init_weights(4, meta.hidden, 1, 9);
+    // A head that turns and slows: the heading frame changes the answer.
+    let mut k = 0.41f32;
+    for v in w.head_w.iter_mut() {
+        k = (k * 7.13).fract();
+        *v = (k - 0.5) * 0.05;
+    }
+    let dir = std::env::temp_dir().join(format!("tpose-heading-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
+    let path = dir.join("heading.onnx");
+    export_onnx(&path, &w, &meta).unwrap_or_else(|e| panic!("{e}"));
+    let mut cfg = config();
+    cfg.models.push(tpose::server::config::ModelEntry {
+        name: "heading".into(),
+        path: path.clone(),
+    });
+    let server = start(cfg).await;
+    let mut c = server.client().await;
+    let tr = tracks
+        .iter()
+        .find(|t| t.len() >= 12)
+        .unwrap_or_else(|| panic!("no track of 12 poses"));
+    let hist = &tr.poses[..8];
+    let mut o = opts(12, 1, api::RolloutMode::Mean);
+    if let Some(o) = o.as_mut() {
+        o.model = Some("heading".into());
+    }
+    // Track "a" every frame; track "b" joins at frame 6 with its first pose.
+    let mut frames = track_frames("a", hist, o);
+    for (f, p) in frames.iter_mut().zip(hist).skip(5) {
+        f.poses.push(obs("b", p));
+    }
+    let r = stream(&mut c, frames).await;
+    for f in &r[..2] {
+        assert_eq!(error_code(&f.results[0]), Code::WarmingUp);
+    }
+    for f in &r[2..] {
+        prediction(&f.results[0]);
+    }
+    // "b" has 1, 2, 3 poses in frames 6, 7, 8: warming up, warming up, predicted; "a" unharmed.
+    assert_eq!(error_code(&r[5].results[1]), Code::WarmingUp);
+    assert_eq!(error_code(&r[6].results[1]), Code::WarmingUp);
+    prediction(&r[7].results[1]);
+    let served = prediction(&r[7].results[0]).clone();
+    let offline = LstmPredictor::load(&path).unwrap_or_else(|e| panic!("{e}"));
+    let po = PredictOptions {
+        horizon: 12,
+        dt: 0.4,
+        samples: 0,
+        seed: 0,
+    };
+    let f = offline
+        .predict(&[hist], &po)
+        .unwrap_or_else(|e| panic!("{e}"));
+    for (s, o) in served.steps.iter().zip(&f[0].steps) {
+        assert!(
+            (s.x - o.x).abs() < 1e-4 && (s.y - o.y).abs() < 1e-4,
+            "served {s:?} offline {o:?}"
+        );
+    }
+    // Not constant velocity: the head's corrections are in the served answer.
+    let (a, b) = (&hist[6], &hist[7]);
+    let cv = (b.x + 12.0 * (b.x - a.x), b.y + 12.0 * (b.y - a.y));
+    let last = &served.steps[11];
+    assert!((last.x - cv.0).hypot(last.y - cv.1) > 0.05);
+    server.stop().await;
+    let _ = std::fs::remove_dir_all(&dir);
+}

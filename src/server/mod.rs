@@ -53,17 +53,14 @@ pub async fn serve(
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1alpha()
         .map_err(refl)?;
-    // Warm-up: one prediction through every model before reporting SERVING.
+    // Warm-up: one prediction through every model before reporting SERVING, from as many poses
+    // as its first prediction needs.
     for m in state.registry.all() {
-        crate::rollout::advance(
-            &m.model,
-            &m.meta().features,
-            vec![None],
-            &[&[
-                crate::pose::Pose::new(0.0, 0.0, 0.0, 0.0),
-                crate::pose::Pose::new(m.meta().dt, 0.1, 0.0, 0.0),
-            ]],
-        )?;
+        let (spec, dt) = (&m.meta().features, m.meta().dt);
+        let walk: Vec<crate::pose::Pose> = (0..spec.min_history())
+            .map(|i| crate::pose::Pose::new(i as f64 * dt, 0.1 * i as f64, 0.0, 0.0))
+            .collect();
+        crate::rollout::advance(&m.model, spec, vec![None], &[&walk])?;
     }
     if !state.cfg.metrics_listen.is_empty() {
         // Tests bind the gRPC port themselves; the metrics port comes from the configuration.

@@ -303,11 +303,13 @@ impl Session {
             metrics: &self.state.metrics,
         };
         let ring_len = self.state.cfg.ring_len;
-        // Which jobs have something for the model: a state and new poses, or two poses from scratch.
+        // Which jobs have something for the model: a state and new poses, or from scratch the
+        // poses its first prediction needs (two, or three for `heading` features).
+        let needs = meta.features.min_history();
         let feeding: Vec<usize> = (0..jobs.len())
             .filter(|&j| match &jobs[j].start {
                 Some(_) => !jobs[j].feed.is_empty(),
-                None => jobs[j].feed.len() >= 2,
+                None => jobs[j].feed.len() >= needs,
             })
             .collect();
         if !feeding.is_empty() {
@@ -381,7 +383,7 @@ impl Session {
                 r.result = Some(api::track_result::Result::Error(error(
                     Code::WarmingUp,
                     format!(
-                        "{} grid step(s) of {} s seen; the model needs 2",
+                        "{} grid step(s) of {} s seen; the model needs {needs}",
                         job.track.grid_steps, meta.dt
                     ),
                 )));
