@@ -123,9 +123,6 @@ struct TrainArgs {
     /// Weight of the rollout's mean distance (m) in the loss.
     #[arg(long, default_value_t = 10.0)]
     rollout_weight: f64,
-    /// Weight of the rollout positions' likelihood under their sampled spread (0: off).
-    #[arg(long, default_value_t = 0.0)]
-    rollout_nll: f64,
     /// Where to write the model.
     #[arg(long)]
     out: PathBuf,
@@ -346,7 +343,6 @@ fn run_train(a: &TrainArgs) -> Result<()> {
         isotropic_norm: a.isotropic_norm,
         rollout_steps: a.rollout_steps,
         rollout_weight: a.rollout_weight,
-        rollout_nll: a.rollout_nll,
         ..TrainConfig::default()
     };
     let checkpoint = a

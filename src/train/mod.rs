@@ -81,10 +81,6 @@ pub struct TrainConfig {
     pub rollout_steps: usize,
     #[serde(default)]
     pub rollout_weight: f64,
-    /// Weight of the rollout's likelihood under its first-order sampled spread (teaches σ the
-    /// multi-step errors of each track; 0: σ learns from the one-step loss alone).
-    #[serde(default)]
-    pub rollout_nll: f64,
 }
 
 impl Default for TrainConfig {
@@ -115,7 +111,6 @@ impl Default for TrainConfig {
             isotropic_norm: false,
             rollout_steps: 0,
             rollout_weight: 0.0,
-            rollout_nll: 0.0,
         }
     }
 }
@@ -356,14 +351,9 @@ pub fn train(
                 );
                 let out = rollout_loss::forward_rollout(&net, &b, &spec);
                 let n = b.scored.clone().sum().clamp_min(1.0);
-                let scored = (out.dist + out.yaw_err.mul_scalar(yaw_weight)) * b.scored.clone();
-                let mut loss = sequence_loss(out.raw, b.y, b.observed, yaw_weight)
-                    + (scored.sum() / n.clone()).mul_scalar(cfg.rollout_weight);
-                if cfg.rollout_nll > 0.0 {
-                    let spread = (out.spread_nll * b.scored).sum() / n;
-                    loss = loss + spread.mul_scalar(cfg.rollout_nll);
-                }
-                loss
+                let scored = (out.dist + out.yaw_err.mul_scalar(yaw_weight)) * b.scored;
+                sequence_loss(out.raw, b.y, b.observed, yaw_weight)
+                    + (scored.sum() / n).mul_scalar(cfg.rollout_weight)
             } else {
                 let b = batch::make_batch(&spec, &batch_seqs, &lens, t, &device);
                 let raw = net.forward_seq(b.x);

@@ -13,9 +13,6 @@ use super::net::TPoseNet;
 use crate::features::{FeatureSpec, PositionMode, Variant};
 use crate::pose::{Pose, yaw_to_quat};
 
-/// ln(2π).
-const LN_2PI: f64 = 1.837_877_066_409_345_5;
-
 /// Observed input steps a slice keeps before its rollout (8 observed poses: the benchmark's).
 pub const MIN_OBSERVED_STEPS: usize = 7;
 
@@ -120,10 +117,6 @@ pub struct RolloutOutput {
     pub raw: Tensor<3>,
     pub dist: Tensor<2>,
     pub yaw_err: Tensor<2>,
-    /// The negative log-likelihood of the true position under the spread the sampled rollout
-    /// gives to first order: a displacement drawn at step j stays in the velocity, so step k's
-    /// covariance is Σ_j (k − j + 1)² Σ_j over the predicted steps.
-    pub spread_nll: Tensor<2>,
 }
 
 /// Runs the batch, feeding each unobserved step with the rollout so far.
@@ -152,15 +145,6 @@ pub fn forward_rollout(net: &TPoseNet, b: &RolloutBatch, spec: &FeatureSpec) -> 
     let mut c = h.clone();
     let (mut pos, mut disp, mut quat) = (at(&b.pos, 0, 2), at(&b.disp, 0, 2), at(&b.quat, 0, 2));
     let (mut raws, mut dists, mut yaw_errs) = (Vec::new(), Vec::new(), Vec::new());
-    let mut nlls = Vec::new();
-    // Running sums over the predicted steps of Σ_j, (k − j + 1) Σ_j and (k − j + 1)² Σ_j, each
-    // as its three entries (xx, xy, yy).
-    let zero = || Tensor::<2>::zeros([n, 1], &device);
-    let (mut s0, mut s1, mut s2) = (
-        [zero(), zero(), zero()],
-        [zero(), zero(), zero()],
-        [zero(), zero(), zero()],
-    );
     for s in 0..t {
         let teach = at(&b.teacher, s, 1);
         let fed_w = teach.clone().neg().add_scalar(1.0);
@@ -185,38 +169,8 @@ pub fn forward_rollout(net: &TPoseNet, b: &RolloutBatch, spec: &FeatureSpec) -> 
         let raw = net.raw_step(x, &mut h, &mut c);
         disp = disp + raw.clone().narrow(1, 0, 2);
         pos = pos + disp.clone();
-        let miss = pos.clone() - at(&b.next, s, 2);
-        let err = miss.clone().square().sum_dim(1);
+        let err = (pos.clone() - at(&b.next, s, 2)).square().sum_dim(1);
         dists.push(err.add_scalar(1e-9).sqrt().reshape([n]));
-        let scored = b.scored.clone().narrow(0, s, 1).reshape([n, 1]);
-        let (sx, sy) = (
-            raw.clone().narrow(1, 2, 1).exp(),
-            raw.clone().narrow(1, 3, 1).exp(),
-        );
-        let rho = raw.clone().narrow(1, 4, 1).tanh().clamp(-0.999, 0.999);
-        let cov = [
-            sx.clone().square() * scored.clone(),
-            rho * sx * sy.clone() * scored.clone(),
-            sy.square() * scored,
-        ];
-        for e in 0..3 {
-            let s0_new = s0[e].clone() + cov[e].clone();
-            s2[e] = s2[e].clone() + s1[e].clone().mul_scalar(2.0) + s0_new.clone();
-            s1[e] = s1[e].clone() + s0_new.clone();
-            s0[e] = s0_new;
-        }
-        let (a, c2, d) = (
-            s2[0].clone().add_scalar(1e-6),
-            s2[1].clone(),
-            s2[2].clone().add_scalar(1e-6),
-        );
-        let det = (a.clone() * d.clone() - c2.clone().square()).clamp_min(1e-12);
-        let (ex, ey) = (miss.clone().narrow(1, 0, 1), miss.narrow(1, 1, 1));
-        let maha = (d * ex.clone().square() - (c2 * ex * ey.clone()).mul_scalar(2.0)
-            + a * ey.square())
-            / det.clone();
-        let nll = (det.log() + maha).mul_scalar(0.5).add_scalar(LN_2PI);
-        nlls.push(nll.reshape([n]));
         if yaw {
             // Turn by the predicted quaternion (normalised), then back to qw ≥ 0 as the
             // features write a yaw.
@@ -245,7 +199,6 @@ pub fn forward_rollout(net: &TPoseNet, b: &RolloutBatch, spec: &FeatureSpec) -> 
         raw: Tensor::stack(raws, 0),
         dist: Tensor::stack(dists, 0),
         yaw_err: Tensor::stack(yaw_errs, 0),
-        spread_nll: Tensor::stack(nlls, 0),
     }
 }
 
@@ -321,27 +274,5 @@ mod tests {
             );
         }
         assert!(dist[first + 11] > 0.05, "a random head drifts away");
-        // The first predicted step's spread is that step's own Gaussian: the one-step loss's.
-        let raw: Vec<f32> = super::super::net::values(out.raw);
-        let nll: Vec<f32> = super::super::net::values(out.spread_nll);
-        let r = &raw[first * 7..first * 7 + 7];
-        let p = &traj[0][0][0];
-        let truth = &poses[observed.len()];
-        let reference = super::super::step_loss(
-            &[
-                0.0,
-                0.0,
-                f64::from(r[2]),
-                f64::from(r[3]),
-                f64::from(r[4]),
-                0.0,
-                1.0,
-            ],
-            &[p.x - truth.x, p.y - truth.y, 0.0, 1.0],
-            0.0,
-        );
-        let got = f64::from(nll[first]);
-        assert!((got - reference).abs() < 1e-2, "{got} vs {reference}");
-        assert!(nll[first + 11].is_finite());
     }
 }
