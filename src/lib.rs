@@ -11,7 +11,8 @@
 //!   multi-step sampled prediction over any step model.
 //! - [`metrics`]: ADE, FDE, AEDE, best-of-K, calibration; [`eval`]: the evaluator and the ETH/UCY
 //!   benchmark.
-//! - [`train`] (feature `train`): the burn trainer, validation through the exported file.
+//! - [`train`] (feature `train`): the burn trainer (teacher forcing as in the paper, or rollout
+//!   training: the rollout inside the graph), validation through the exported file.
 //! - [`api`]: the generated `tpose.v1` gRPC types; [`server`]: the prediction service
 //!   (`serve(listener, state, shutdown)`), sessions, configuration, metrics.
 //! - [`loadgen`]: the load generator of the benchmarks (N streams × M tracks at R Hz).
