@@ -6,3 +6,14 @@ tonic::include_proto!("tpose.v1");
 
 /// The encoded `FileDescriptorSet` of the API, for reflection.
 pub const FILE_DESCRIPTOR_SET: &[u8] = tonic::include_file_descriptor_set!("tpose_descriptor");
+
+impl From<&crate::pose::Pose> for TimedPose {
+    fn from(p: &crate::pose::Pose) -> Self {
+        TimedPose {
+            t: p.t,
+            x: p.x,
+            y: p.y,
+            yaw: Some(p.yaw),
+        }
+    }
+}

@@ -168,42 +168,42 @@ impl FeatureSpec {
     /// Unnormalised features of the last pose of `ctx` (oldest first); `None` when `ctx` holds
     /// fewer than [`FeatureSpec::context`] poses.
     pub fn raw(&self, ctx: &[Pose]) -> Option<Vec<f64>> {
+        self.raw_array(ctx).map(|(f, n)| f[..n].to_vec())
+    }
+
+    /// [`FeatureSpec::raw`] in a fixed array and its length: the serving path encodes every
+    /// rollout row at every step, and this allocates nothing.
+    fn raw_array(&self, ctx: &[Pose]) -> Option<([f64; MAX_DIM], usize)> {
         let n = self.context();
         let ctx = ctx.get(ctx.len().checked_sub(n)?..)?;
         let cur = ctx.last()?;
-        let mut f = Vec::with_capacity(self.dim());
+        let mut f = [0.0; MAX_DIM];
         let mut yaw = cur.yaw;
-        match self.position_mode {
-            PositionMode::Absolute => f.extend([cur.x, cur.y]),
-            PositionMode::Relative => f.extend([cur.x - ctx[0].x, cur.y - ctx[0].y]),
+        [f[0], f[1]] = match self.position_mode {
+            PositionMode::Absolute => [cur.x, cur.y],
+            PositionMode::Relative => [cur.x - ctx[0].x, cur.y - ctx[0].y],
             PositionMode::Heading => {
                 let (before, prev) = (&ctx[0], &ctx[1]);
-                f.extend(to_frame(
-                    motion_frame(before, prev),
-                    cur.x - prev.x,
-                    cur.y - prev.y,
-                ));
                 yaw = wrap_angle(cur.yaw - motion_frame(prev, cur));
+                to_frame(motion_frame(before, prev), cur.x - prev.x, cur.y - prev.y)
             }
-        }
+        };
         if self.variant != Variant::TwoD {
-            let (qz, qw) = yaw_to_quat(yaw);
-            f.extend([qz, qw]);
+            (f[2], f[3]) = yaw_to_quat(yaw);
         }
         if self.variant == Variant::TPose {
-            let (day, hours) = time_context(cur.t, self.utc_offset_s);
-            f.extend([day, hours]);
+            (f[4], f[5]) = time_context(cur.t, self.utc_offset_s);
         }
-        Some(f)
+        Some((f, self.dim()))
     }
 
     /// Normalised features of the last pose of `ctx` written into `out` (length `dim()`), as f32
     /// for the model. Returns `false` (and leaves `out` alone) when `ctx` is too short.
     pub fn encode_into(&self, ctx: &[Pose], out: &mut [f32]) -> bool {
-        let Some(raw) = self.raw(ctx) else {
+        let Some((raw, n)) = self.raw_array(ctx) else {
             return false;
         };
-        for (((o, r), m), s) in out.iter_mut().zip(&raw).zip(&self.mean).zip(&self.std) {
+        for (((o, r), m), s) in out.iter_mut().zip(&raw[..n]).zip(&self.mean).zip(&self.std) {
             *o = ((r - m) / s) as f32;
         }
         true
@@ -252,7 +252,7 @@ impl FeatureSpec {
         let (mut n, mut sum, mut sq) = (0usize, vec![0.0; dim], vec![0.0; dim]);
         for tr in tracks {
             for end in 1..=tr.poses.len() {
-                if let Some(raw) = self.raw(&tr.poses[..end]) {
+                if let Some((raw, _)) = self.raw_array(&tr.poses[..end]) {
                     n += 1;
                     for d in 0..dim {
                         sum[d] += raw[d];
@@ -355,6 +355,9 @@ fn to_frame(angle: f64, x: f64, y: f64) -> [f64; 2] {
 pub fn base_displacement(prev: &Pose, cur: &Pose) -> (f64, f64) {
     (cur.x - prev.x, cur.y - prev.y)
 }
+
+/// The longest feature vector (`tpose`).
+const MAX_DIM: usize = 6;
 
 fn dim_of(variant: Variant) -> usize {
     match variant {

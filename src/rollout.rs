@@ -44,33 +44,29 @@ pub struct WarmState {
     pub params: [f32; PARAMS],
     /// The latest poses the state has seen, oldest first: at least two (the prediction is
     /// relative to their displacement) and at most [`RECENT`].
-    pub recent: Vec<Pose>,
+    pub recent: RecentPoses,
 }
 
 /// Poses a [`WarmState`] keeps: the most any feature's context reads.
 pub const RECENT: usize = 3;
 
-impl WarmState {
-    /// The latest pose seen.
-    pub fn last(&self) -> Option<&Pose> {
-        self.recent.last()
-    }
-}
-
-/// The last `RECENT` poses of `poses`.
-fn recent_of(poses: &[Pose]) -> Vec<Pose> {
-    poses[poses.len().saturating_sub(RECENT)..].to_vec()
-}
-
-/// A rollout row's latest poses, oldest first, in place (no allocation per row and step).
-#[derive(Clone, Copy)]
-struct RecentPoses {
+/// The latest (at most [`RECENT`]) poses of a track or rollout row, oldest first, in place:
+/// rollouts copy and extend them per row and step without allocating.
+#[derive(Debug, Clone, Copy)]
+pub struct RecentPoses {
     poses: [Pose; RECENT],
     len: usize,
 }
 
+impl PartialEq for RecentPoses {
+    fn eq(&self, other: &Self) -> bool {
+        self.as_slice() == other.as_slice()
+    }
+}
+
 impl RecentPoses {
-    fn new(from: &[Pose]) -> Self {
+    /// The last [`RECENT`] poses of `from`.
+    pub fn new(from: &[Pose]) -> Self {
         let from = &from[from.len().saturating_sub(RECENT)..];
         let mut poses = [Pose::new(0.0, 0.0, 0.0, 0.0); RECENT];
         poses[..from.len()].copy_from_slice(from);
@@ -90,7 +86,7 @@ impl RecentPoses {
         }
     }
 
-    fn as_slice(&self) -> &[Pose] {
+    pub fn as_slice(&self) -> &[Pose] {
         &self.poses[..self.len]
     }
 }
@@ -151,7 +147,7 @@ pub fn advance(
         .zip(sequences)
         .map(|(start, seq)| {
             let (h, c, params, mut poses) = match start {
-                Some(w) => (w.h, w.c, Some(w.params), w.recent),
+                Some(w) => (w.h, w.c, Some(w.params), w.recent.as_slice().to_vec()),
                 None => (zero_state(model), zero_state(model), None, Vec::new()),
             };
             let first = poses.len().max(spec.min_history() - 1);
@@ -199,7 +195,7 @@ pub fn advance(
                 h: j.h,
                 c: j.c,
                 params,
-                recent: recent_of(&j.poses),
+                recent: RecentPoses::new(&j.poses),
             }),
             _ => Err(Error::InvalidArgument(format!(
                 "a history needs at least {} poses before the model can predict",
@@ -292,9 +288,7 @@ pub fn rollout_full(
     // Rollout r = track i, copy j at index i * k + j.
     let n = warm.len() * k;
     let mut params: Vec<[f32; PARAMS]> = (0..n).map(|r| warm[r / k].params).collect();
-    let mut recent: Vec<RecentPoses> = (0..n)
-        .map(|r| RecentPoses::new(&warm[r / k].recent))
-        .collect();
+    let mut recent: Vec<RecentPoses> = (0..n).map(|r| warm[r / k].recent).collect();
     // The batch's recurrent state stays `[L, n, H]` from step to step: rows never change.
     let rows_h: Vec<&[f32]> = (0..n).map(|r| warm[r / k].h.as_slice()).collect();
     let rows_c: Vec<&[f32]> = (0..n).map(|r| warm[r / k].c.as_slice()).collect();

@@ -87,15 +87,7 @@ fn obs(id: &str, p: &Pose) -> api::Observation {
 
 /// A track's poses as a re-warm / Predict history.
 fn timed(poses: &[Pose]) -> Vec<api::TimedPose> {
-    poses
-        .iter()
-        .map(|p| api::TimedPose {
-            t: p.t,
-            x: p.x,
-            y: p.y,
-            yaw: Some(p.yaw),
-        })
-        .collect()
+    poses.iter().map(api::TimedPose::from).collect()
 }
 
 fn opts(horizon: u32, samples: u32, mode: api::RolloutMode) -> Option<api::PredictionOptions> {
@@ -168,6 +160,33 @@ fn zara1() -> Vec<tpose::track::Track> {
     )
     .unwrap_or_else(|e| panic!("{e}"))
     .tracks
+}
+
+/// Asserts that a served 12-step mean prediction is the offline evaluator's within 0.1 mm, and
+/// returns the offline steps.
+fn assert_offline_mean(
+    served: &api::Prediction,
+    offline: &tpose::predictor::LstmPredictor,
+    hist: &[Pose],
+) -> Vec<tpose::forecast::StepForecast> {
+    use tpose::predictor::{PredictOptions, Predictor};
+    let po = PredictOptions {
+        horizon: 12,
+        dt: 0.4,
+        samples: 0,
+        seed: 0,
+    };
+    let mut f = offline
+        .predict(&[hist], &po)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let steps = f.pop().map(|f| f.steps).unwrap_or_default();
+    for (s, o) in served.steps.iter().zip(&steps) {
+        assert!(
+            (s.x - o.x).abs() < 1e-4 && (s.y - o.y).abs() < 1e-4,
+            "served {s:?} offline {o:?}"
+        );
+    }
+    steps
 }
 
 fn prediction(r: &api::TrackResult) -> &api::Prediction {
@@ -275,7 +294,7 @@ async fn real_tracks_stream_frame_by_frame() {
 /// evaluator's for the same window (features from the shared module on both sides).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn mean_mode_equals_the_offline_evaluator() {
-    use tpose::predictor::{LstmPredictor, PredictOptions, Predictor};
+    use tpose::predictor::LstmPredictor;
     let server = start(config()).await;
     let mut c = server.client().await;
     let tracks = zara1();
@@ -288,20 +307,8 @@ async fn mean_mode_equals_the_offline_evaluator() {
         let frames: Vec<_> = track_frames("a", hist, opts(12, 1, api::RolloutMode::Mean));
         let r = stream(&mut c, frames).await;
         let served = prediction(&r[7].results[0]).clone();
-        let po = PredictOptions {
-            horizon: 12,
-            dt: 0.4,
-            samples: 0,
-            seed: 0,
-        };
-        let f = offline
-            .predict(&[hist], &po)
-            .unwrap_or_else(|e| panic!("{e}"));
-        for (s, o) in served.steps.iter().zip(&f[0].steps) {
-            assert!(
-                (s.x - o.x).abs() < 1e-4 && (s.y - o.y).abs() < 1e-4,
-                "served {s:?} offline {o:?}"
-            );
+        let f = assert_offline_mean(&served, &offline, hist);
+        for (s, o) in served.steps.iter().zip(&f) {
             assert!((s.t - o.t).abs() < 1e-9);
         }
     }
@@ -715,7 +722,7 @@ async fn model_info_health_and_shutdown() {
 async fn a_heading_model_warms_up_on_three_poses() {
     use tpose::features::{FeatureSpec, PositionMode, Variant};
     use tpose::model::{TractModel, export_onnx};
-    use tpose::predictor::{LstmPredictor, PredictOptions, Predictor};
+    use tpose::predictor::LstmPredictor;
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut meta = TractModel::load(&root.join("models/default.onnx"))
         .unwrap_or_else(|e| panic!("{e}"))
@@ -768,21 +775,7 @@ async fn a_heading_model_warms_up_on_three_poses() {
     prediction(&r[7].results[1]);
     let served = prediction(&r[7].results[0]).clone();
     let offline = LstmPredictor::load(&path).unwrap_or_else(|e| panic!("{e}"));
-    let po = PredictOptions {
-        horizon: 12,
-        dt: 0.4,
-        samples: 0,
-        seed: 0,
-    };
-    let f = offline
-        .predict(&[hist], &po)
-        .unwrap_or_else(|e| panic!("{e}"));
-    for (s, o) in served.steps.iter().zip(&f[0].steps) {
-        assert!(
-            (s.x - o.x).abs() < 1e-4 && (s.y - o.y).abs() < 1e-4,
-            "served {s:?} offline {o:?}"
-        );
-    }
+    assert_offline_mean(&served, &offline, hist);
     // Not constant velocity: the head's corrections are in the served answer.
     let (a, b) = (&hist[6], &hist[7]);
     let cv = (b.x + 12.0 * (b.x - a.x), b.y + 12.0 * (b.y - a.y));

@@ -39,16 +39,19 @@ fn small(seed: u64) -> TrainConfig {
     }
 }
 
-fn run(cfg: &TrainConfig, train_ds: &Dataset, val: &Dataset) -> Trained {
-    let job = TrainJob {
+fn job<'a>(train_ds: &'a Dataset, val: &'a Dataset) -> TrainJob<'a> {
+    TrainJob {
         train: train_ds,
         val,
         data_desc: "zara1 fold slice".into(),
         split_desc: "val".into(),
         checkpoint: None,
         resume: false,
-    };
-    train(cfg, job, &mut |_| {}).unwrap_or_else(|e| panic!("{e}"))
+    }
+}
+
+fn run(cfg: &TrainConfig, train_ds: &Dataset, val: &Dataset) -> Trained {
+    train(cfg, job(train_ds, val), &mut |_| {}).unwrap_or_else(|e| panic!("{e}"))
 }
 
 #[test]
@@ -134,20 +137,12 @@ fn rollout_training_learns_and_heading_mode_trains() {
     };
     let h = run(&heading, &tr, &val);
     assert!(h.meta.validation.ade.is_finite() && h.meta.features.min_history() == 3);
-    let job = TrainJob {
-        train: &tr,
-        val: &val,
-        data_desc: String::new(),
-        split_desc: String::new(),
-        checkpoint: None,
-        resume: false,
-    };
     let err = train(
         &TrainConfig {
             rollout_steps: 12,
             ..heading
         },
-        job,
+        job(&tr, &val),
         &mut |_| {},
     )
     .err()

@@ -58,15 +58,7 @@ pub(crate) fn prediction(
         r.trajectories
             .iter()
             .map(|t| api::Trajectory {
-                poses: t
-                    .iter()
-                    .map(|p| api::TimedPose {
-                        t: p.t,
-                        x: p.x,
-                        y: p.y,
-                        yaw: Some(p.yaw),
-                    })
-                    .collect(),
+                poses: t.iter().map(api::TimedPose::from).collect(),
             })
             .collect()
     } else {

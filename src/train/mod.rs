@@ -4,19 +4,21 @@
 //! stopping on validation ADE, a resumable checkpoint, and the σ scale calibrated on validation.
 
 mod batch;
+mod checkpoint;
 mod loss;
 mod net;
 mod rollout_loss;
 mod validate;
 
 pub use batch::batch_inputs;
+pub use checkpoint::Checkpoint;
 pub use loss::{sequence_loss, step_loss};
 pub use net::{TPoseNet, init_weights};
 use validate::thin;
 pub use validate::{as_predictor, baseline_on_validation, calibrate, validate};
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use burn::grad_clipping::GradientClippingConfig;
@@ -123,42 +125,6 @@ pub struct EpochLog {
     pub val_ade: f64,
     pub val_fde: f64,
     pub seconds: f64,
-}
-
-/// A resumable training state, written after every epoch.
-#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
-pub struct Checkpoint {
-    pub config: TrainConfig,
-    pub features: FeatureSpec,
-    pub weights: LstmWeights,
-    pub best: LstmWeights,
-    pub best_epoch: usize,
-    pub best_ade: f64,
-    pub log: Vec<EpochLog>,
-}
-
-impl Checkpoint {
-    pub fn save(&self, path: &Path) -> Result<()> {
-        let json = serde_json::to_vec(self).map_err(|e| Error::InvalidArgument(e.to_string()))?;
-        let tmp = path.with_extension("tmp");
-        std::fs::write(&tmp, json)
-            .and_then(|()| std::fs::rename(&tmp, path))
-            .map_err(|source| Error::Io {
-                path: path.to_path_buf(),
-                source,
-            })
-    }
-
-    pub fn load(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|source| Error::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        serde_json::from_slice(&bytes).map_err(|e| Error::Model {
-            path: path.display().to_string(),
-            msg: format!("not a tpose checkpoint: {e}"),
-        })
-    }
 }
 
 /// Inputs of a run besides the configuration.
