@@ -52,6 +52,8 @@ def main():
         p(f"fp32 peak of one core: {peak['fma_pipes']} FMA pipes × {peak['lanes']} lanes × 2 FLOP × "
           f"{peak['mhz']:.0f} MHz = **{peak['gflops_per_core']:.1f} GFLOP/s** ({peak['cpu']}, "
           f"family {peak['family']} model {peak['model']}; the derivation is in `benches/step.rs`).\n")
+        p(f"tract kernels: `kernels = auto` → TRACT_CPU_ISA `{peak.get('tract_cpu_isa') or '(native)'}` "
+          "(`src/model/kernels.rs`).\n")
     p("| model | batch | tract (µs) | onnxruntime (µs) | tract / onnxruntime | tract GFLOP/s | of peak |")
     p("|---|---|---|---|---|---|---|")
     for t in tract:

@@ -37,7 +37,7 @@ fn measured_mhz(add_latency_cycles: f64) -> f64 {
     n as f64 * add_latency_cycles / secs / 1e6
 }
 
-fn peak_json() -> String {
+fn peak_json(tract_cpu_isa: &str) -> String {
     let flags = cpuinfo("flags").unwrap_or_default();
     let has = |f: &str| flags.split_whitespace().any(|x| x == f);
     let family: u32 = cpuinfo("cpu family")
@@ -61,7 +61,7 @@ fn peak_json() -> String {
     let per_core = fma_pipes as f64 * lanes as f64 * 2.0 * mhz / 1e3;
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     format!(
-        "{{\"peak\":true,\"cpu\":{:?},\"family\":{family},\"model\":{model},\"mhz\":{mhz:.0},\"nominal_mhz\":{nominal},\"measured_mhz\":{measured:.0},\"lanes\":{lanes},\"fma_pipes\":{fma_pipes},\"cores\":{cores},\"gflops_per_core\":{per_core:.1}}}",
+        "{{\"peak\":true,\"cpu\":{:?},\"family\":{family},\"model\":{model},\"mhz\":{mhz:.0},\"nominal_mhz\":{nominal},\"measured_mhz\":{measured:.0},\"lanes\":{lanes},\"fma_pipes\":{fma_pipes},\"cores\":{cores},\"gflops_per_core\":{per_core:.1},\"tract_cpu_isa\":{tract_cpu_isa:?}}}",
         cpuinfo("model name").unwrap_or_default()
     )
 }
@@ -80,7 +80,16 @@ fn main() {
     } else {
         args.iter().map(std::path::PathBuf::from).collect()
     };
-    println!("{}", peak_json());
+    // The server's kernel choice (`kernels` = auto unless TPOSE_KERNELS says otherwise).
+    let kernels = std::env::var("TPOSE_KERNELS").unwrap_or_else(|_| "auto".into());
+    let isa = match tpose::model::kernels::Kernels::parse(&kernels) {
+        Ok(k) => tpose::model::kernels::choose(k).unwrap_or_default(),
+        Err(e) => {
+            eprintln!("{e}");
+            return;
+        }
+    };
+    println!("{}", peak_json(&isa));
     for path in models {
         let m = match TractModel::load(&path) {
             Ok(m) => m,

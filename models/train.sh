@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Trains the shipped models, one command each (the model cards quote them). Usage:
-#   models/train.sh default | default-l3 | eth-ucy-pose | eth-ucy-2d | lcas | atc | ablation | all
+#   models/train.sh default | default-l3 | eth-ucy-pose | eth-ucy-2d | lcas | atc | ablation |
+#                   calibrate | all
 # Reads $TPOSE_DATA (default ../shared/data); writes models/; logs to models/logs/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -73,6 +74,25 @@ atc() {
   done
 }
 
+# The 1σ / 2σ regions of every shipped model, fitted on all windows of its validation data
+# (train fits them on at most 3000); rewrites only the files' metadata.
+calibrate() {
+  local f v m
+  cal() { # name, model, flags…
+    local name=$1; shift
+    echo "== calibrate $name" >&2
+    $T calibrate "$@" > "models/logs/calibrate-$name.json"
+  }
+  for f in eth hotel univ zara1 zara2; do
+    for v in pose 2d; do cal "eth-ucy-$f-$v" "models/eth-ucy/$f-$v.onnx" --data "$D/eth-ucy/$f/val"; done
+  done
+  for m in default default-l3; do
+    cal "$m" "models/$m.onnx" --data "$D/eth-ucy/eth/val" --data "$D/eth-ucy/hotel/val/biwi_eth_val.txt"
+  done
+  cal lcas-pose models/lcas-pose.onnx --data "$D/lcas" --val-fraction 0.33
+  for v in 2d pose tpose; do cal "atc-$v" "models/atc-$v.onnx" --data "$D/atc" --val-fraction 0.2; done
+}
+
 case "${1:-all}" in
   default) general default 1 "${ROLLOUT[@]}" ;;
   default-l3) general default-l3 3 ;;
@@ -81,6 +101,7 @@ case "${1:-all}" in
   lcas) lcas ;;
   atc) atc ;;
   ablation) ablation ;;
-  all) general default 1 "${ROLLOUT[@]}"; general default-l3 3; eth_ucy pose; eth_ucy 2d; lcas; atc ;;
-  *) echo "usage: $0 default|default-l3|eth-ucy-pose|eth-ucy-2d|lcas|atc|ablation|all" >&2; exit 2 ;;
+  calibrate) calibrate ;;
+  all) general default 1 "${ROLLOUT[@]}"; general default-l3 3; eth_ucy pose; eth_ucy 2d; lcas; atc; calibrate ;;
+  *) echo "usage: $0 default|default-l3|eth-ucy-pose|eth-ucy-2d|lcas|atc|ablation|calibrate|all" >&2; exit 2 ;;
 esac

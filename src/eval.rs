@@ -52,8 +52,15 @@ pub struct EvalReport {
     pub per_step_ade: Vec<f64>,
     pub per_step_aede_deg: Option<Vec<f64>>,
     pub best_of_k: Option<BestOfK>,
+    /// Coverage of the regions the predictor states (calibrated radii, else the Gaussian's).
     pub coverage_1sigma: Option<Coverage>,
     pub coverage_2sigma: Option<Coverage>,
+    /// Coverage of the plain 1σ / 2σ ellipses, when the regions are calibrated.
+    pub gaussian_coverage_1sigma: Option<Coverage>,
+    pub gaussian_coverage_2sigma: Option<Coverage>,
+    /// Squared Mahalanobis distance of each true position, `[step][window]`.
+    #[serde(skip)]
+    pub mahalanobis2: Vec<Vec<f64>>,
     pub tracks: usize,
     pub load: LoadReport,
 }
@@ -107,6 +114,9 @@ pub fn evaluate(ds: &Dataset, predictor: &dyn Predictor, o: &EvalOptions) -> Res
         best_of_k: m.best_of_k,
         coverage_1sigma: m.coverage_1sigma,
         coverage_2sigma: m.coverage_2sigma,
+        gaussian_coverage_1sigma: m.gaussian_coverage_1sigma,
+        gaussian_coverage_2sigma: m.gaussian_coverage_2sigma,
+        mahalanobis2: m.mahalanobis2,
         tracks: ds.tracks.len(),
         load: ds.report.clone(),
     })
@@ -128,6 +138,9 @@ pub struct Average {
     pub fde: Option<f64>,
     pub aede_deg: Option<f64>,
     pub best_of_k: Option<BestOfK>,
+    /// Shares inside the stated 1σ / 2σ regions.
+    pub coverage_1sigma: Option<f64>,
+    pub coverage_2sigma: Option<f64>,
 }
 
 /// The standard ETH/UCY protocol: for each fold, the predictor of that fold (trained without the
@@ -166,6 +179,8 @@ pub fn benchmark_eth_ucy(
         fde: mean(&|r| r.fde),
         aede_deg: mean(&|r| r.aede_deg),
         best_of_k,
+        coverage_1sigma: mean(&|r| r.coverage_1sigma.as_ref().map(|c| c.all)),
+        coverage_2sigma: mean(&|r| r.coverage_2sigma.as_ref().map(|c| c.all)),
     };
     Ok(BenchmarkReport {
         benchmark: "eth-ucy".into(),
@@ -203,26 +218,59 @@ impl EvalReport {
                 b.k, b.ade, b.fde
             );
         }
-        let _ = writeln!(s, "  step  t(s)   ADE(m)  AEDE(°)  in 1σ   in 2σ");
+        let calibrated = self.gaussian_coverage_1sigma.is_some();
+        let _ = writeln!(
+            s,
+            "  step  t(s)   ADE(m)  AEDE(°)  in 1σ   in 2σ{}",
+            if calibrated {
+                "   (plain ellipses: 1σ  2σ)"
+            } else {
+                ""
+            }
+        );
+        let pct = |c: &Option<Coverage>, h: usize| c.as_ref().map(|c| 100.0 * c.per_step[h]);
         for h in 0..self.per_step_ade.len() {
             let aede = self.per_step_aede_deg.as_ref().map(|v| v[h]);
-            let c1 = self.coverage_1sigma.as_ref().map(|c| 100.0 * c.per_step[h]);
-            let c2 = self.coverage_2sigma.as_ref().map(|c| 100.0 * c.per_step[h]);
-            let _ = writeln!(
+            let _ = write!(
                 s,
                 "  {:>4}  {:>5.1}  {:>6.3}  {:>7}  {:>6}  {:>6}",
                 h + 1,
                 (h + 1) as f64 * self.dt,
                 self.per_step_ade[h],
                 cell(aede, 1),
-                cell(c1, 1),
-                cell(c2, 1)
+                cell(pct(&self.coverage_1sigma, h), 1),
+                cell(pct(&self.coverage_2sigma, h), 1)
             );
+            if calibrated {
+                let _ = write!(
+                    s,
+                    "                   {:>6}  {:>6}",
+                    cell(pct(&self.gaussian_coverage_1sigma, h), 1),
+                    cell(pct(&self.gaussian_coverage_2sigma, h), 1)
+                );
+            }
+            let _ = writeln!(s);
         }
         if let (Some(c1), Some(c2)) = (&self.coverage_1sigma, &self.coverage_2sigma) {
             let _ = writeln!(
                 s,
-                "  coverage: {:.1} % in 1σ (calibrated 39.3 %), {:.1} % in 2σ (86.5 %)",
+                "  coverage: {:.1} % in 1σ (calibrated 39.3 %), {:.1} % in 2σ (86.5 %){}",
+                100.0 * c1.all,
+                100.0 * c2.all,
+                if calibrated {
+                    " in the model's fitted regions"
+                } else {
+                    ""
+                }
+            );
+        }
+        if let (Some(c1), Some(c2)) = (
+            &self.gaussian_coverage_1sigma,
+            &self.gaussian_coverage_2sigma,
+        ) {
+            let _ = writeln!(
+                s,
+                "  plain 1σ / 2σ ellipses of the samples' covariance: {:.1} % / {:.1} %",
                 100.0 * c1.all,
                 100.0 * c2.all
             );
@@ -242,20 +290,22 @@ impl BenchmarkReport {
         );
         let _ = writeln!(
             s,
-            "  {:<8} {:>7} {:>7} {:>7} {:>8} {:>9} {:>9}",
-            "scene", "windows", "ADE", "FDE", "AEDE(°)", "minADE_K", "minFDE_K"
+            "  {:<8} {:>7} {:>7} {:>7} {:>8} {:>9} {:>9} {:>6} {:>6}",
+            "scene", "windows", "ADE", "FDE", "AEDE(°)", "minADE_K", "minFDE_K", "in1σ%", "in2σ%"
         );
         let row = |s: &mut String, name: &str, w: String, a: &Average| {
             let _ = writeln!(
                 s,
-                "  {:<8} {:>7} {:>7} {:>7} {:>8} {:>9} {:>9}",
+                "  {:<8} {:>7} {:>7} {:>7} {:>8} {:>9} {:>9} {:>6} {:>6}",
                 name,
                 w,
                 cell(a.ade, 3),
                 cell(a.fde, 3),
                 cell(a.aede_deg, 1),
                 cell(a.best_of_k.as_ref().map(|b| b.ade), 3),
-                cell(a.best_of_k.as_ref().map(|b| b.fde), 3)
+                cell(a.best_of_k.as_ref().map(|b| b.fde), 3),
+                cell(a.coverage_1sigma.map(|c| 100.0 * c), 1),
+                cell(a.coverage_2sigma.map(|c| 100.0 * c), 1)
             );
         };
         for r in &self.scenes {
@@ -264,6 +314,8 @@ impl BenchmarkReport {
                 fde: r.fde,
                 aede_deg: r.aede_deg,
                 best_of_k: r.best_of_k.clone(),
+                coverage_1sigma: r.coverage_1sigma.as_ref().map(|c| c.all),
+                coverage_2sigma: r.coverage_2sigma.as_ref().map(|c| c.all),
             };
             row(&mut s, &r.dataset, r.windows.to_string(), &a);
         }

@@ -3,6 +3,7 @@
 
 use nalgebra::{Matrix2, Vector2};
 
+use crate::calibration::RegionRadii;
 use crate::pose::{Pose, wrap_angle};
 
 /// A 2-D Gaussian of a future position (metres, metres²).
@@ -39,6 +40,9 @@ pub struct StepForecast {
     pub yaw_spread: Option<f64>,
     /// The predicted position distribution, if the predictor gives one.
     pub position: Option<Gaussian2>,
+    /// How far out in `position`'s Mahalanobis units its 1σ and 2σ regions lie: the Gaussian's
+    /// 1 and 2, or the model's calibrated radii.
+    pub regions: RegionRadii,
 }
 
 /// A prediction of one person's next `horizon` steps.
@@ -79,6 +83,7 @@ pub fn summarize(samples: &[Vec<Pose>]) -> Vec<StepForecast> {
                 yaw: Some(wrap_angle(sin.atan2(cos))),
                 yaw_spread: Some((-2.0 * r.ln()).sqrt()),
                 position: Some(Gaussian2 { mean, cov }),
+                regions: RegionRadii::GAUSSIAN,
             }
         })
         .collect()

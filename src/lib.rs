@@ -10,7 +10,7 @@
 //! - [`model`]: the step model (weights, ONNX export, metadata, tract); [`rollout`]: warm-up and
 //!   multi-step sampled prediction over any step model.
 //! - [`metrics`]: ADE, FDE, AEDE, best-of-K, calibration; [`eval`]: the evaluator and the ETH/UCY
-//!   benchmark.
+//!   benchmark; [`calibration`]: the sampled prediction's 1σ / 2σ regions fitted on validation.
 //! - [`train`] (feature `train`): the burn trainer (teacher forcing as in the paper, or rollout
 //!   training: the rollout inside the graph), validation through the exported file.
 //! - [`api`]: the generated `tpose.v1` gRPC types; [`server`]: the prediction service
@@ -21,6 +21,7 @@
 #![forbid(unsafe_code)]
 
 pub mod api;
+pub mod calibration;
 pub mod data;
 pub mod error;
 pub mod eval;

@@ -3,6 +3,7 @@
 
 use nalgebra::Vector2;
 
+use crate::calibration::RegionRadii;
 use crate::forecast::Forecast;
 use crate::pose::{Pose, angle_distance};
 
@@ -51,8 +52,16 @@ pub struct Metrics {
     pub per_step_ade: Vec<f64>,
     pub per_step_aede_deg: Option<Vec<f64>>,
     pub best_of_k: Option<BestOfK>,
+    /// Coverage of the regions the predictor states (its calibrated radii, else the Gaussian's).
     pub coverage_1sigma: Option<Coverage>,
     pub coverage_2sigma: Option<Coverage>,
+    /// Coverage of the plain 1σ / 2σ ellipses, when the predictor states calibrated regions.
+    pub gaussian_coverage_1sigma: Option<Coverage>,
+    pub gaussian_coverage_2sigma: Option<Coverage>,
+    /// Squared Mahalanobis distance of every true position, `[step][window]` (what the regions
+    /// are fitted on).
+    #[serde(skip)]
+    pub mahalanobis2: Vec<Vec<f64>>,
 }
 
 /// Accumulates metrics window by window.
@@ -66,6 +75,10 @@ pub struct MetricsAccumulator {
     best: Option<(usize, f64, f64)>,
     inside1: Vec<usize>,
     inside2: Vec<usize>,
+    gaussian1: Vec<usize>,
+    gaussian2: Vec<usize>,
+    calibrated: bool,
+    d2: Vec<Vec<f64>>,
     gauss_windows: usize,
 }
 
@@ -80,6 +93,10 @@ impl MetricsAccumulator {
             best: None,
             inside1: vec![0; pred],
             inside2: vec![0; pred],
+            gaussian1: vec![0; pred],
+            gaussian2: vec![0; pred],
+            calibrated: false,
+            d2: vec![Vec::new(); pred],
             gauss_windows: 0,
         }
     }
@@ -115,8 +132,13 @@ impl MetricsAccumulator {
             for (h, (s, t)) in f.steps.iter().zip(truth).enumerate() {
                 if let Some(g) = s.position {
                     let d2 = g.mahalanobis2(Vector2::new(t.x, t.y));
-                    self.inside1[h] += usize::from(d2 <= 1.0);
-                    self.inside2[h] += usize::from(d2 <= 4.0);
+                    let r = s.regions;
+                    self.calibrated |= r != RegionRadii::GAUSSIAN;
+                    self.inside1[h] += usize::from(d2 <= r.inner * r.inner);
+                    self.inside2[h] += usize::from(d2 <= r.outer * r.outer);
+                    self.gaussian1[h] += usize::from(d2 <= 1.0);
+                    self.gaussian2[h] += usize::from(d2 <= 4.0);
+                    self.d2[h].push(d2);
                 }
             }
         }
@@ -151,6 +173,9 @@ impl MetricsAccumulator {
                 }),
             coverage_1sigma: coverage(&self.inside1),
             coverage_2sigma: coverage(&self.inside2),
+            gaussian_coverage_1sigma: coverage(&self.gaussian1).filter(|_| self.calibrated),
+            gaussian_coverage_2sigma: coverage(&self.gaussian2).filter(|_| self.calibrated),
+            mahalanobis2: self.d2,
         }
     }
 }
@@ -170,6 +195,7 @@ mod tests {
             yaw: Some(yaw),
             yaw_spread: None,
             position: None,
+            regions: RegionRadii::GAUSSIAN,
         }
     }
 
@@ -248,6 +274,24 @@ mod tests {
         let c2 = m.coverage_2sigma.unwrap_or_else(|| panic!("no coverage"));
         assert!((c1.all - 1.0 / 3.0).abs() < 1e-12);
         assert!((c2.per_step[0] - 2.0 / 3.0).abs() < 1e-12);
+        assert!(m.gaussian_coverage_1sigma.is_none());
+        assert_eq!(m.mahalanobis2, vec![vec![0.25, 2.25, 6.25]]);
+
+        // Stated regions of radius 2 and 3 count 0.5 and 1.5 in, then all three.
+        let mut f = f;
+        f.steps[0].regions = RegionRadii {
+            inner: 2.0,
+            outer: 3.0,
+        };
+        let mut acc = MetricsAccumulator::new(1);
+        for r in [0.5, 1.5, 2.5] {
+            acc.add(&[Pose::new(1.0, r, 0.0, 0.0)], &f);
+        }
+        let m = acc.finish();
+        let all = |c: Option<Coverage>| c.map(|c| c.all).unwrap_or(f64::NAN);
+        assert!((all(m.coverage_1sigma) - 2.0 / 3.0).abs() < 1e-12);
+        assert!((all(m.coverage_2sigma) - 1.0).abs() < 1e-12);
+        assert!((all(m.gaussian_coverage_1sigma) - 1.0 / 3.0).abs() < 1e-12);
     }
 
     #[test]

@@ -128,3 +128,40 @@ fn bad_arguments_fail_clearly() {
     ]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown predictor `magic`"));
 }
+
+/// `calibrate` fits a model's 1σ / 2σ regions on validation data and writes them into a copy;
+/// scored on those windows the copy's regions hold 39.3 % and 86.5 % of the true positions.
+#[test]
+fn calibrate_writes_regions_that_hold_their_shares() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let model = root.join("models/default.onnx");
+    let out = std::env::temp_dir().join(format!("tpose-calibrated-{}.onnx", std::process::id()));
+    let data = common::data_root().join("eth-ucy/zara1/val/crowds_zara02_val.txt");
+    let (model, out_s, data) = (
+        model.to_string_lossy(),
+        out.to_string_lossy().into_owned(),
+        data.to_string_lossy(),
+    );
+    let fit = json(&["calibrate", &model, "--data", &data, "--out", &out_s]);
+    assert!(fit["windows"].as_u64().unwrap_or(0) > 100, "{fit}");
+    let inner = fit["regions"]["inner"].as_array().map_or(0, Vec::len);
+    assert_eq!(inner, 12, "{fit}");
+    let info = json(&["info", &out_s]);
+    assert_eq!(info["regions"], fit["regions"]);
+    let v = json(&[
+        "eval",
+        "--data",
+        &data,
+        "--predictor",
+        &out_s,
+        "--seed",
+        "1",
+        "--json",
+    ]);
+    let all = |k: &str| v[k]["all"].as_f64().unwrap_or(f64::NAN);
+    // Other sampling noise than the fit's (other chunks), so within a few points.
+    assert!((all("coverage_1sigma") - 0.393).abs() < 0.04, "{v}");
+    assert!((all("coverage_2sigma") - 0.865).abs() < 0.04, "{v}");
+    assert!(v["gaussian_coverage_1sigma"]["all"].as_f64().is_some());
+    let _ = std::fs::remove_file(&out);
+}

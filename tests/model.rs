@@ -22,6 +22,7 @@ fn meta(spec: &FeatureSpec, layers: usize, hidden: usize) -> ModelMeta {
         trained_horizon: 12,
         trained_obs: 8,
         sigma_scale: 1.0,
+        regions: None,
         data: "test".into(),
         split: "test".into(),
         validation: ValidationMetrics::default(),
@@ -174,6 +175,42 @@ fn damaged_model_files_are_refused_clearly() {
     lying.features = FeatureSpec::new(Variant::TPose, PositionMode::Relative, 0);
     let e = err(&onnx_bytes(&w, &lying).unwrap_or_default());
     assert!(e.contains("bad.onnx"), "{e}");
+    // Fitted regions travel in the file; broken ones are refused by name.
+    let mut fitted = meta(&spec, 1, 16);
+    fitted.regions = Some(RegionCalibration {
+        samples: 20,
+        windows: 100,
+        inner: vec![0.4, 0.6],
+        outer: vec![1.8, 2.1],
+    });
+    let back = TractModel::from_bytes("fitted", &onnx_bytes(&w, &fitted).unwrap_or_default())
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(back.meta, fitted);
+    let mut broken = fitted.clone();
+    broken.regions = Some(RegionCalibration {
+        inner: vec![0.4],
+        ..fitted.regions.clone().unwrap_or_else(|| panic!("regions"))
+    });
+    let e = err(&onnx_bytes(&w, &broken).unwrap_or_default());
+    assert!(e.contains("tpose.regions"), "{e}");
+    // Rewriting the metadata keeps the graph and its weights byte for byte.
+    let dir = std::env::temp_dir().join(format!("tpose-rewrite-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
+    let (from, to) = (dir.join("a.onnx"), dir.join("b.onnx"));
+    std::fs::write(&from, &good).unwrap_or_else(|e| panic!("{e}"));
+    tpose::model::rewrite_meta(&from, &to, &fitted).unwrap_or_else(|e| panic!("{e}"));
+    let graph = |p: &std::path::Path| {
+        let bytes = std::fs::read(p).unwrap_or_default();
+        <tpose_pb::ModelProto as prost::Message>::decode(bytes.as_slice())
+            .unwrap_or_default()
+            .graph
+    };
+    assert_eq!(graph(&from), graph(&to));
+    assert_eq!(
+        TractModel::load(&to).map(|m| m.meta).ok(),
+        Some(fitted.clone())
+    );
+    let _ = std::fs::remove_dir_all(&dir);
     let e = match TractModel::load(std::path::Path::new("/nonexistent/model.onnx")) {
         Ok(_) => panic!("loaded"),
         Err(e) => e.to_string(),
@@ -181,6 +218,7 @@ fn damaged_model_files_are_refused_clearly() {
     assert!(e.contains("/nonexistent/model.onnx"), "{e}");
 }
 
+use tpose::calibration::RegionCalibration;
 use tract_onnx::pb as tpose_pb;
 
 /// Training and serving read the same features the same way: the trainer's whole-sequence

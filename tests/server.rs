@@ -240,6 +240,13 @@ async fn real_tracks_stream_frame_by_frame() {
         frames.push(f);
     }
     let responses = stream(&mut c, frames.clone()).await;
+    let regions = tpose::model::TractModel::load(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/default.onnx"),
+    )
+    .unwrap_or_else(|e| panic!("{e}"))
+    .meta
+    .regions
+    .unwrap_or_else(|| panic!("the default model has no fitted regions"));
     let mut predictions = 0;
     for (f, r) in frames.iter().zip(&responses) {
         assert_eq!(r.frame_id, f.frame_id);
@@ -257,6 +264,12 @@ async fn real_tracks_stream_frame_by_frame() {
             predictions += 1;
             assert_eq!(p.steps.len(), 12);
             for (k, s) in p.steps.iter().enumerate() {
+                // The default model's calibrated regions, step by step.
+                let want = regions.radii(k);
+                assert_eq!(
+                    (s.region_radius_1sigma, s.region_radius_2sigma),
+                    (want.inner, want.outer)
+                );
                 let want_t = f.stamp + 0.4 * (k + 1) as f64;
                 assert!(
                     (s.t - want_t).abs() < 1e-6,
@@ -310,6 +323,8 @@ async fn mean_mode_equals_the_offline_evaluator() {
         let f = assert_offline_mean(&served, &offline, hist);
         for (s, o) in served.steps.iter().zip(&f) {
             assert!((s.t - o.t).abs() < 1e-9);
+            // The regions are fitted for the sampled mode; the mean mode states a Gaussian's.
+            assert_eq!((s.region_radius_1sigma, s.region_radius_2sigma), (1.0, 2.0));
         }
     }
     server.stop().await;

@@ -6,8 +6,11 @@ mod common;
 use tpose::data::{Dataset, LoadOptions, load};
 use tpose::eval::{EvalOptions, evaluate};
 use tpose::features::{PositionMode, Variant};
+use tpose::metrics::{GAUSSIAN2_1SIGMA, GAUSSIAN2_2SIGMA};
 use tpose::predictor::ConstantPosition;
-use tpose::train::{TrainConfig, TrainJob, Trained, train};
+use tpose::train::{
+    CALIBRATION_SAMPLES, TrainConfig, TrainJob, Trained, as_predictor, thin, train,
+};
 
 fn slice(path: &str, every: usize) -> Dataset {
     let mut ds = load(
@@ -80,6 +83,54 @@ fn a_short_run_learns_and_the_seed_decides_the_weights() {
         "model {model_ade} vs constant position {static_ade}"
     );
     assert!(a.meta.sigma_scale > 0.0 && a.meta.validation.coverage_2sigma.is_some());
+
+    // The fitted 1σ / 2σ regions travel in the exported file, and the model scored through it
+    // on the windows they were fitted on states regions that hold 39.3 % and 86.5 % (conformal
+    // quantiles: at least the share, and within one window of it).
+    let regions = a
+        .meta
+        .regions
+        .clone()
+        .unwrap_or_else(|| panic!("no regions"));
+    assert_eq!(regions.inner.len(), 12);
+    assert!(
+        regions
+            .inner
+            .iter()
+            .zip(&regions.outer)
+            .all(|(i, o)| 0.0 < *i && i < o)
+    );
+    let p = as_predictor(&a.weights, &a.meta).unwrap_or_else(|e| panic!("{e}"));
+    let r = evaluate(
+        &thin(&val, 8, 12, 400),
+        &p,
+        &EvalOptions {
+            samples: CALIBRATION_SAMPLES,
+            seed: 1,
+            batch: 1024,
+            ..EvalOptions::default()
+        },
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let per_step = |c: &Option<tpose::metrics::Coverage>| {
+        c.as_ref().map(|c| c.per_step.clone()).unwrap_or_default()
+    };
+    let n = r.windows as f64;
+    for (want, got) in [
+        (GAUSSIAN2_1SIGMA, per_step(&r.coverage_1sigma)),
+        (GAUSSIAN2_2SIGMA, per_step(&r.coverage_2sigma)),
+    ] {
+        assert_eq!(got.len(), 12);
+        for g in got {
+            // Within a window of the share (the radius is stored as a root, squared again).
+            assert!(g >= want - 1.0 / n && g <= want + 2.0 / n, "{g} vs {want}");
+        }
+    }
+    let plain = r.gaussian_coverage_1sigma.map_or(0.0, |c| c.all);
+    assert!(
+        plain > 0.0,
+        "the plain ellipses' coverage is reported beside"
+    );
 
     let b = run(&small(11), &tr, &val);
     assert_eq!(

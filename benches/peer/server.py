@@ -46,7 +46,15 @@ class Model:
         self.layers = int(meta["tpose.layers"])
         self.hidden = int(meta["tpose.hidden"])
         self.sigma_scale = float(meta["tpose.sigma_scale"])
+        # Calibrated 1-sigma / 2-sigma region radii per step (sampled mode), if fitted.
+        self.regions = json.loads(meta["tpose.regions"]) if "tpose.regions" in meta else None
         self.meta = meta
+
+    def radii(self, h, sampled):
+        if not (sampled and self.regions):
+            return 1.0, 2.0
+        i = min(h, len(self.regions["inner"]) - 1)
+        return self.regions["inner"][i], self.regions["outer"][i]
 
     def features(self, prev_xy, cur_xy, cur_yaw):
         """[n, F] normalised inputs: (dx, dy[, qz, qw]) of the shared feature definition (the
@@ -220,9 +228,10 @@ class Peer(rpc.PredictorServicer):
             for (r, tr), steps in zip(warm, pred):
                 p = r.prediction
                 p.model, p.dt, p.observed_steps = "default", self.m.dt, tr.steps
-                for (t, x, y, a, cxx, cxy, cyy, sp) in steps:
+                for h, (t, x, y, a, cxx, cxy, cyy, sp) in enumerate(steps):
+                    r1, r2 = self.m.radii(h, not opts["mean"])
                     p.steps.add(t=t, x=x, y=y, yaw=a, cov_xx=cxx, cov_xy=cxy, cov_yy=cyy,
-                                yaw_spread=sp)
+                                yaw_spread=sp, region_radius_1sigma=r1, region_radius_2sigma=r2)
         return resp
 
     @staticmethod

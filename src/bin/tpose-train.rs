@@ -1,4 +1,5 @@
-//! `tpose-train`: the offline program. `eval` scores a predictor on real trajectories.
+//! `tpose-train`: the offline program. `eval` scores a predictor on real trajectories, `train`
+//! learns and exports a model, `calibrate` fits a model's probability regions on validation.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -32,11 +33,38 @@ enum Command {
     Eval(EvalArgs),
     /// Train T-Pose-LSTM on real tracks and export it as ONNX.
     Train(Box<TrainArgs>),
+    /// Fit a model's 1σ / 2σ probability regions on validation data and write them into its
+    /// metadata (graph and weights unchanged); `train` does this itself.
+    Calibrate(CalibrateArgs),
     /// Print a model file's metadata as JSON (after checking it loads in tract).
     Info {
         /// The ONNX model.
         model: PathBuf,
     },
+}
+
+#[derive(Args, Debug)]
+struct CalibrateArgs {
+    /// The ONNX model.
+    model: PathBuf,
+    /// Validation data: files or folders (repeatable). Never the test scenes.
+    #[arg(long, required = true)]
+    data: Vec<PathBuf>,
+    /// eth-ucy | atc | trajnet | lcas-csv | csv; detected when left out.
+    #[arg(long, value_parser = Format::parse)]
+    format: Option<Format>,
+    /// Keep only the held-out persons of a split by person (as `train --val-fraction` makes it).
+    #[arg(long)]
+    val_fraction: Option<f64>,
+    /// Observed steps per window (default: the model's validation windows').
+    #[arg(long)]
+    obs: Option<usize>,
+    /// Predicted steps per window (default: the model's validated horizon).
+    #[arg(long)]
+    pred: Option<usize>,
+    /// Write here instead of rewriting the model in place.
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -50,6 +78,10 @@ struct TrainArgs {
     /// Validation data (repeatable); without it, --val-fraction of the persons of --data.
     #[arg(long)]
     val: Vec<PathBuf>,
+    /// More training data (repeatable), any format at --data's step, all of it on the training
+    /// side: e.g. other sites' tracks beside a split of --data.
+    #[arg(long)]
+    extra_train: Vec<PathBuf>,
     /// Share of persons held out for validation when no --val is given.
     #[arg(long, default_value_t = 0.2)]
     val_fraction: f64,
@@ -318,6 +350,19 @@ fn run_train(a: &TrainArgs) -> Result<()> {
         let split = format!("validation: {}", val.name);
         (data, val, split)
     };
+    let mut train = train;
+    for p in &a.extra_train {
+        let extra = load(
+            p,
+            None,
+            &LoadOptions {
+                dt: Some(train.dt),
+                ..load_opts
+            },
+        )?;
+        train.tracks.extend(extra.tracks);
+        train.name = format!("{} + {}", train.name, p.display());
+    }
     let cfg = TrainConfig {
         variant: a.variant,
         position_mode: a.position_mode,
@@ -424,6 +469,45 @@ fn run_train(a: &TrainArgs) -> Result<()> {
     Ok(())
 }
 
+fn run_calibrate(a: &CalibrateArgs) -> Result<()> {
+    let p = LstmPredictor::load(&a.model)?;
+    let mut meta = p.meta().clone();
+    let load_opts = LoadOptions {
+        dt: Some(meta.dt),
+        ..LoadOptions::default()
+    };
+    let mut ds = load_all(&a.data, a.format, &load_opts)?;
+    if let Some(f) = a.val_fraction {
+        ds.tracks = split_by_person(ds.tracks, f, Part::Val);
+    }
+    // The same windows, samples and seed as `train`'s own calibration.
+    let opts = EvalOptions {
+        obs: a.obs.unwrap_or(meta.trained_obs),
+        pred: a.pred.unwrap_or(meta.trained_horizon),
+        samples: tpose::train::CALIBRATION_SAMPLES,
+        seed: 1,
+        batch: 1024,
+    };
+    let r = evaluate(&ds, &p, &opts)?;
+    let regions = tpose::calibration::RegionCalibration::fit(&r.mahalanobis2, opts.samples)?;
+    let out = a.out.clone().unwrap_or_else(|| a.model.clone());
+    let summary = serde_json::json!({
+        "model": a.model,
+        "out": out,
+        "data": ds.name,
+        "windows": r.windows,
+        "gaussian_coverage_1sigma": r.coverage_1sigma.as_ref().map(|c| c.all),
+        "gaussian_coverage_2sigma": r.coverage_2sigma.as_ref().map(|c| c.all),
+        "regions": regions,
+    });
+    meta.regions = Some(regions);
+    tpose::model::rewrite_meta(&a.model, &out, &meta)?;
+    // Read back through tract, as the server will.
+    LstmPredictor::load(&out)?;
+    println!("{}", json(&summary)?);
+    Ok(())
+}
+
 /// Picks four windows spread over the data set, predicts them, and plots them beside the error
 /// curves of `p` and of constant velocity.
 fn draw(
@@ -459,9 +543,12 @@ fn json<T: serde::Serialize>(v: &T) -> Result<String> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // The server's kernels, so that validation runs the model as it will be served.
+    tpose::model::kernels::choose(tpose::model::kernels::Kernels::Auto);
     let result = match &cli.command {
         Command::Eval(a) => run_eval(a),
         Command::Train(a) => run_train(a),
+        Command::Calibrate(a) => run_calibrate(a),
         Command::Info { model } => LstmPredictor::load(model)
             .and_then(|p| json(p.meta()))
             .map(|j| println!("{j}")),

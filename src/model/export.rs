@@ -242,3 +242,26 @@ pub fn export_onnx(path: &Path, w: &LstmWeights, meta: &ModelMeta) -> Result<()>
     }
     std::fs::write(path, bytes).map_err(io)
 }
+
+/// Rewrites the metadata of the model file at `from` into `to` (which may be the same path),
+/// keeping its graph and weights byte for byte: for fitting afterwards what is fitted on
+/// validation (the probability regions) without retraining.
+pub fn rewrite_meta(from: &Path, to: &Path, meta: &ModelMeta) -> Result<()> {
+    let bytes = std::fs::read(from).map_err(|source| Error::Io {
+        path: from.to_path_buf(),
+        source,
+    })?;
+    let mut model = ModelProto::decode(bytes.as_slice()).map_err(|e| Error::Model {
+        path: from.display().to_string(),
+        msg: format!("not a readable ONNX file ({e})"),
+    })?;
+    model.metadata_props = meta
+        .to_props()?
+        .into_iter()
+        .map(|(key, value)| StringStringEntryProto { key, value })
+        .collect();
+    std::fs::write(to, model.encode_to_vec()).map_err(|source| Error::Io {
+        path: to.to_path_buf(),
+        source,
+    })
+}

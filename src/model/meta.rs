@@ -3,6 +3,7 @@
 
 use std::collections::BTreeMap;
 
+use crate::calibration::RegionCalibration;
 use crate::error::{Error, Result};
 use crate::features::FeatureSpec;
 
@@ -38,6 +39,9 @@ pub struct ModelMeta {
     /// Predicted σx, σy are multiplied by this before sampling (fitted on validation windows so
     /// that the 2σ coverage is calibrated; 1 when not fitted).
     pub sigma_scale: f64,
+    /// The sampled prediction's calibrated 1σ / 2σ regions per step, fitted on validation
+    /// windows; absent in models fitted before them (the Gaussian's ellipses are stated then).
+    pub regions: Option<RegionCalibration>,
     /// What it was trained on.
     pub data: String,
     pub split: String,
@@ -49,7 +53,7 @@ pub struct ModelMeta {
 impl ModelMeta {
     /// The key/value pairs written into the ONNX file.
     pub fn to_props(&self) -> Result<Vec<(String, String)>> {
-        Ok(vec![
+        let mut props = vec![
             ("tpose.meta_version".into(), self.meta_version.to_string()),
             ("tpose.dt".into(), self.dt.to_string()),
             ("tpose.variant".into(), self.features.variant.name().into()),
@@ -74,7 +78,11 @@ impl ModelMeta {
             ("tpose.split".into(), self.split.clone()),
             ("tpose.validation".into(), json(&self.validation)?),
             ("tpose.training".into(), json(&self.training)?),
-        ])
+        ];
+        if let Some(r) = &self.regions {
+            props.push(("tpose.regions".into(), json(r)?));
+        }
+        Ok(props)
     }
 
     /// Reads and checks the metadata of a model file; `path` names it in errors.
@@ -121,6 +129,13 @@ impl ModelMeta {
             trained_horizon: count("trained_horizon")?,
             trained_obs: count("trained_obs")?,
             sigma_scale: num("sigma_scale")?,
+            regions: match props.get("tpose.regions") {
+                None => None,
+                Some(_) => Some(
+                    serde_json::from_value(from_json("regions")?)
+                        .map_err(|e| err(format!("metadata `tpose.regions`: {e}")))?,
+                ),
+            },
             data: get("data")?.clone(),
             split: get("split")?.clone(),
             validation: serde_json::from_value(from_json("validation")?)
@@ -136,6 +151,10 @@ impl ModelMeta {
                 "sigma_scale {} is not positive",
                 meta.sigma_scale
             )));
+        }
+        if let Some(r) = &meta.regions {
+            r.validate()
+                .map_err(|e| err(format!("metadata `tpose.regions`: {e}")))?;
         }
         if meta.layers == 0 || meta.hidden == 0 || meta.trained_horizon == 0 {
             return Err(err("layers, hidden and trained_horizon must be > 0".into()));

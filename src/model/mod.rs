@@ -7,13 +7,14 @@
 //! `(μx, μy, σx = exp(·), σy = exp(·), ρ = tanh(·), qz, qw)`. Gate order i, f, g, o.
 
 mod export;
+pub mod kernels;
 mod meta;
 mod split;
 mod step;
 mod tract_step;
 mod weights;
 
-pub use export::{export_onnx, onnx_bytes};
+pub use export::{export_onnx, onnx_bytes, rewrite_meta};
 pub use meta::{META_VERSION, ModelMeta, ValidationMetrics};
 pub use split::SplitStep;
 pub use step::{StepModel, StepOutput};

@@ -2,6 +2,7 @@
 //! constant heading for yaw.
 
 use super::{PredictOptions, Predictor};
+use crate::calibration::RegionRadii;
 use crate::error::{Error, Result};
 use crate::forecast::{Forecast, StepForecast};
 use crate::pose::Pose;
@@ -74,6 +75,7 @@ fn extrapolate(last: &Pose, vx: f64, vy: f64, opts: &PredictOptions) -> Forecast
                 yaw: Some(last.yaw),
                 yaw_spread: None,
                 position: None,
+                regions: RegionRadii::GAUSSIAN,
             }
         })
         .collect();

@@ -4,6 +4,7 @@
 use std::sync::Arc;
 
 use super::{PredictOptions, Predictor};
+use crate::calibration::RegionRadii;
 use crate::error::{Error, Result};
 use crate::features::Variant;
 use crate::forecast::{Forecast, StepForecast, summarize};
@@ -123,6 +124,11 @@ impl Predictor for LstmPredictor {
                             yaw: yaw.then_some(p.yaw),
                             yaw_spread: s.and_then(|s| s.yaw_spread).filter(|_| yaw),
                             position: s.and_then(|s| s.position),
+                            regions: self
+                                .meta
+                                .regions
+                                .as_ref()
+                                .map_or(RegionRadii::GAUSSIAN, |c| c.radii(h)),
                         }
                     })
                     .collect();

@@ -1,15 +1,18 @@
 //! The API form of a track's rollout: per step the mean pose, the covariance and the yaw spread
-//! (from the samples, or the model's accumulated covariance), and the samples when asked.
+//! (from the samples, or the model's accumulated covariance), the radii of its 1σ / 2σ regions,
+//! and the samples when asked.
 
 use super::options::Options;
 use crate::api;
+use crate::calibration::RegionRadii;
 use crate::forecast::summarize;
+use crate::model::ModelMeta;
 use crate::rollout::{RolloutMode, TrackRollout};
 
 /// The API form of one track's rollout.
 pub(crate) fn prediction(
     model: &str,
-    dt: f64,
+    meta: &ModelMeta,
     steps_seen: u32,
     r: TrackRollout,
     opts: &Options,
@@ -17,7 +20,12 @@ pub(crate) fn prediction(
     let steps: Vec<api::PredictedStep> = match opts.mode {
         RolloutMode::Sampled { .. } => summarize(&r.trajectories)
             .into_iter()
-            .map(|s| {
+            .enumerate()
+            .map(|(h, s)| {
+                let regions = meta
+                    .regions
+                    .as_ref()
+                    .map_or(RegionRadii::GAUSSIAN, |c| c.radii(h));
                 let g = s
                     .position
                     .map(|g| g.cov)
@@ -31,6 +39,8 @@ pub(crate) fn prediction(
                     cov_xy: g[(0, 1)],
                     cov_yy: g[(1, 1)],
                     yaw_spread: s.yaw_spread.unwrap_or(0.0),
+                    region_radius_1sigma: regions.inner,
+                    region_radius_2sigma: regions.outer,
                 }
             })
             .collect(),
@@ -49,6 +59,8 @@ pub(crate) fn prediction(
                         cov_xy: c[(0, 1)],
                         cov_yy: c[(1, 1)],
                         yaw_spread: 0.0,
+                        region_radius_1sigma: RegionRadii::GAUSSIAN.inner,
+                        region_radius_2sigma: RegionRadii::GAUSSIAN.outer,
                     })
                     .collect()
             })
@@ -66,7 +78,7 @@ pub(crate) fn prediction(
     };
     api::Prediction {
         model: model.into(),
-        dt,
+        dt: meta.dt,
         steps,
         samples,
         observed_steps: steps_seen,

@@ -73,6 +73,8 @@ pub struct ServerConfig {
     pub shutdown_grace_s: f64,
     /// pretty | json.
     pub log_format: String,
+    /// tract's kernels: auto | native | avx2 (`tpose::model::kernels`).
+    pub kernels: String,
 }
 
 impl Default for ServerConfig {
@@ -101,6 +103,7 @@ impl Default for ServerConfig {
             inference_threads: 2,
             shutdown_grace_s: 5.0,
             log_format: "pretty".into(),
+            kernels: "auto".into(),
         }
     }
 }
@@ -213,6 +216,9 @@ impl ServerConfig {
             if !(v.is_finite() && v > 0.0) {
                 return bad(format!("{k} must be a positive number of seconds, got {v}"));
             }
+        }
+        if let Err(e) = crate::model::kernels::Kernels::parse(&self.kernels) {
+            return bad(e.to_string());
         }
         if !matches!(self.log_format.as_str(), "pretty" | "json") {
             return bad(format!(

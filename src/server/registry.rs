@@ -5,6 +5,7 @@ use std::sync::Arc;
 
 use super::config::ServerConfig;
 use crate::error::{Error, Result};
+use crate::model::kernels;
 use crate::model::{ModelMeta, TractModel};
 
 /// A model ready to serve.
@@ -30,6 +31,9 @@ pub struct Registry {
 impl Registry {
     /// Loads (and test-steps) every configured model; any failure stops the server's start.
     pub fn load(cfg: &ServerConfig) -> Result<Registry> {
+        // Before the first model: tract fixes its kernels at its first call.
+        let isa = kernels::choose(kernels::Kernels::parse(&cfg.kernels)?);
+        tracing::info!(kernels = %cfg.kernels, tract_cpu_isa = ?isa, "tract kernels");
         let mut models = BTreeMap::new();
         for m in &cfg.models {
             let model = TractModel::load(&m.path)?;

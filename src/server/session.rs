@@ -364,7 +364,7 @@ impl Session {
         match rolled {
             Ok(rolled) => {
                 for (&j, r) in ready.iter().zip(rolled) {
-                    let p = prediction(&model.name, meta.dt, jobs[j].track.grid_steps, r, opts);
+                    let p = prediction(&model.name, meta, jobs[j].track.grid_steps, r, opts);
                     results[jobs[j].index].result = Some(api::track_result::Result::Prediction(p));
                 }
             }

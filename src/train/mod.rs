@@ -14,8 +14,9 @@ pub use batch::batch_inputs;
 pub use checkpoint::Checkpoint;
 pub use loss::{sequence_loss, step_loss};
 pub use net::{TPoseNet, init_weights};
-use validate::thin;
-pub use validate::{as_predictor, baseline_on_validation, calibrate, validate};
+pub use validate::{
+    CALIBRATION_SAMPLES, as_predictor, baseline_on_validation, calibrate, thin, validate,
+};
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -29,6 +30,7 @@ use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 
+use crate::calibration::RegionCalibration;
 use crate::data::Dataset;
 use std::f64::consts::PI;
 
@@ -183,6 +185,7 @@ fn meta_for(cfg: &TrainConfig, spec: &FeatureSpec, dt: f64, job: &TrainJob<'_>) 
         trained_horizon: cfg.val_pred,
         trained_obs: cfg.val_obs,
         sigma_scale: 1.0,
+        regions: None,
         data: job.data_desc.clone(),
         split: job.split_desc.clone(),
         validation: ValidationMetrics::default(),
@@ -202,9 +205,15 @@ pub fn train(
             "need 0 < min_len ≤ seq_len, batch > 0, layers > 0".into(),
         ));
     }
-    if cfg.rollout_steps > 0 && cfg.position_mode != PositionMode::Relative {
+    if cfg.rotate && cfg.position_mode == PositionMode::Absolute {
         return Err(Error::InvalidArgument(
-            "rollout training needs relative positions (--position-mode relative)".into(),
+            "--rotate turns slices about their start, which absolute positions cannot follow"
+                .into(),
+        ));
+    }
+    if cfg.rollout_steps > 0 && cfg.position_mode == PositionMode::Heading {
+        return Err(Error::InvalidArgument(
+            "rollout training needs relative or absolute positions, not heading".into(),
         ));
     }
     if cfg.variant == Variant::TPose && !job.train.absolute_time {
@@ -389,6 +398,11 @@ pub fn train(
     }
     let (scale, report) = calibrate(&best, &meta, &val, cfg.val_obs, cfg.val_pred)?;
     meta.sigma_scale = scale;
+    // The 1σ / 2σ regions of the sampled prediction, fitted on the windows just scored.
+    meta.regions = Some(RegionCalibration::fit(
+        &report.mahalanobis2,
+        validate::CALIBRATION_SAMPLES,
+    )?);
     meta.validation = ValidationMetrics {
         windows: report.windows,
         obs: cfg.val_obs,

@@ -3,8 +3,8 @@
 //! predicted position to the true one is added to the loss, with gradients through the whole
 //! rollout. Teacher forcing alone fits one step; measured here, its small biases add up over a
 //! 12-step rollout (a noisy last displacement predicts a shorter next one, and the rollout keeps
-//! shortening), so the mean rollout lost to constant velocity. Relative positions only: their
-//! features are a differentiable function of the predicted displacement.
+//! shortening), so the mean rollout lost to constant velocity. Relative and absolute positions:
+//! their features are a differentiable function of the predicted displacement and position.
 
 use burn::tensor::{Device, Tensor, TensorData};
 
@@ -44,6 +44,8 @@ pub struct RolloutBatch {
     quat: Tensor<3>,
     next: Tensor<3>,
     next_quat: Tensor<3>,
+    /// `[B, 2]`: each slice's first position (what `pos` is relative to), for absolute features.
+    origin: Tensor<2>,
 }
 
 /// Builds a [`RolloutBatch`]; slices and lengths as for [`make_batch`].
@@ -60,6 +62,7 @@ pub fn make_rollout_batch(
     let mut observed = vec![0.0f32; t * b];
     let mut scored = vec![0.0f32; t * b];
     let mut teacher = vec![1.0f32; t * b];
+    let mut origin = vec![0.0f32; b * 2];
     let (mut pos, mut disp, mut quat, mut next, mut next_quat) = (
         vec![0.0f32; t * b * 2],
         vec![0.0f32; t * b * 2],
@@ -72,6 +75,7 @@ pub fn make_rollout_batch(
         let free = free_inputs(len, predict);
         let first_free = len - free;
         let o = &seq[0];
+        origin[2 * j..2 * j + 2].copy_from_slice(&[o.x as f32, o.y as f32]);
         for s in 0..len {
             let (i, at) = (m - 1 + s, s * b + j);
             let (p, q) = (&seq[i], &seq[i - 1]);
@@ -106,6 +110,7 @@ pub fn make_rollout_batch(
         quat: t3(quat, 2),
         next: t3(next, 2),
         next_quat: t3(next_quat, 2),
+        origin: Tensor::<2>::from_data(TensorData::new(origin, [b, 2]), device),
     }
 }
 
@@ -121,7 +126,8 @@ pub struct RolloutOutput {
 
 /// Runs the batch, feeding each unobserved step with the rollout so far.
 pub fn forward_rollout(net: &TPoseNet, b: &RolloutBatch, spec: &FeatureSpec) -> RolloutOutput {
-    debug_assert_eq!(spec.position_mode, PositionMode::Relative);
+    debug_assert_ne!(spec.position_mode, PositionMode::Heading);
+    let absolute = spec.position_mode == PositionMode::Absolute;
     let [t, n, f] = b.x.dims();
     let device = b.x.device();
     let (layers, hd) = (net.layers(), net.hidden());
@@ -157,7 +163,13 @@ pub fn forward_rollout(net: &TPoseNet, b: &RolloutBatch, spec: &FeatureSpec) -> 
             quat = blend(at(&b.quat, s, 2), quat, 2);
         }
         let x_obs = at(&b.x, s, f);
-        let mut parts = vec![(disp.clone() - d_mean.clone()) / d_std.clone()];
+        // The position features: the last displacement, or the absolute position.
+        let position = if absolute {
+            pos.clone() + b.origin.clone()
+        } else {
+            disp.clone()
+        };
+        let mut parts = vec![(position - d_mean.clone()) / d_std.clone()];
         if yaw {
             parts.push((quat.clone() - q_mean.clone()) / q_std.clone());
         }
@@ -220,10 +232,16 @@ mod tests {
     /// the same weights, for a random (untrained) network whose corrections are large.
     #[test]
     fn the_training_rollout_is_the_serving_rollout() {
+        // Relative features, and absolute ones (their statistics those of a scene's positions).
+        training_rollout_is_serving_rollout(PositionMode::Relative, [0.1, -0.05], [0.3, 0.25]);
+        training_rollout_is_serving_rollout(PositionMode::Absolute, [1.5, 0.8], [2.0, 1.2]);
+    }
+
+    fn training_rollout_is_serving_rollout(mode: PositionMode, mean: [f64; 2], std: [f64; 2]) {
         let device = Device::flex();
-        let mut spec = FeatureSpec::new(Variant::Pose, PositionMode::Relative, 0);
-        spec.mean = vec![0.1, -0.05, 0.2, 0.7];
-        spec.std = vec![0.3, 0.25, 0.5, 0.3];
+        let mut spec = FeatureSpec::new(Variant::Pose, mode, 0);
+        spec.mean = vec![mean[0], mean[1], 0.2, 0.7];
+        spec.std = vec![std[0], std[1], 0.5, 0.3];
         let mut w: LstmWeights = super::super::init_weights(4, 16, 2, 3);
         let mut k = 0.37f32;
         for v in w.head_w.iter_mut() {
@@ -264,7 +282,10 @@ mod tests {
             let truth = &poses[observed.len() + k];
             let want = (p.x - truth.x).hypot(p.y - truth.y);
             let got = f64::from(dist[first + k]);
-            assert!((got - want).abs() < 1e-3, "step {k}: {got} vs {want}");
+            assert!(
+                (got - want).abs() < 1e-3,
+                "{mode:?} step {k}: {got} vs {want}"
+            );
             let dyaw = crate::pose::wrap_angle(p.yaw - truth.yaw);
             let want = 2.0 - 2.0 * (0.5 * dyaw).cos().abs();
             let got = f64::from(yaw_err[first + k]);
@@ -273,6 +294,9 @@ mod tests {
                 "yaw at step {k}: {got} vs {want}"
             );
         }
-        assert!(dist[first + 11] > 0.05, "a random head drifts away");
+        assert!(
+            dist[first + 11] > 0.05,
+            "{mode:?}: a random head drifts away"
+        );
     }
 }

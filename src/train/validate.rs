@@ -1,5 +1,6 @@
 //! Scoring a model during training through the serving path (the exported ONNX file in tract),
-//! the constant-velocity reference on the same windows, and the σ-scale calibration.
+//! the constant-velocity reference on the same windows, and the σ-scale calibration (the
+//! probability regions are then fitted on the same sampled windows).
 
 use std::sync::Arc;
 
@@ -18,7 +19,7 @@ pub fn as_predictor(w: &LstmWeights, meta: &ModelMeta) -> Result<LstmPredictor> 
 }
 
 /// Every `n`-th track so that about `max` windows remain (0: all tracks).
-pub(super) fn thin(ds: &Dataset, obs: usize, pred: usize, max: usize) -> Dataset {
+pub fn thin(ds: &Dataset, obs: usize, pred: usize, max: usize) -> Dataset {
     let total = crate::windows::windows(&ds.tracks, obs, pred).len();
     let mut out = ds.clone();
     if max > 0 && total > max {
@@ -63,6 +64,9 @@ pub fn validate(
     evaluate(val, &p, &opts)
 }
 
+/// Sampled trajectories per validation window when calibrating (the server's default K).
+pub const CALIBRATION_SAMPLES: usize = 20;
+
 /// Fits the σ scale so that the sampled 2σ coverage on validation matches a calibrated
 /// Gaussian's 86.5 %: coverage grows with the scale, so a bisection on log-scale in [1/4, 4]
 /// (7 evaluations) finds it; the 1σ coverage is reported beside it.
@@ -76,7 +80,7 @@ pub fn calibrate(
     let at = |scale: f64| -> Result<(f64, crate::eval::EvalReport)> {
         let mut m = meta.clone();
         m.sigma_scale = scale;
-        let r = validate(w, &m, val, obs, pred, 20)?;
+        let r = validate(w, &m, val, obs, pred, CALIBRATION_SAMPLES)?;
         let c2 = r.coverage_2sigma.as_ref().map(|c| c.all).ok_or_else(|| {
             Error::InvalidArgument("no validation windows to calibrate on".into())
         })?;

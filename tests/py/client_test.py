@@ -57,6 +57,8 @@ def main():
                     assert abs(s.t - (resp.stamp + dt * (k + 1))) < 1e-6
                     assert all(math.isfinite(v) for v in (s.x, s.y, s.yaw, s.cov_xx, s.cov_yy))
                     assert s.cov_xx >= 0 and s.cov_yy >= 0
+                    # The default model's calibrated regions (sampled mode): 0 < r1 < r2.
+                    assert 0 < s.region_radius_1sigma < s.region_radius_2sigma, s
             else:
                 assert r.error.code == pb.Error.CODE_WARMING_UP, r
     assert n_pred > 50, n_pred
