@@ -26,7 +26,7 @@ general() { # name, layers, extra flags…
 }
 
 # default, lcas and the ETH/UCY folds: one layer, rollout training and random rotations (chosen
-# by cross-scene validation, models/README.md "Ablations"); default-l3 and atc: teacher forcing
+# by cross-scene validation, models/README.md "Ablations"); default-l3 and atc-2d: teacher forcing
 # only, as in the paper.
 ROLLOUT=(--layers 1 --rollout-steps 12 --rollout-weight 30 --rotate)
 fold() { # fold, variant
@@ -66,11 +66,16 @@ lcas() {
     --epochs 14 --epochs2 6 --stride 2 --patience 5 --seed 0 "${ROLLOUT[@]}"
 }
 
+# ATC: pose and tpose with rollout training over the 10 predicted seconds (validation ADE 1.31
+# against 1.70 teacher-forced); 2d teacher-forced (1.55 against 1.60 with rollout training).
 atc() {
+  local v extra
   for v in 2d pose tpose; do
+    extra=()
+    [ "$v" = 2d ] || extra=(--rollout-steps 10 --rollout-weight 30)
     run "atc-$v" --data "$D/atc" --val-fraction 0.2 --variant "$v" --position-mode absolute \
       --utc-offset-hours 9 --layers 1 --val-obs 5 --val-pred 10 --out "models/atc-$v.onnx" \
-      --epochs 8 --epochs2 2 --stride 10 --patience 3 --seed 0
+      --epochs 8 --epochs2 2 --stride 10 --patience 3 --seed 0 "${extra[@]}"
   done
 }
 

@@ -496,8 +496,9 @@ fn run_calibrate(a: &CalibrateArgs) -> Result<()> {
         "out": out,
         "data": ds.name,
         "windows": r.windows,
-        "gaussian_coverage_1sigma": r.coverage_1sigma.as_ref().map(|c| c.all),
-        "gaussian_coverage_2sigma": r.coverage_2sigma.as_ref().map(|c| c.all),
+        // The plain ellipses' coverage (the stated regions' when the model has none yet).
+        "gaussian_coverage_1sigma": r.gaussian_coverage_1sigma.as_ref().or(r.coverage_1sigma.as_ref()).map(|c| c.all),
+        "gaussian_coverage_2sigma": r.gaussian_coverage_2sigma.as_ref().or(r.coverage_2sigma.as_ref()).map(|c| c.all),
         "regions": regions,
     });
     meta.regions = Some(regions);
