@@ -1,14 +1,24 @@
-//! Calibrated probability regions of the sampled prediction (split-conformal): per predicted
-//! step, the radii of the ellipses around the samples' mean that held 39.3 % and 86.5 % of the
-//! true positions on a model's validation split.
+//! Calibrated probability regions of the sampled prediction (split-conformal): per speed class
+//! of the person and per predicted step, the radii of the ellipses around the samples' mean that
+//! held 39.3 % and 86.5 % of the true positions on a model's validation split.
 //!
-//! Why not a Gaussian: people's position errors are heavier-tailed than any one Gaussian per
-//! window (most steps are near-straight, a few turn), so a covariance scaled to hold 86.5 % in
-//! its 2σ ellipse holds about 60 %, not 39.3 %, in its 1σ one. The samples' covariance keeps the
-//! shape of the regions; these radii say how far out each probability level lies.
+//! Why not a Gaussian: pooled over people, the errors are heavier-tailed than the predicted
+//! Gaussians, so a covariance scaled to hold 86.5 % in its 2σ ellipse holds about 60 %, not
+//! 39.3 %, in its 1σ one. Most of that is a mixture: for people standing still the samples
+//! spread far wider than they move (2σ radius about 0.6 on validation), while for walkers the
+//! errors are close to Gaussian (2σ radius 2.0-2.6). Radii per speed class fit both, and do not
+//! depend on a scene's mix of standing and walking people.
 
 use crate::error::{Error, Result};
 use crate::metrics::{GAUSSIAN2_1SIGMA, GAUSSIAN2_2SIGMA};
+use crate::pose::Pose;
+
+/// Upper edges (m/s) of the speed classes: standing (under the 0.2 m/s standstill speed), slow,
+/// walking, fast (the last class has no edge).
+pub const SPEED_EDGES: [f64; 3] = [0.2, 0.8, 1.3];
+
+/// A class with fewer validation windows than this takes the radii of all windows.
+pub const MIN_CLASS_WINDOWS: usize = 100;
 
 /// Radii, in Mahalanobis units of a step's covariance, of its 1σ region (meant to hold 39.3 % of
 /// true positions) and its 2σ region (86.5 %).
@@ -26,7 +36,18 @@ impl RegionRadii {
     };
 }
 
-/// The fitted radii of every validated step; stored in the model's metadata.
+/// The radii of one speed class, per predicted step.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RegionClass {
+    /// Speeds below this (m/s) belong here; `None`: every speed above the previous class's.
+    pub max_speed: Option<f64>,
+    /// Validation windows of the class (below [`MIN_CLASS_WINDOWS`] it holds the pooled radii).
+    pub windows: usize,
+    pub inner: Vec<f64>,
+    pub outer: Vec<f64>,
+}
+
+/// The fitted radii of every class and validated step; stored in the model's metadata.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RegionCalibration {
     /// Sampled trajectories per window when fitted (the samples' covariance is noisier with
@@ -34,55 +55,96 @@ pub struct RegionCalibration {
     pub samples: usize,
     /// Validation windows fitted on.
     pub windows: usize,
-    /// Per predicted step, the 1σ region's radius.
-    pub inner: Vec<f64>,
-    /// Per predicted step, the 2σ region's radius.
-    pub outer: Vec<f64>,
+    /// By increasing speed; the last has no upper edge.
+    pub classes: Vec<RegionClass>,
+}
+
+/// The speed (m/s) a history ends with: its last displacement over its last time step.
+pub fn last_speed(history: &[Pose]) -> f64 {
+    match history {
+        [.., a, b] if b.t > a.t => (b.x - a.x).hypot(b.y - a.y) / (b.t - a.t),
+        _ => 0.0,
+    }
+}
+
+/// Per step, the conformal quantiles of the squared distances of `windows` (indices into each
+/// step's row): the ⌈(n + 1)·p⌉-th smallest, which holds at least the share p of new windows from
+/// the same distribution.
+fn quantiles(d2: &[Vec<f64>], windows: &[usize]) -> Result<(Vec<f64>, Vec<f64>)> {
+    let n = windows.len();
+    let (mut inner, mut outer) = (Vec::new(), Vec::new());
+    for (h, step) in d2.iter().enumerate() {
+        let mut sorted: Vec<f64> = windows.iter().map(|&w| step[w]).collect();
+        sorted.sort_by(f64::total_cmp);
+        let at = |p: f64| {
+            let k = ((n as f64 + 1.0) * p).ceil() as usize;
+            sorted[k.clamp(1, n) - 1].max(0.0).sqrt()
+        };
+        let (r1, r2) = (at(GAUSSIAN2_1SIGMA), at(GAUSSIAN2_2SIGMA));
+        if !(r1.is_finite() && r2.is_finite()) {
+            return Err(Error::InvalidArgument(format!(
+                "step {}: the samples have no spread in too many validation windows",
+                h + 1
+            )));
+        }
+        inner.push(r1);
+        outer.push(r2);
+    }
+    Ok((inner, outer))
 }
 
 impl RegionCalibration {
     /// Fits the radii from the squared Mahalanobis distances of the true positions,
-    /// `d2[step][window]`. Each radius is the conformal quantile (the ⌈(n + 1)·p⌉-th smallest
-    /// distance), which holds at least the share p of new windows from the same distribution.
-    pub fn fit(d2: &[Vec<f64>], samples: usize) -> Result<RegionCalibration> {
-        let windows = d2.first().map_or(0, Vec::len);
-        if windows == 0 || d2.iter().any(|s| s.len() != windows) {
+    /// `d2[step][window]`, and each window's [`last_speed`].
+    pub fn fit(d2: &[Vec<f64>], speeds: &[f64], samples: usize) -> Result<RegionCalibration> {
+        let windows = speeds.len();
+        if windows == 0 || d2.is_empty() || d2.iter().any(|s| s.len() != windows) {
             return Err(Error::InvalidArgument(
-                "no validation windows to fit the probability regions on".into(),
+                "no validation windows (or not one speed per window) to fit the regions on".into(),
             ));
         }
-        let (mut inner, mut outer) = (Vec::new(), Vec::new());
-        for (h, step) in d2.iter().enumerate() {
-            let mut sorted = step.clone();
-            sorted.sort_by(f64::total_cmp);
-            let at = |p: f64| {
-                let k = ((windows as f64 + 1.0) * p).ceil() as usize;
-                sorted[k.clamp(1, windows) - 1].max(0.0).sqrt()
+        let all: Vec<usize> = (0..windows).collect();
+        let pooled = quantiles(d2, &all)?;
+        let mut classes = Vec::new();
+        let mut lo = f64::NEG_INFINITY;
+        for max_speed in SPEED_EDGES.iter().copied().map(Some).chain([None]) {
+            let hi = max_speed.unwrap_or(f64::INFINITY);
+            let mine: Vec<usize> = all
+                .iter()
+                .copied()
+                .filter(|&w| speeds[w] >= lo && speeds[w] < hi)
+                .collect();
+            let (inner, outer) = if mine.len() >= MIN_CLASS_WINDOWS {
+                quantiles(d2, &mine)?
+            } else {
+                pooled.clone()
             };
-            let (r1, r2) = (at(GAUSSIAN2_1SIGMA), at(GAUSSIAN2_2SIGMA));
-            if !(r1.is_finite() && r2.is_finite()) {
-                return Err(Error::InvalidArgument(format!(
-                    "step {}: the samples have no spread in too many validation windows",
-                    h + 1
-                )));
-            }
-            inner.push(r1);
-            outer.push(r2);
+            classes.push(RegionClass {
+                max_speed,
+                windows: mine.len(),
+                inner,
+                outer,
+            });
+            lo = hi;
         }
         Ok(RegionCalibration {
             samples,
             windows,
-            inner,
-            outer,
+            classes,
         })
     }
 
-    /// The radii of predicted step `step` (0-based); steps past the validated horizon keep the
-    /// last one's.
-    pub fn radii(&self, step: usize) -> RegionRadii {
+    /// The radii of predicted step `step` (0-based) of a person last seen moving at `speed`;
+    /// steps past the validated horizon keep the last one's.
+    pub fn radii(&self, step: usize, speed: f64) -> RegionRadii {
+        let class = self
+            .classes
+            .iter()
+            .find(|c| c.max_speed.is_none_or(|m| speed < m))
+            .or(self.classes.last());
         let at = |v: &[f64]| v.get(step).or(v.last()).copied();
-        match (at(&self.inner), at(&self.outer)) {
-            (Some(inner), Some(outer)) => RegionRadii { inner, outer },
+        match class.map(|c| (at(&c.inner), at(&c.outer))) {
+            Some((Some(inner), Some(outer))) => RegionRadii { inner, outer },
             _ => RegionRadii::GAUSSIAN,
         }
     }
@@ -90,9 +152,19 @@ impl RegionCalibration {
     /// Checks a calibration read from a file.
     pub fn validate(&self) -> Result<()> {
         let ok = |v: &[f64]| !v.is_empty() && v.iter().all(|r| r.is_finite() && *r >= 0.0);
-        if self.inner.len() != self.outer.len() || !ok(&self.inner) || !ok(&self.outer) {
+        let classes_ok = !self.classes.is_empty()
+            && self.classes.last().is_some_and(|c| c.max_speed.is_none())
+            && self.classes.iter().all(|c| {
+                c.inner.len() == c.outer.len()
+                    && ok(&c.inner)
+                    && ok(&c.outer)
+                    && c.max_speed.is_none_or(|m| m.is_finite())
+            });
+        if !classes_ok {
             return Err(Error::InvalidArgument(
-                "region radii must be one finite, non-negative pair per step".into(),
+                "region radii must be one finite, non-negative pair per step in every speed \
+                 class, the last class without an upper speed"
+                    .into(),
             ));
         }
         Ok(())
@@ -104,15 +176,34 @@ mod tests {
     use super::*;
 
     #[test]
-    fn radii_are_the_conformal_quantiles() {
-        // 99 windows with d² = 1, 2, …, 99: the 39.3 % quantile is the ⌈100·0.393⌉ = 40th.
-        let step: Vec<f64> = (1..=99).map(f64::from).collect();
-        let c = RegionCalibration::fit(&[step.clone(), step], 20).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(c.windows, 99);
-        assert!((c.inner[0] - 40f64.sqrt()).abs() < 1e-12);
-        assert!((c.outer[1] - 87f64.sqrt()).abs() < 1e-12);
-        // Past the fitted horizon the last step's radii hold.
-        assert_eq!(c.radii(5), c.radii(1));
+    fn radii_are_the_conformal_quantiles_of_each_speed_class() {
+        // 120 standing windows with d² = 0.01·(1..=120) and 120 walking ones with d² = 1..=120:
+        // the 39.3 % quantile is the ⌈121·0.393⌉ = 48th of each class, the 86.5 % one the 105th.
+        let mut d2 = Vec::new();
+        let mut speeds = Vec::new();
+        for i in 1..=120 {
+            d2.push(0.01 * f64::from(i));
+            speeds.push(0.05);
+            d2.push(f64::from(i));
+            speeds.push(1.0);
+        }
+        let c = RegionCalibration::fit(&[d2.clone(), d2], &speeds, 20)
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(c.windows, 240);
+        assert_eq!(c.classes.len(), 4);
+        let standing = c.radii(0, 0.0);
+        assert!(
+            (standing.inner - 0.48f64.sqrt()).abs() < 1e-12,
+            "{standing:?}"
+        );
+        let walking = c.radii(1, 1.0);
+        assert!((walking.inner - 48f64.sqrt()).abs() < 1e-12);
+        assert!((walking.outer - 105f64.sqrt()).abs() < 1e-12);
+        // Slow and fast have no windows: they take the pooled radii; past the fitted horizon the
+        // last step's hold.
+        assert_eq!(c.classes[1].windows, 0);
+        assert_eq!(c.radii(0, 0.5), c.radii(0, 3.0));
+        assert_eq!(c.radii(7, 1.0), c.radii(1, 1.0));
         assert!(c.validate().is_ok());
     }
 
@@ -123,9 +214,9 @@ mod tests {
         let d2: Vec<f64> = (0..n)
             .map(|i| -2.0 * (1.0 - (i as f64 + 0.5) / n as f64).ln())
             .collect();
-        let r = RegionCalibration::fit(&[d2], 20)
+        let r = RegionCalibration::fit(&[d2], &vec![1.0; n], 20)
             .unwrap_or_else(|e| panic!("{e}"))
-            .radii(0);
+            .radii(0, 1.0);
         assert!(
             (r.inner - 1.0).abs() < 0.01 && (r.outer - 2.0).abs() < 0.01,
             "{r:?}"
@@ -133,15 +224,34 @@ mod tests {
     }
 
     #[test]
-    fn no_windows_or_ragged_steps_are_refused() {
-        assert!(RegionCalibration::fit(&[], 20).is_err());
-        assert!(RegionCalibration::fit(&[vec![1.0], vec![]], 20).is_err());
-        let bad = RegionCalibration {
+    fn bad_input_and_broken_files_are_refused() {
+        assert!(RegionCalibration::fit(&[], &[], 20).is_err());
+        assert!(RegionCalibration::fit(&[vec![1.0], vec![]], &[1.0], 20).is_err());
+        let class = |max_speed, inner: Vec<f64>| RegionClass {
+            max_speed,
+            windows: 1,
+            outer: vec![2.0; inner.len()],
+            inner,
+        };
+        let bad = |classes| RegionCalibration {
             samples: 20,
             windows: 1,
-            inner: vec![1.0, f64::NAN],
-            outer: vec![2.0, 2.0],
+            classes,
         };
-        assert!(bad.validate().is_err());
+        assert!(
+            bad(vec![class(None, vec![1.0, f64::NAN])])
+                .validate()
+                .is_err()
+        );
+        assert!(bad(vec![class(Some(0.2), vec![1.0])]).validate().is_err());
+        assert!(bad(vec![]).validate().is_err());
+        assert!(bad(vec![class(None, vec![1.0])]).validate().is_ok());
+    }
+
+    #[test]
+    fn the_last_speed_of_a_history() {
+        let h = [Pose::new(0.0, 0.0, 0.0, 0.0), Pose::new(0.4, 0.3, 0.4, 0.0)];
+        assert!((last_speed(&h) - 1.25).abs() < 1e-12);
+        assert_eq!(last_speed(&h[..1]), 0.0);
     }
 }

@@ -61,6 +61,9 @@ pub struct EvalReport {
     /// Squared Mahalanobis distance of each true position, `[step][window]`.
     #[serde(skip)]
     pub mahalanobis2: Vec<Vec<f64>>,
+    /// Each window's [`crate::calibration::last_speed`] (m/s), in the same order.
+    #[serde(skip)]
+    pub last_speeds: Vec<f64>,
     pub tracks: usize,
     pub load: LoadReport,
 }
@@ -86,6 +89,7 @@ pub fn evaluate(ds: &Dataset, predictor: &dyn Predictor, o: &EvalOptions) -> Res
         seed: o.seed,
     };
     let mut acc = MetricsAccumulator::new(o.pred);
+    let mut last_speeds = Vec::with_capacity(all.len());
     for (i, chunk) in all.chunks(o.batch.max(1)).enumerate() {
         let histories: Vec<_> = chunk.iter().map(|w| w.observed).collect();
         // A distinct seed per chunk, so that chunks do not repeat one another's noise.
@@ -96,6 +100,7 @@ pub fn evaluate(ds: &Dataset, predictor: &dyn Predictor, o: &EvalOptions) -> Res
         let forecasts = predictor.predict(&histories, &opts)?;
         for (w, f) in chunk.iter().zip(&forecasts) {
             acc.add(w.future, f);
+            last_speeds.push(crate::calibration::last_speed(w.observed));
         }
     }
     let m = acc.finish();
@@ -117,6 +122,7 @@ pub fn evaluate(ds: &Dataset, predictor: &dyn Predictor, o: &EvalOptions) -> Res
         gaussian_coverage_1sigma: m.gaussian_coverage_1sigma,
         gaussian_coverage_2sigma: m.gaussian_coverage_2sigma,
         mahalanobis2: m.mahalanobis2,
+        last_speeds,
         tracks: ds.tracks.len(),
         load: ds.report.clone(),
     })

@@ -144,8 +144,14 @@ fn calibrate_writes_regions_that_hold_their_shares() {
     );
     let fit = json(&["calibrate", &model, "--data", &data, "--out", &out_s]);
     assert!(fit["windows"].as_u64().unwrap_or(0) > 100, "{fit}");
-    let inner = fit["regions"]["inner"].as_array().map_or(0, Vec::len);
-    assert_eq!(inner, 12, "{fit}");
+    let classes = fit["regions"]["classes"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default();
+    assert_eq!(classes.len(), 4, "{fit}");
+    for c in &classes {
+        assert_eq!(c["inner"].as_array().map_or(0, Vec::len), 12, "{fit}");
+    }
     let info = json(&["info", &out_s]);
     assert_eq!(info["regions"], fit["regions"]);
     let v = json(&[

@@ -177,18 +177,29 @@ fn damaged_model_files_are_refused_clearly() {
     assert!(e.contains("bad.onnx"), "{e}");
     // Fitted regions travel in the file; broken ones are refused by name.
     let mut fitted = meta(&spec, 1, 16);
+    let class = |max_speed, inner: Vec<f64>| RegionClass {
+        max_speed,
+        windows: 100,
+        outer: inner.iter().map(|r| 3.0 * r).collect(),
+        inner,
+    };
     fitted.regions = Some(RegionCalibration {
         samples: 20,
-        windows: 100,
-        inner: vec![0.4, 0.6],
-        outer: vec![1.8, 2.1],
+        windows: 200,
+        classes: vec![
+            class(Some(0.2), vec![0.2, 0.3]),
+            class(None, vec![0.7, 0.9]),
+        ],
     });
     let back = TractModel::from_bytes("fitted", &onnx_bytes(&w, &fitted).unwrap_or_default())
         .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(back.meta, fitted);
     let mut broken = fitted.clone();
     broken.regions = Some(RegionCalibration {
-        inner: vec![0.4],
+        classes: vec![
+            class(Some(0.2), vec![0.2, f64::NAN]),
+            class(None, vec![0.7]),
+        ],
         ..fitted.regions.clone().unwrap_or_else(|| panic!("regions"))
     });
     let e = err(&onnx_bytes(&w, &broken).unwrap_or_default());
@@ -218,7 +229,7 @@ fn damaged_model_files_are_refused_clearly() {
     assert!(e.contains("/nonexistent/model.onnx"), "{e}");
 }
 
-use tpose::calibration::RegionCalibration;
+use tpose::calibration::{RegionCalibration, RegionClass};
 use tract_onnx::pb as tpose_pb;
 
 /// Training and serving read the same features the same way: the trainer's whole-sequence

@@ -248,6 +248,7 @@ async fn real_tracks_stream_frame_by_frame() {
     .regions
     .unwrap_or_else(|| panic!("the default model has no fitted regions"));
     let mut predictions = 0;
+    let mut classes_seen = std::collections::BTreeSet::new();
     for (f, r) in frames.iter().zip(&responses) {
         assert_eq!(r.frame_id, f.frame_id);
         assert_eq!(r.results.len(), f.poses.len());
@@ -264,12 +265,16 @@ async fn real_tracks_stream_frame_by_frame() {
             predictions += 1;
             assert_eq!(p.steps.len(), 12);
             for (k, s) in p.steps.iter().enumerate() {
-                // The default model's calibrated regions, step by step.
-                let want = regions.radii(k);
-                assert_eq!(
-                    (s.region_radius_1sigma, s.region_radius_2sigma),
-                    (want.inner, want.outer)
-                );
+                // The default model's calibrated regions, step by step, of one speed class.
+                let served = (s.region_radius_1sigma, s.region_radius_2sigma);
+                let class = regions
+                    .classes
+                    .iter()
+                    .position(|c| (c.inner[k], c.outer[k]) == served)
+                    .unwrap_or_else(|| panic!("step {k}: {served:?} is no class's radii"));
+                if k == 0 {
+                    classes_seen.insert(class);
+                }
                 let want_t = f.stamp + 0.4 * (k + 1) as f64;
                 assert!(
                     (s.t - want_t).abs() < 1e-6,
@@ -300,6 +305,10 @@ async fn real_tracks_stream_frame_by_frame() {
         }
     }
     assert!(predictions > 500, "{predictions} predictions");
+    assert!(
+        classes_seen.len() >= 2,
+        "standing and walking people get their own regions: {classes_seen:?}"
+    );
     server.stop().await;
 }
 

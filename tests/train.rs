@@ -85,21 +85,18 @@ fn a_short_run_learns_and_the_seed_decides_the_weights() {
     assert!(a.meta.sigma_scale > 0.0 && a.meta.validation.coverage_2sigma.is_some());
 
     // The fitted 1σ / 2σ regions travel in the exported file, and the model scored through it
-    // on the windows they were fitted on states regions that hold 39.3 % and 86.5 % (conformal
-    // quantiles: at least the share, and within one window of it).
+    // on the windows they were fitted on states regions that hold about 39.3 % and 86.5 %, far
+    // closer than the plain ellipses do.
     let regions = a
         .meta
         .regions
         .clone()
         .unwrap_or_else(|| panic!("no regions"));
-    assert_eq!(regions.inner.len(), 12);
-    assert!(
-        regions
-            .inner
-            .iter()
-            .zip(&regions.outer)
-            .all(|(i, o)| 0.0 < *i && i < o)
-    );
+    assert_eq!(regions.classes.len(), 4);
+    for c in &regions.classes {
+        assert_eq!(c.inner.len(), 12);
+        assert!(c.inner.iter().zip(&c.outer).all(|(i, o)| 0.0 < *i && i < o));
+    }
     let p = as_predictor(&a.weights, &a.meta).unwrap_or_else(|e| panic!("{e}"));
     let r = evaluate(
         &thin(&val, 8, 12, 400),
@@ -122,14 +119,17 @@ fn a_short_run_learns_and_the_seed_decides_the_weights() {
     ] {
         assert_eq!(got.len(), 12);
         for g in got {
-            // Within a window of the share (the radius is stored as a root, squared again).
-            assert!(g >= want - 1.0 / n && g <= want + 2.0 / n, "{g} vs {want}");
+            // Exact (within a window) in every speed class with its own radii; a class with
+            // fewer than MIN_CLASS_WINDOWS windows (some, in this 400-window slice) holds the
+            // pooled radii, which fit it only roughly.
+            assert!((g - want).abs() < 0.06 + 2.0 / n, "{g} vs {want}");
         }
     }
-    let plain = r.gaussian_coverage_1sigma.map_or(0.0, |c| c.all);
+    let all = |c: &Option<tpose::metrics::Coverage>| c.as_ref().map_or(f64::NAN, |c| c.all);
+    let (fitted, plain) = (all(&r.coverage_1sigma), all(&r.gaussian_coverage_1sigma));
     assert!(
-        plain > 0.0,
-        "the plain ellipses' coverage is reported beside"
+        (fitted - GAUSSIAN2_1SIGMA).abs() < 0.5 * (plain - GAUSSIAN2_1SIGMA).abs(),
+        "1σ: regions {fitted}, plain ellipses {plain}"
     );
 
     let b = run(&small(11), &tr, &val);

@@ -50,11 +50,15 @@ class Model:
         self.regions = json.loads(meta["tpose.regions"]) if "tpose.regions" in meta else None
         self.meta = meta
 
-    def radii(self, h, sampled):
+    def radii(self, h, sampled, speed):
+        """The step's 1-sigma / 2-sigma region radii for a person last seen at `speed` m/s."""
         if not (sampled and self.regions):
             return 1.0, 2.0
-        i = min(h, len(self.regions["inner"]) - 1)
-        return self.regions["inner"][i], self.regions["outer"][i]
+        cls = next((c for c in self.regions["classes"]
+                    if c["max_speed"] is None or speed < c["max_speed"]),
+                   self.regions["classes"][-1])
+        i = min(h, len(cls["inner"]) - 1)
+        return cls["inner"][i], cls["outer"][i]
 
     def features(self, prev_xy, cur_xy, cur_yaw):
         """[n, F] normalised inputs: (dx, dy[, qz, qw]) of the shared feature definition (the
@@ -228,8 +232,11 @@ class Peer(rpc.PredictorServicer):
             for (r, tr), steps in zip(warm, pred):
                 p = r.prediction
                 p.model, p.dt, p.observed_steps = "default", self.m.dt, tr.steps
+                dt_last = tr.last[0] - tr.prev[0]
+                speed = (math.hypot(tr.last[1] - tr.prev[1], tr.last[2] - tr.prev[2]) / dt_last
+                         if dt_last > 0 else 0.0)
                 for h, (t, x, y, a, cxx, cxy, cyy, sp) in enumerate(steps):
-                    r1, r2 = self.m.radii(h, not opts["mean"])
+                    r1, r2 = self.m.radii(h, not opts["mean"], speed)
                     p.steps.add(t=t, x=x, y=y, yaw=a, cov_xx=cxx, cov_xy=cxy, cov_yy=cyy,
                                 yaw_spread=sp, region_radius_1sigma=r1, region_radius_2sigma=r2)
         return resp

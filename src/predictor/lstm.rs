@@ -4,7 +4,7 @@
 use std::sync::Arc;
 
 use super::{PredictOptions, Predictor};
-use crate::calibration::RegionRadii;
+use crate::calibration::{RegionRadii, last_speed};
 use crate::error::{Error, Result};
 use crate::features::Variant;
 use crate::forecast::{Forecast, StepForecast, summarize};
@@ -110,8 +110,10 @@ impl Predictor for LstmPredictor {
         Ok(mean
             .into_iter()
             .zip(sampled)
-            .map(|(mean, samples)| {
+            .zip(histories)
+            .map(|((mean, samples), history)| {
                 let summary = (!samples.is_empty()).then(|| summarize(&samples));
+                let speed = last_speed(history);
                 let steps = mean[0]
                     .iter()
                     .enumerate()
@@ -128,7 +130,7 @@ impl Predictor for LstmPredictor {
                                 .meta
                                 .regions
                                 .as_ref()
-                                .map_or(RegionRadii::GAUSSIAN, |c| c.radii(h)),
+                                .map_or(RegionRadii::GAUSSIAN, |c| c.radii(h, speed)),
                         }
                     })
                     .collect();

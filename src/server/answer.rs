@@ -9,11 +9,13 @@ use crate::forecast::summarize;
 use crate::model::ModelMeta;
 use crate::rollout::{RolloutMode, TrackRollout};
 
-/// The API form of one track's rollout.
+/// The API form of one track's rollout; `speed` is the track's last observed speed (m/s), which
+/// picks the speed class of its regions.
 pub(crate) fn prediction(
     model: &str,
     meta: &ModelMeta,
     steps_seen: u32,
+    speed: f64,
     r: TrackRollout,
     opts: &Options,
 ) -> api::Prediction {
@@ -25,7 +27,7 @@ pub(crate) fn prediction(
                 let regions = meta
                     .regions
                     .as_ref()
-                    .map_or(RegionRadii::GAUSSIAN, |c| c.radii(h));
+                    .map_or(RegionRadii::GAUSSIAN, |c| c.radii(h, speed));
                 let g = s
                     .position
                     .map(|g| g.cov)

@@ -13,6 +13,7 @@ use super::track::{TrackState, new_grid_poses};
 use super::validate::{bad_pose, rewarm_history};
 use crate::api;
 use crate::api::error::Code;
+use crate::calibration::last_speed;
 use crate::data::split::fnv1a;
 use crate::model::SplitStep;
 use crate::pose::Pose;
@@ -363,8 +364,9 @@ impl Session {
         };
         match rolled {
             Ok(rolled) => {
-                for (&j, r) in ready.iter().zip(rolled) {
-                    let p = prediction(&model.name, meta, jobs[j].track.grid_steps, r, opts);
+                for ((&j, r), w) in ready.iter().zip(rolled).zip(&warm) {
+                    let speed = last_speed(w.recent.as_slice());
+                    let p = prediction(&model.name, meta, jobs[j].track.grid_steps, speed, r, opts);
                     results[jobs[j].index].result = Some(api::track_result::Result::Prediction(p));
                 }
             }

@@ -401,6 +401,7 @@ pub fn train(
     // The 1σ / 2σ regions of the sampled prediction, fitted on the windows just scored.
     meta.regions = Some(RegionCalibration::fit(
         &report.mahalanobis2,
+        &report.last_speeds,
         validate::CALIBRATION_SAMPLES,
     )?);
     meta.validation = ValidationMetrics {
