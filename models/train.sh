@@ -26,8 +26,8 @@ general() { # name, layers, extra flags…
 }
 
 # default, lcas and the ETH/UCY folds: one layer, rollout training and random rotations (chosen
-# by cross-scene validation, models/README.md "Ablations"); default-l3 and atc-2d: teacher forcing
-# only, as in the paper.
+# by cross-scene validation, models/README.md "Ablations"); default-l3 the same with three shared
+# layers; atc-2d: teacher forcing only, as in the paper.
 ROLLOUT=(--layers 1 --rollout-steps 12 --rollout-weight 30 --rotate)
 fold() { # fold, variant
   local extra=("${ROLLOUT[@]}")
@@ -100,13 +100,13 @@ calibrate() {
 
 case "${1:-all}" in
   default) general default 1 "${ROLLOUT[@]}" ;;
-  default-l3) general default-l3 3 ;;
+  default-l3) general default-l3 3 --rollout-steps 12 --rollout-weight 30 --rotate ;;
   eth-ucy-pose) eth_ucy pose ;;
   eth-ucy-2d) eth_ucy 2d ;;
   lcas) lcas ;;
   atc) atc ;;
   ablation) ablation ;;
   calibrate) calibrate ;;
-  all) general default 1 "${ROLLOUT[@]}"; general default-l3 3; eth_ucy pose; eth_ucy 2d; lcas; atc; calibrate ;;
+  all) general default 1 "${ROLLOUT[@]}"; general default-l3 3 --rollout-steps 12 --rollout-weight 30 --rotate; eth_ucy pose; eth_ucy 2d; lcas; atc; calibrate ;;
   *) echo "usage: $0 default|default-l3|eth-ucy-pose|eth-ucy-2d|lcas|atc|ablation|calibrate|all" >&2; exit 2 ;;
 esac
