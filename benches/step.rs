@@ -12,16 +12,9 @@
 //! the peak uses the larger of the two clocks.
 
 use std::time::Instant;
+use tpose::model::kernels::{cpuinfo, is_zen4};
 
 use tpose::model::{StepModel, TractModel};
-
-fn cpuinfo(key: &str) -> Option<String> {
-    let text = std::fs::read_to_string("/proc/cpuinfo").ok()?;
-    text.lines()
-        .find(|l| l.starts_with(key))
-        .and_then(|l| l.split_once(':'))
-        .map(|(_, v)| v.trim().to_string())
-}
 
 /// The clock a busy core runs at (MHz), from a chain of dependent additions.
 fn measured_mhz(add_latency_cycles: f64) -> f64 {
@@ -43,9 +36,9 @@ fn peak_json(tract_cpu_isa: &str) -> String {
     let family: u32 = cpuinfo("cpu family")
         .and_then(|v| v.parse().ok())
         .unwrap_or(0);
-    let model: u32 = cpuinfo("model\t").and_then(|v| v.parse().ok()).unwrap_or(0);
+    let model: u32 = cpuinfo("model").and_then(|v| v.parse().ok()).unwrap_or(0);
     let amd = cpuinfo("vendor_id").is_some_and(|v| v == "AuthenticAMD");
-    let lanes = if has("avx512f") && !(amd && family == 25) {
+    let lanes = if has("avx512f") && !is_zen4() {
         16
     } else if has("avx2") && has("fma") {
         8

@@ -62,7 +62,7 @@ pub struct RegionCalibration {
 /// The speed (m/s) a history ends with: its last displacement over its last time step.
 pub fn last_speed(history: &[Pose]) -> f64 {
     match history {
-        [.., a, b] if b.t > a.t => (b.x - a.x).hypot(b.y - a.y) / (b.t - a.t),
+        [.., a, b] if b.t > a.t => b.distance(a) / (b.t - a.t),
         _ => 0.0,
     }
 }

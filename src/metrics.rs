@@ -75,8 +75,6 @@ pub struct MetricsAccumulator {
     best: Option<(usize, f64, f64)>,
     inside1: Vec<usize>,
     inside2: Vec<usize>,
-    gaussian1: Vec<usize>,
-    gaussian2: Vec<usize>,
     calibrated: bool,
     d2: Vec<Vec<f64>>,
     gauss_windows: usize,
@@ -93,8 +91,6 @@ impl MetricsAccumulator {
             best: None,
             inside1: vec![0; pred],
             inside2: vec![0; pred],
-            gaussian1: vec![0; pred],
-            gaussian2: vec![0; pred],
             calibrated: false,
             d2: vec![Vec::new(); pred],
             gauss_windows: 0,
@@ -136,8 +132,6 @@ impl MetricsAccumulator {
                     self.calibrated |= r != RegionRadii::GAUSSIAN;
                     self.inside1[h] += usize::from(d2 <= r.inner * r.inner);
                     self.inside2[h] += usize::from(d2 <= r.outer * r.outer);
-                    self.gaussian1[h] += usize::from(d2 <= 1.0);
-                    self.gaussian2[h] += usize::from(d2 <= 4.0);
                     self.d2[h].push(d2);
                 }
             }
@@ -150,6 +144,13 @@ impl MetricsAccumulator {
         let per_step_ade: Vec<f64> = self.disp.iter().map(|d| d / n).collect();
         let yaw_ok = self.windows > 0 && self.yaw_windows == self.windows;
         let per_step_aede: Vec<f64> = self.yaw.iter().map(|d| d / n).collect();
+        // The plain ellipses' counts, from the distances kept for fitting.
+        let within = |r2: f64| -> Vec<usize> {
+            self.d2
+                .iter()
+                .map(|step| step.iter().filter(|&&d| d <= r2).count())
+                .collect()
+        };
         let coverage = |inside: &[usize]| {
             (self.windows > 0 && self.gauss_windows == self.windows).then(|| Coverage {
                 all: inside.iter().sum::<usize>() as f64 / (n * self.pred as f64),
@@ -173,8 +174,8 @@ impl MetricsAccumulator {
                 }),
             coverage_1sigma: coverage(&self.inside1),
             coverage_2sigma: coverage(&self.inside2),
-            gaussian_coverage_1sigma: coverage(&self.gaussian1).filter(|_| self.calibrated),
-            gaussian_coverage_2sigma: coverage(&self.gaussian2).filter(|_| self.calibrated),
+            gaussian_coverage_1sigma: coverage(&within(1.0)).filter(|_| self.calibrated),
+            gaussian_coverage_2sigma: coverage(&within(4.0)).filter(|_| self.calibrated),
             mahalanobis2: self.d2,
         }
     }

@@ -45,19 +45,19 @@ pub fn choose(k: Kernels) -> Option<String> {
     edit
 }
 
+/// A field of the first processor in `/proc/cpuinfo` (`None` off Linux or when absent).
+pub fn cpuinfo(key: &str) -> Option<String> {
+    let info = std::fs::read_to_string("/proc/cpuinfo").ok()?;
+    info.lines()
+        .find(|l| l.split(':').next().is_some_and(|k| k.trim() == key))
+        .and_then(|l| l.split_once(':'))
+        .map(|(_, v)| v.trim().to_string())
+}
+
 /// AMD family 25 with AVX-512: Zen 4 (Zen 3 shares the family but has no AVX-512; Zen 5, family
 /// 26, runs 512-bit multiply-adds whole).
-fn is_zen4() -> bool {
-    let Ok(info) = std::fs::read_to_string("/proc/cpuinfo") else {
-        return false;
-    };
-    let field = |name: &str| {
-        info.lines()
-            .find(|l| l.split(':').next().is_some_and(|k| k.trim() == name))
-            .and_then(|l| l.split_once(':'))
-            .map(|(_, v)| v.trim().to_string())
-            .unwrap_or_default()
-    };
+pub fn is_zen4() -> bool {
+    let field = |name: &str| cpuinfo(name).unwrap_or_default();
     field("vendor_id") == "AuthenticAMD"
         && field("cpu family") == "25"
         && field("flags").split_whitespace().any(|f| f == "avx512f")

@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 
-use crate::calibration::RegionCalibration;
+use crate::calibration::{RegionCalibration, RegionRadii};
 use crate::error::{Error, Result};
 use crate::features::FeatureSpec;
 
@@ -51,6 +51,14 @@ pub struct ModelMeta {
 }
 
 impl ModelMeta {
+    /// The radii of predicted step `step`'s 1σ / 2σ regions for a person last seen at `speed`
+    /// (m/s): the fitted ones, or a Gaussian's without them.
+    pub fn region_radii(&self, step: usize, speed: f64) -> RegionRadii {
+        self.regions
+            .as_ref()
+            .map_or(RegionRadii::GAUSSIAN, |c| c.radii(step, speed))
+    }
+
     /// The key/value pairs written into the ONNX file.
     pub fn to_props(&self) -> Result<Vec<(String, String)>> {
         let mut props = vec![

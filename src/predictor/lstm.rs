@@ -4,7 +4,7 @@
 use std::sync::Arc;
 
 use super::{PredictOptions, Predictor};
-use crate::calibration::{RegionRadii, last_speed};
+use crate::calibration::last_speed;
 use crate::error::{Error, Result};
 use crate::features::Variant;
 use crate::forecast::{Forecast, StepForecast, summarize};
@@ -126,11 +126,7 @@ impl Predictor for LstmPredictor {
                             yaw: yaw.then_some(p.yaw),
                             yaw_spread: s.and_then(|s| s.yaw_spread).filter(|_| yaw),
                             position: s.and_then(|s| s.position),
-                            regions: self
-                                .meta
-                                .regions
-                                .as_ref()
-                                .map_or(RegionRadii::GAUSSIAN, |c| c.radii(h, speed)),
+                            regions: self.meta.region_radii(h, speed),
                         }
                     })
                     .collect();

@@ -24,10 +24,7 @@ pub(crate) fn prediction(
             .into_iter()
             .enumerate()
             .map(|(h, s)| {
-                let regions = meta
-                    .regions
-                    .as_ref()
-                    .map_or(RegionRadii::GAUSSIAN, |c| c.radii(h, speed));
+                let regions = meta.region_radii(h, speed);
                 let g = s
                     .position
                     .map(|g| g.cov)
