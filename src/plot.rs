@@ -6,9 +6,11 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
+use crate::data::Dataset;
 use crate::error::{Error, Result};
-use crate::eval::EvalReport;
+use crate::eval::{EvalOptions, EvalReport, evaluate};
 use crate::forecast::Forecast;
+use crate::predictor::{ConstantVelocity, PredictOptions, Predictor};
 use crate::windows::Window;
 
 fn err(e: impl std::fmt::Display) -> Error {
@@ -179,4 +181,33 @@ pub fn plot(path: &Path, shown: &[(Window<'_>, Forecast)], reports: &[EvalReport
             .map_err(err)?;
     }
     root.present().map_err(err)
+}
+
+/// Picks four windows spread over the data set, predicts them, and plots them beside the error
+/// curves of `p` and of constant velocity.
+pub fn plot_examples(
+    out: &Path,
+    ds: &Dataset,
+    p: &dyn Predictor,
+    o: &EvalOptions,
+    r: &EvalReport,
+) -> Result<()> {
+    let all = crate::windows::windows(&ds.tracks, o.obs, o.pred);
+    let picked: Vec<_> = (0..4)
+        .filter_map(|i| all.get(i * all.len() / 4 + all.len() / 8).copied())
+        .collect();
+    let hist: Vec<_> = picked.iter().map(|w| w.observed).collect();
+    let popts = PredictOptions {
+        horizon: o.pred,
+        dt: ds.dt,
+        samples: o.samples,
+        seed: o.seed,
+    };
+    let forecasts = p.predict(&hist, &popts)?;
+    let mut reports = vec![r.clone()];
+    if p.name() != "cv" {
+        reports.push(evaluate(ds, &ConstantVelocity, o)?);
+    }
+    let shown: Vec<_> = picked.into_iter().zip(forecasts).collect();
+    plot(out, &shown, &reports)
 }

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
 use tpose::data::split::{Part, split_by_person};
-use tpose::data::{Dataset, Format, LoadOptions, load};
+use tpose::data::{Format, LoadOptions, load};
 use tpose::eval::{EvalOptions, benchmark_eth_ucy, evaluate};
 use tpose::features::{PositionMode, Variant};
 use tpose::model::export_onnx;
@@ -284,7 +284,7 @@ fn run_eval(a: &EvalArgs) -> Result<()> {
             let p = predictor(&a.predictor)?;
             let r = evaluate(&ds, p.as_ref(), &opts)?;
             if let Some(out) = &a.plot {
-                draw(out, &ds, p.as_ref(), &opts, &r)?;
+                tpose::plot::plot_examples(out, &ds, p.as_ref(), &opts, &r)?;
             }
             if a.json {
                 println!("{}", json(&r)?);
@@ -296,38 +296,13 @@ fn run_eval(a: &EvalArgs) -> Result<()> {
     Ok(())
 }
 
-fn load_all(paths: &[PathBuf], format: Option<Format>, opts: &LoadOptions) -> Result<Dataset> {
-    let mut sets = paths.iter().map(|p| load(p, format, opts));
-    let mut all = sets
-        .next()
-        .ok_or_else(|| Error::InvalidArgument("no data given".into()))??;
-    for ds in sets {
-        let ds = ds?;
-        if (ds.dt - all.dt).abs() > 1e-9 || ds.format != all.format {
-            return Err(Error::InvalidArgument(
-                "all --data must share format and dt".into(),
-            ));
-        }
-        all.absolute_time &= ds.absolute_time;
-        all.tracks.extend(ds.tracks);
-        all.report.files += ds.report.files;
-        all.report.rows += ds.report.rows;
-    }
-    all.name = paths
-        .iter()
-        .map(|p| p.display().to_string())
-        .collect::<Vec<_>>()
-        .join(" + ");
-    Ok(all)
-}
-
 fn run_train(a: &TrainArgs) -> Result<()> {
     let load_opts = LoadOptions {
         dt: a.dt,
         fps: a.fps,
         ..LoadOptions::default()
     };
-    let data = load_all(&a.data, a.format, &load_opts)?;
+    let data = tpose::data::load_all(&a.data, a.format, &load_opts)?;
     let (train, val, split) = if a.val.is_empty() {
         let split = format!(
             "{:.0} % of persons held out by hash (tpose::data::split)",
@@ -339,7 +314,7 @@ fn run_train(a: &TrainArgs) -> Result<()> {
         va.tracks = split_by_person(va.tracks, a.val_fraction, Part::Val);
         (tr, va, split)
     } else {
-        let val = load_all(
+        let val = tpose::data::load_all(
             &a.val,
             a.format,
             &LoadOptions {
@@ -476,7 +451,7 @@ fn run_calibrate(a: &CalibrateArgs) -> Result<()> {
         dt: Some(meta.dt),
         ..LoadOptions::default()
     };
-    let mut ds = load_all(&a.data, a.format, &load_opts)?;
+    let mut ds = tpose::data::load_all(&a.data, a.format, &load_opts)?;
     if let Some(f) = a.val_fraction {
         ds.tracks = split_by_person(ds.tracks, f, Part::Val);
     }
@@ -508,35 +483,6 @@ fn run_calibrate(a: &CalibrateArgs) -> Result<()> {
     LstmPredictor::load(&out)?;
     println!("{}", json(&summary)?);
     Ok(())
-}
-
-/// Picks four windows spread over the data set, predicts them, and plots them beside the error
-/// curves of `p` and of constant velocity.
-fn draw(
-    out: &std::path::Path,
-    ds: &Dataset,
-    p: &dyn Predictor,
-    o: &EvalOptions,
-    r: &tpose::eval::EvalReport,
-) -> Result<()> {
-    let all = tpose::windows::windows(&ds.tracks, o.obs, o.pred);
-    let picked: Vec<_> = (0..4)
-        .filter_map(|i| all.get(i * all.len() / 4 + all.len() / 8).copied())
-        .collect();
-    let hist: Vec<_> = picked.iter().map(|w| w.observed).collect();
-    let popts = tpose::predictor::PredictOptions {
-        horizon: o.pred,
-        dt: ds.dt,
-        samples: o.samples,
-        seed: o.seed,
-    };
-    let forecasts = p.predict(&hist, &popts)?;
-    let mut reports = vec![r.clone()];
-    if p.name() != "cv" {
-        reports.push(evaluate(ds, &ConstantVelocity, o)?);
-    }
-    let shown: Vec<_> = picked.into_iter().zip(forecasts).collect();
-    tpose::plot::plot(out, &shown, &reports)
 }
 
 fn json<T: serde::Serialize>(v: &T) -> Result<String> {

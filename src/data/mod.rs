@@ -303,3 +303,29 @@ pub fn detect(path: &Path) -> Result<Format> {
         ))),
     }
 }
+
+/// Several files or folders as one data set (all of one format and step), named after them all.
+pub fn load_all(paths: &[PathBuf], format: Option<Format>, opts: &LoadOptions) -> Result<Dataset> {
+    let mut sets = paths.iter().map(|p| load(p, format, opts));
+    let mut all = sets
+        .next()
+        .ok_or_else(|| Error::InvalidArgument("no data given".into()))??;
+    for ds in sets {
+        let ds = ds?;
+        if (ds.dt - all.dt).abs() > 1e-9 || ds.format != all.format {
+            return Err(Error::InvalidArgument(
+                "all --data must share format and dt".into(),
+            ));
+        }
+        all.absolute_time &= ds.absolute_time;
+        all.tracks.extend(ds.tracks);
+        all.report.files += ds.report.files;
+        all.report.rows += ds.report.rows;
+    }
+    all.name = paths
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect::<Vec<_>>()
+        .join(" + ");
+    Ok(all)
+}
