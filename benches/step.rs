@@ -8,26 +8,28 @@
 //! AVX-512 as two 256-bit halves, so it counts 8. FMA pipes are not reported by the machine: 2 on
 //! every x86-64 core with FMA since Haswell and Zen 2. The clock: `cpu MHz` is the nominal one,
 //! and a VM's cores run faster under load (boost), so the clock is also measured: a chain of
-//! dependent scalar f64 additions takes 3 cycles each on AMD Zen (4 on Intel since Skylake);
-//! the peak uses the larger of the two clocks.
+//! dependent 64-bit integer multiplications takes 3 cycles each on every x86-64 core since
+//! Nehalem and Zen 1 (floating-point latencies differ: Golden Cove adds in 2 cycles, where an
+//! earlier chain of additions read its clock twice too high); the peak uses the larger clock.
 
 use std::time::Instant;
 use tpose::model::kernels::{cpuinfo, is_zen4};
 
 use tpose::model::{StepModel, TractModel};
 
-/// The clock a busy core runs at (MHz), from a chain of dependent additions.
-fn measured_mhz(add_latency_cycles: f64) -> f64 {
+/// The clock a busy core runs at (MHz), from a chain of dependent integer multiplications.
+fn measured_mhz() -> f64 {
     let n = 300_000_000u64;
-    let d = std::hint::black_box(1e-9f64);
-    let mut x = std::hint::black_box(1.0f64);
+    let mut x = std::hint::black_box(1u64);
     let t = Instant::now();
     for _ in 0..n {
-        x += d;
+        // The factor goes through black_box each time so that the compiler cannot fold the
+        // chain into fewer multiplications; its load does not depend on x.
+        x = x.wrapping_mul(std::hint::black_box(0x9E37_79B9_7F4A_7C15));
     }
     let secs = t.elapsed().as_secs_f64();
     std::hint::black_box(x);
-    n as f64 * add_latency_cycles / secs / 1e6
+    n as f64 * 3.0 / secs / 1e6
 }
 
 fn peak_json(tract_cpu_isa: &str) -> String {
@@ -37,7 +39,6 @@ fn peak_json(tract_cpu_isa: &str) -> String {
         .and_then(|v| v.parse().ok())
         .unwrap_or(0);
     let model: u32 = cpuinfo("model").and_then(|v| v.parse().ok()).unwrap_or(0);
-    let amd = cpuinfo("vendor_id").is_some_and(|v| v == "AuthenticAMD");
     let lanes = if has("avx512f") && !is_zen4() {
         16
     } else if has("avx2") && has("fma") {
@@ -48,7 +49,7 @@ fn peak_json(tract_cpu_isa: &str) -> String {
     let nominal: f64 = cpuinfo("cpu MHz")
         .and_then(|v| v.parse().ok())
         .unwrap_or(0.0);
-    let measured = measured_mhz(if amd { 3.0 } else { 4.0 });
+    let measured = measured_mhz();
     let mhz = nominal.max(measured);
     let fma_pipes = 2;
     let per_core = fma_pipes as f64 * lanes as f64 * 2.0 * mhz / 1e3;

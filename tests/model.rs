@@ -132,6 +132,7 @@ fn trainer_reference_and_tract_agree_on_real_inputs() {
         inner: &tract,
         pool: &pool,
         min_rows: 4,
+        threads_now: &|| 3,
     };
     let s = split.step(&x, b, &h, &c).unwrap_or_else(|e| panic!("{e}"));
     for (name, a, bb) in [

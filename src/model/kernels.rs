@@ -41,7 +41,9 @@ pub fn choose(k: Kernels) -> Option<String> {
         Kernels::Auto if !is_zen4() => None,
         Kernels::Auto | Kernels::Avx2 => cfg!(target_arch = "x86_64").then(|| "-avx512f".into()),
     };
-    tract_linalg::knobs::TRACT_CPU_ISA.set(edit.clone());
+    // An empty edit rather than `set(None)`: tract stores a knob as its rendering, and None
+    // renders as "(unset)", which it would read back as a feature name and warn about.
+    tract_linalg::knobs::TRACT_CPU_ISA.set(Some(edit.clone().unwrap_or_default()));
     edit
 }
 
@@ -66,6 +68,15 @@ pub fn is_zen4() -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn native_leaves_tract_a_clean_edit() {
+        // Whatever the environment said, `native` leaves tract an edit with no tokens (tract
+        // warns about any it cannot name).
+        assert_eq!(choose(Kernels::Native), None);
+        let edit = tract_linalg::knobs::TRACT_CPU_ISA.get();
+        assert_eq!(edit.as_deref(), Some(""), "{edit:?}");
+    }
 
     #[test]
     fn choices_parse_and_others_are_refused() {

@@ -1,21 +1,33 @@
-//! One batched step split by rows over a thread pool: the rows of a step are independent, so a
-//! large batch (or one track's 20 samples) runs on every core at once. Each part runs the inner
-//! model with its own plan state; the recurrent state stays explicit and per row.
-
-use rayon::prelude::*;
+//! One batched step split by rows over threads: the rows of a step are independent, so a large
+//! batch runs on every idle core at once. The caller computes the
+//! first part itself and the pool the others, each with its own plan state; the recurrent state
+//! stays explicit and per row.
 
 use super::PARAMS;
 use super::step::{StepModel, StepOutput};
 use crate::error::{Error, Result};
 
-/// A [`StepModel`] that splits each call's rows into up to `pool.current_num_threads()` parts
-/// of at least `min_rows` rows.
-#[derive(Debug)]
+/// A [`StepModel`] that splits each call's rows into up to `threads_now()` parts of at least
+/// `min_rows` rows: the calling thread takes the first, `pool` the rest.
 pub struct SplitStep<'a, M: StepModel + ?Sized> {
     pub inner: &'a M,
     pub pool: &'a rayon::ThreadPool,
     /// Fewer rows than this per part cost more in hand-over than they save.
     pub min_rows: usize,
+    /// Threads that may take a part now, the caller's own included. The server counts the
+    /// frames in flight: under load every core already runs a frame of its own, and handing
+    /// halves over would only add waits (on two cores, rayon's wake-ups and spinning took as much
+    /// CPU as the model).
+    pub threads_now: &'a (dyn Fn() -> usize + Sync),
+}
+
+impl<M: StepModel + ?Sized> std::fmt::Debug for SplitStep<'_, M> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SplitStep")
+            .field("pool_threads", &self.pool.current_num_threads())
+            .field("min_rows", &self.min_rows)
+            .finish()
+    }
 }
 
 /// Rows `a..b` of an `[L, B, H]` batch as an `[L, b - a, H]` batch.
@@ -51,7 +63,8 @@ impl<M: StepModel + ?Sized> StepModel for SplitStep<'_, M> {
     }
 
     fn step(&self, features: &[f32], batch: usize, h: &[f32], c: &[f32]) -> Result<StepOutput> {
-        let n = parts(batch, self.pool.current_num_threads(), self.min_rows);
+        let threads = (self.threads_now)().min(self.pool.current_num_threads() + 1);
+        let n = parts(batch, threads, self.min_rows);
         if n <= 1 {
             return self.inner.step(features, batch, h, c);
         }
@@ -69,19 +82,26 @@ impl<M: StepModel + ?Sized> StepModel for SplitStep<'_, M> {
         let bounds: Vec<(usize, usize)> = (0..n)
             .map(|p| (batch * p / n, batch * (p + 1) / n))
             .collect();
-        let outs: Vec<Result<StepOutput>> = self.pool.install(|| {
-            bounds
-                .par_iter()
-                .map(|&(a, b)| {
-                    self.inner.step(
-                        &features[a * f..b * f],
-                        b - a,
-                        &rows_of(h, l, batch, hd, a, b),
-                        &rows_of(c, l, batch, hd, a, b),
-                    )
-                })
-                .collect()
+        let part = |(a, b): (usize, usize)| {
+            self.inner.step(
+                &features[a * f..b * f],
+                b - a,
+                &rows_of(h, l, batch, hd, a, b),
+                &rows_of(c, l, batch, hd, a, b),
+            )
+        };
+        let mut outs: Vec<Option<Result<StepOutput>>> = (0..n).map(|_| None).collect();
+        let (first, rest) = outs.split_at_mut(1);
+        self.pool.in_place_scope(|s| {
+            for (slot, &bound) in rest.iter_mut().zip(&bounds[1..]) {
+                s.spawn(move |_| *slot = Some(part(bound)));
+            }
+            first[0] = Some(part(bounds[0]));
         });
+        let outs: Vec<Result<StepOutput>> = outs
+            .into_iter()
+            .map(|o| o.unwrap_or_else(|| Err(Error::Inference("a step part did not run".into()))))
+            .collect();
         let outs: Vec<StepOutput> = outs.into_iter().collect::<Result<_>>()?;
         let mut out = StepOutput {
             params: Vec::with_capacity(batch * PARAMS),

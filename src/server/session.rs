@@ -21,9 +21,11 @@ use crate::rollout::{RolloutOptions, WarmState, advance, rollout_full};
 use crate::server::metrics::Timed;
 use crate::track::Observation;
 
-/// A step is split over the inference threads only in parts of at least this many rows: one
-/// track's 20 samples split in two, a single row does not.
-pub const MIN_ROWS_PER_THREAD: usize = 8;
+/// A step is split over idle inference threads only in parts of at least this many rows: a
+/// hand-over costs about what 10-15 rows of compute do, so one track's 20 samples stay whole
+/// (split, one track's p50 was 2.6 ms against 2.0), ten tracks' 200 rows split (8.9 against
+/// 11.7 ms), on an Intel Xeon with two cores.
+pub const MIN_ROWS_PER_THREAD: usize = 32;
 
 /// Longest track id accepted.
 pub const MAX_TRACK_ID_BYTES: usize = 128;
@@ -294,10 +296,14 @@ impl Session {
             return;
         };
         let meta = model.meta();
+        // This frame holds one inference permit; each one free is an idle core.
+        let inference = &self.state.inference;
+        let threads_now = || inference.available_permits() + 1;
         let split = SplitStep {
             inner: &model.model,
             pool: &self.state.pool,
             min_rows: MIN_ROWS_PER_THREAD,
+            threads_now: &threads_now,
         };
         let timed = Timed {
             inner: &split,

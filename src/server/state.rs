@@ -21,7 +21,7 @@ pub struct AppState {
     pub sessions: Arc<Semaphore>,
     /// One permit per frame in the model at once (`inference_threads`).
     pub inference: Arc<Semaphore>,
-    /// The inference threads: every model step is split by rows over them.
+    /// The threads besides a frame's own that take parts of its steps while others are idle.
     pub pool: rayon::ThreadPool,
     /// Cancelled at shutdown: streams end with UNAVAILABLE after their in-flight frame.
     pub shutdown: CancellationToken,
@@ -36,7 +36,7 @@ impl AppState {
             cfg.replica_id.clone()
         };
         let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(cfg.inference_threads)
+            .num_threads(cfg.inference_threads.saturating_sub(1).max(1))
             .thread_name(|i| format!("tpose-infer-{i}"))
             .build()
             .map_err(|e| Error::InvalidArgument(format!("inference threads: {e}")))?;
