@@ -21,10 +21,11 @@ use crate::rollout::{RolloutOptions, WarmState, advance, rollout_full};
 use crate::server::metrics::Timed;
 use crate::track::Observation;
 
-/// A step is split over idle inference threads only in parts of at least this many rows: a
-/// hand-over costs about what 10-15 rows of compute do, so one track's 20 samples stay whole
-/// (split, one track's p50 was 2.6 ms against 2.0), ten tracks' 200 rows split (8.9 against
-/// 11.7 ms), on an Intel Xeon with two cores.
+/// A step is split over idle inference threads only in parts of at least this many rows of a
+/// one-layer model (a model of L layers: a L-th of it, its rows cost L times as much). A
+/// hand-over costs about what 10-15 one-layer rows of compute do, so one track's 20 samples stay
+/// whole in the one-layer model (split, its p50 was 2.6 ms against 2.0) and are split in the
+/// three-layer one (3.6-3.8 against 4.6-4.8 ms), on an Intel Xeon with two cores.
 pub const MIN_ROWS_PER_THREAD: usize = 32;
 
 /// Longest track id accepted.
@@ -302,7 +303,7 @@ impl Session {
         let split = SplitStep {
             inner: &model.model,
             pool: &self.state.pool,
-            min_rows: MIN_ROWS_PER_THREAD,
+            min_rows: MIN_ROWS_PER_THREAD.div_ceil(meta.layers.max(1)),
             threads_now: &threads_now,
         };
         let timed = Timed {
