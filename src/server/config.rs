@@ -67,7 +67,8 @@ pub struct ServerConfig {
     pub max_gap_s: f64,
     /// Grid poses kept per track to rebuild its state (e.g. for another model).
     pub ring_len: usize,
-    /// Frames run through the model at once (each on its own blocking thread).
+    /// Frames run through the model at once (each on its own blocking thread); default: the
+    /// CPUs this process may use.
     pub inference_threads: usize,
     /// Grace period for in-flight frames at shutdown (s).
     pub shutdown_grace_s: f64,
@@ -100,7 +101,9 @@ impl Default for ServerConfig {
             track_ttl_s: 10.0,
             max_gap_s: 2.0,
             ring_len: 40,
-            inference_threads: 2,
+            // The CPUs this process may use (Rust's count honours cgroup quotas, so a container
+            // limited to 2 CPUs gets 2 on a larger host).
+            inference_threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
             shutdown_grace_s: 5.0,
             log_format: "pretty".into(),
             kernels: "auto".into(),
@@ -236,5 +239,20 @@ impl ServerConfig {
         } else {
             &self.default_model
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate_and_use_every_cpu_allowed() {
+        let cfg = ServerConfig::default();
+        assert!(cfg.validate().is_ok(), "{:?}", cfg.validate());
+        let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+        assert_eq!(cfg.inference_threads, cpus);
+        let two = ServerConfig::load(None, &[("inference_threads".into(), "2".into())]);
+        assert_eq!(two.map(|c| c.inference_threads).ok(), Some(2));
     }
 }
