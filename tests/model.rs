@@ -7,8 +7,8 @@ use burn::tensor::{Device, Tensor, TensorData};
 use tpose::data::{LoadOptions, load};
 use tpose::features::{FeatureSpec, PositionMode, Variant};
 use tpose::model::{
-    LstmWeights, META_VERSION, ModelMeta, SplitStep, StepModel, TractModel, ValidationMetrics,
-    onnx_bytes,
+    EXACT_BATCHES, LstmWeights, META_VERSION, ModelMeta, SplitStep, StepModel, TractModel,
+    ValidationMetrics, onnx_bytes,
 };
 use tpose::train::{TPoseNet, init_weights};
 
@@ -142,6 +142,48 @@ fn trainer_reference_and_tract_agree_on_real_inputs() {
     ] {
         let d = max_diff(a, bb);
         assert!(d < 1e-6, "split vs whole {name}: {d}");
+    }
+}
+
+#[test]
+fn exact_batch_plans_agree_with_the_reference() {
+    // Batches up to EXACT_BATCHES run on plans of their own size, the rest on the symbolic one:
+    // each must compute the reference step.
+    let ds = load(
+        &common::data_root().join("eth-ucy/zara1/train"),
+        None,
+        &LoadOptions::default(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let spec = FeatureSpec::new(Variant::Pose, PositionMode::Relative, 0).fit(&ds.tracks);
+    let (l, hd) = (3, 128);
+    let w = init_weights(spec.dim(), hd, l, 11);
+    let tract = TractModel::from_bytes(
+        "test",
+        &onnx_bytes(&w, &meta(&spec, l, hd)).unwrap_or_default(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    for b in 1..=EXACT_BATCHES + 2 {
+        let x = real_inputs(&spec, b);
+        let zero = vec![0.0; l * b * hd];
+        let warm = w
+            .step(&x, b, &zero, &zero)
+            .unwrap_or_else(|e| panic!("{e}"));
+        let t = tract
+            .step(&x, b, &warm.h, &warm.c)
+            .unwrap_or_else(|e| panic!("batch {b}: {e}"));
+        let r = w
+            .step(&x, b, &warm.h, &warm.c)
+            .unwrap_or_else(|e| panic!("{e}"));
+        for (name, a, bb) in [
+            ("params", &t.params, &r.params),
+            ("h", &t.h, &r.h),
+            ("c", &t.c, &r.c),
+        ] {
+            assert_eq!(a.len(), bb.len(), "batch {b} {name}");
+            let d = max_diff(a, bb);
+            assert!(d < 1e-4, "batch {b}: tract vs reference {name}: {d}");
+        }
     }
 }
 

@@ -1,6 +1,7 @@
-//! An exported model loaded through tract: one optimized plan behind an `Arc`, shared by every
-//! caller; each call runs a fresh plan state with the recurrent state passed in explicitly, so no
-//! state is ever shared between tracks (tract issue #2157 bites reused states).
+//! An exported model loaded through tract: optimized plans behind an `Arc`, shared by every
+//! caller (one with a symbolic batch, and one per batch size up to [`EXACT_BATCHES`]); each call
+//! runs a plan state with the recurrent state passed in explicitly, so no state is ever shared
+//! between tracks (tract issue #2157 bites reused states).
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -14,14 +15,25 @@ use super::meta::ModelMeta;
 use super::step::{StepModel, StepOutput};
 use crate::error::{Error, Result};
 
+/// Batches up to this size run on plans built for their exact size: tract then drops the
+/// per-call kernel choice of a symbolic batch, 20-35 % faster at 1-6 rows on an Intel Xeon
+/// (batch 1: 31 → 20 µs), while from 20 rows on the symbolic plan is the faster one.
+pub const EXACT_BATCHES: usize = 4;
+
+/// One optimized plan and its idle states, reused across calls to save their allocation. Every
+/// call passes the whole recurrent state as inputs, and the graph has no stateful op, so a reused
+/// state carries nothing from one call (or track) to the next.
+#[derive(Debug)]
+struct Plan {
+    runnable: Arc<TypedRunnableModel>,
+    idle: std::sync::Mutex<Vec<TypedSimpleState>>,
+}
+
 /// A loaded, checked, optimized model.
 #[derive(Debug, Clone)]
 pub struct TractModel {
-    plan: Arc<TypedRunnableModel>,
-    /// Idle plan states, reused across calls to save their allocation. Every call passes the
-    /// whole recurrent state as inputs, and the graph has no stateful op, so a reused state
-    /// carries nothing from one call (or track) to the next.
-    idle: Arc<std::sync::Mutex<Vec<TypedSimpleState>>>,
+    /// `plans[0]`: symbolic batch; `plans[b]` for `1 <= b <= EXACT_BATCHES`: batch `b`.
+    plans: Arc<Vec<Plan>>,
     pub meta: ModelMeta,
     /// Where it came from, for messages.
     pub source: String,
@@ -73,19 +85,31 @@ impl TractModel {
             }
             None => return Err(err("the ONNX file has no graph".into())),
         }
-        let plan = tract_onnx::onnx()
-            .model_for_proto_model(&proto)
-            .and_then(|m| {
-                // Without it tract cannot prove that a [B, H] operand has more than a few
-                // elements and keeps its generic element-wise Add/Mul: 2.5× slower per step.
-                m.symbols.add_assertion("B >= 1")?;
-                m.into_optimized()
+        let optimize = |batch: Option<usize>| {
+            let mut m = tract_onnx::onnx().model_for_proto_model(&proto)?;
+            if let Some(b) = batch {
+                m = m
+                    .with_input_fact(0, f32::fact([b, f]).into())?
+                    .with_input_fact(1, f32::fact([l, b, h]).into())?
+                    .with_input_fact(2, f32::fact([l, b, h]).into())?;
+            }
+            let typed = m.into_typed()?;
+            // Without it tract cannot prove that a [B, H] operand has more than a few elements
+            // and keeps its generic element-wise Add/Mul: 2.5× slower per step.
+            typed.symbols.add_assertion("B >= 1")?;
+            let runnable = typed.into_optimized()?.into_runnable()?;
+            Ok::<_, TractError>(Plan {
+                runnable,
+                idle: std::sync::Mutex::new(Vec::new()),
             })
-            .and_then(|m| m.into_runnable())
+        };
+        let plans = std::iter::once(None)
+            .chain((1..=EXACT_BATCHES).map(Some))
+            .map(optimize)
+            .collect::<TractResult<Vec<Plan>>>()
             .map_err(|e| err(format!("tract cannot load the graph: {e:#}")))?;
         let model = TractModel {
-            plan,
-            idle: Arc::new(std::sync::Mutex::new(Vec::new())),
+            plans: Arc::new(plans),
             meta,
             source: source.into(),
         };
@@ -156,18 +180,22 @@ impl StepModel for TractModel {
             tensor(&[l, batch, hd], h)?,
             tensor(&[l, batch, hd], c)?,
         ];
-        let pooled = self.idle.lock().ok().and_then(|mut v| v.pop());
+        let plan = self
+            .plans
+            .get(if batch <= EXACT_BATCHES { batch } else { 0 })
+            .ok_or_else(|| Error::Inference("no plan for this batch".into()))?;
+        let pooled = plan.idle.lock().ok().and_then(|mut v| v.pop());
         let mut plan_state = match pooled {
             Some(s) => s,
-            None => self
-                .plan
+            None => plan
+                .runnable
                 .spawn()
                 .map_err(|e| Error::Inference(format!("{e:#}")))?,
         };
         let out = plan_state
             .run(inputs)
             .map_err(|e| Error::Inference(format!("{e:#}")))?;
-        if let Ok(mut v) = self.idle.lock()
+        if let Ok(mut v) = plan.idle.lock()
             && v.len() < 8
         {
             v.push(plan_state);
