@@ -1,7 +1,6 @@
 //! One batched step split by rows over threads: the rows of a step are independent, so a large
-//! batch runs on every idle core at once. The caller computes the
-//! first part itself and the pool the others, each with its own plan state; the recurrent state
-//! stays explicit and per row.
+//! batch runs on every idle core at once. The caller computes the first part itself and the pool
+//! the others, each with its own plan state; the recurrent state stays explicit and per row.
 
 use super::PARAMS;
 use super::step::{StepModel, StepOutput};

@@ -113,17 +113,19 @@ impl TractModel {
             meta,
             source: source.into(),
         };
-        // A batch of two through the graph proves the shapes the metadata claims.
-        let out = model
-            .step(
-                &vec![0.0; 2 * f],
-                2,
-                &vec![0.0; 2 * l * h],
-                &vec![0.0; 2 * l * h],
-            )
-            .map_err(|e| err(format!("a test step failed: {e}")))?;
-        if out.params.iter().any(|v| !v.is_finite()) {
-            return Err(err("a test step gave non-finite outputs".into()));
+        // A batch through every plan proves the shapes the metadata claims.
+        for b in 1..=EXACT_BATCHES + 1 {
+            let out = model
+                .step(
+                    &vec![0.0; b * f],
+                    b,
+                    &vec![0.0; b * l * h],
+                    &vec![0.0; b * l * h],
+                )
+                .map_err(|e| err(format!("a test step of batch {b} failed: {e}")))?;
+            if out.params.iter().any(|v| !v.is_finite()) {
+                return Err(err("a test step gave non-finite outputs".into()));
+            }
         }
         Ok(model)
     }
