@@ -4,11 +4,11 @@
 mod common;
 
 use burn::tensor::{Device, Tensor, TensorData};
-use tpose::data::{LoadOptions, load};
+use tpose::data::{Dataset, LoadOptions, load};
 use tpose::features::{FeatureSpec, PositionMode, Variant};
 use tpose::model::{
-    EXACT_BATCHES, LstmWeights, META_VERSION, ModelMeta, SplitStep, StepModel, TractModel,
-    ValidationMetrics, onnx_bytes,
+    EXACT_BATCHES, LstmWeights, META_VERSION, ModelMeta, SplitStep, StepModel, StepOutput,
+    TractModel, ValidationMetrics, onnx_bytes,
 };
 use tpose::train::{TPoseNet, init_weights};
 
@@ -75,22 +75,46 @@ fn max_diff(a: &[f32], b: &[f32]) -> f32 {
         .fold(0.0, f32::max)
 }
 
-#[test]
-fn trainer_reference_and_tract_agree_on_real_inputs() {
+/// `scene`'s data, a `pose` spec fitted on its tracks, seeded weights of `layers` × `hidden`,
+/// and tract running their exported file.
+fn fitted_model(
+    scene: &str,
+    layers: usize,
+    hidden: usize,
+    seed: u64,
+) -> (Dataset, FeatureSpec, LstmWeights, TractModel) {
     let ds = load(
-        &common::data_root().join("eth-ucy/zara1/train"),
+        &common::data_root().join(scene),
         None,
         &LoadOptions::default(),
     )
     .unwrap_or_else(|e| panic!("{e}"));
     let spec = FeatureSpec::new(Variant::Pose, PositionMode::Relative, 0).fit(&ds.tracks);
-    let (l, hd, b) = (3, 128, 16);
-    let w = init_weights(spec.dim(), hd, l, 7);
+    let w = init_weights(spec.dim(), hidden, layers, seed);
     let tract = TractModel::from_bytes(
         "test",
-        &onnx_bytes(&w, &meta(&spec, l, hd)).unwrap_or_default(),
+        &onnx_bytes(&w, &meta(&spec, layers, hidden)).unwrap_or_default(),
     )
     .unwrap_or_else(|e| panic!("{e}"));
+    (ds, spec, w, tract)
+}
+
+/// Asserts that two steps' params, h and c agree within `tol`.
+fn assert_steps_agree(what: &str, a: &StepOutput, b: (&[f32], &[f32], &[f32]), tol: f32) {
+    for (name, x, y) in [
+        ("params", &a.params[..], b.0),
+        ("h", &a.h, b.1),
+        ("c", &a.c, b.2),
+    ] {
+        let d = max_diff(x, y);
+        assert!(d < tol, "{what} {name}: {d}");
+    }
+}
+
+#[test]
+fn trainer_reference_and_tract_agree_on_real_inputs() {
+    let (l, hd, b) = (3, 128, 16);
+    let (_, spec, w, tract) = fitted_model("eth-ucy/zara1/train", l, hd, 7);
     let x = real_inputs(&spec, b);
     assert_eq!(x.len(), b * spec.dim());
     // Step twice so that the second step starts from a real, non-zero state.
@@ -102,22 +126,8 @@ fn trainer_reference_and_tract_agree_on_real_inputs() {
     let t = tract.step(&x, b, &h, &c).unwrap_or_else(|e| panic!("{e}"));
     let r = w.step(&x, b, &h, &c).unwrap_or_else(|e| panic!("{e}"));
     let (bp, bh, bc) = burn_step(&w, &x, b, &h, &c);
-    for (name, a, bb) in [
-        ("params", &t.params, &r.params),
-        ("h", &t.h, &r.h),
-        ("c", &t.c, &r.c),
-    ] {
-        let d = max_diff(a, bb);
-        assert!(d < 1e-4, "tract vs reference {name}: {d}");
-    }
-    for (name, a, bb) in [
-        ("params", &t.params, &bp),
-        ("h", &t.h, &bh),
-        ("c", &t.c, &bc),
-    ] {
-        let d = max_diff(a, bb);
-        assert!(d < 1e-4, "tract vs burn {name}: {d}");
-    }
+    assert_steps_agree("tract vs reference", &t, (&r.params, &r.h, &r.c), 1e-4);
+    assert_steps_agree("tract vs burn", &t, (&bp, &bh, &bc), 1e-4);
     assert!(
         t.params
             .chunks(7)
@@ -135,34 +145,15 @@ fn trainer_reference_and_tract_agree_on_real_inputs() {
         threads_now: &|| 3,
     };
     let s = split.step(&x, b, &h, &c).unwrap_or_else(|e| panic!("{e}"));
-    for (name, a, bb) in [
-        ("params", &s.params, &t.params),
-        ("h", &s.h, &t.h),
-        ("c", &s.c, &t.c),
-    ] {
-        let d = max_diff(a, bb);
-        assert!(d < 1e-6, "split vs whole {name}: {d}");
-    }
+    assert_steps_agree("split vs whole", &s, (&t.params, &t.h, &t.c), 1e-6);
 }
 
 #[test]
 fn exact_batch_plans_agree_with_the_reference() {
     // Batches up to EXACT_BATCHES run on plans of their own size, the rest on the symbolic one:
     // each must compute the reference step.
-    let ds = load(
-        &common::data_root().join("eth-ucy/zara1/train"),
-        None,
-        &LoadOptions::default(),
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
-    let spec = FeatureSpec::new(Variant::Pose, PositionMode::Relative, 0).fit(&ds.tracks);
     let (l, hd) = (3, 128);
-    let w = init_weights(spec.dim(), hd, l, 11);
-    let tract = TractModel::from_bytes(
-        "test",
-        &onnx_bytes(&w, &meta(&spec, l, hd)).unwrap_or_default(),
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
+    let (_, spec, w, tract) = fitted_model("eth-ucy/zara1/train", l, hd, 11);
     for b in 1..=EXACT_BATCHES + 2 {
         let x = real_inputs(&spec, b);
         let zero = vec![0.0; l * b * hd];
@@ -175,15 +166,8 @@ fn exact_batch_plans_agree_with_the_reference() {
         let r = w
             .step(&x, b, &warm.h, &warm.c)
             .unwrap_or_else(|e| panic!("{e}"));
-        for (name, a, bb) in [
-            ("params", &t.params, &r.params),
-            ("h", &t.h, &r.h),
-            ("c", &t.c, &r.c),
-        ] {
-            assert_eq!(a.len(), bb.len(), "batch {b} {name}");
-            let d = max_diff(a, bb);
-            assert!(d < 1e-4, "batch {b}: tract vs reference {name}: {d}");
-        }
+        let what = format!("batch {b}: tract vs reference");
+        assert_steps_agree(&what, &t, (&r.params, &r.h, &r.c), 1e-4);
     }
 }
 
@@ -281,20 +265,7 @@ use tract_onnx::pb as tpose_pb;
 #[test]
 fn training_batches_and_serving_warm_up_agree() {
     use tpose::rollout::advance;
-    let ds = load(
-        &common::data_root().join("eth-ucy/hotel/test"),
-        None,
-        &LoadOptions::default(),
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
-    let spec = FeatureSpec::new(Variant::Pose, PositionMode::Relative, 0).fit(&ds.tracks);
-    let (l, hd) = (2, 32);
-    let w = init_weights(spec.dim(), hd, l, 3);
-    let tract = TractModel::from_bytes(
-        "t",
-        &onnx_bytes(&w, &meta(&spec, l, hd)).unwrap_or_default(),
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
+    let (ds, spec, w, tract) = fitted_model("eth-ucy/hotel/test", 2, 32, 3);
     let seqs: Vec<&[tpose::pose::Pose]> = ds
         .tracks
         .iter()

@@ -97,11 +97,10 @@ impl<M: StepModel + ?Sized> StepModel for SplitStep<'_, M> {
             }
             first[0] = Some(part(bounds[0]));
         });
-        let outs: Vec<Result<StepOutput>> = outs
+        let outs = outs
             .into_iter()
             .map(|o| o.unwrap_or_else(|| Err(Error::Inference("a step part did not run".into()))))
-            .collect();
-        let outs: Vec<StepOutput> = outs.into_iter().collect::<Result<_>>()?;
+            .collect::<Result<Vec<StepOutput>>>()?;
         let mut out = StepOutput {
             params: Vec::with_capacity(batch * PARAMS),
             h: Vec::with_capacity(h.len()),

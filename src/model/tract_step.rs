@@ -85,21 +85,28 @@ impl TractModel {
             }
             None => return Err(err("the ONNX file has no graph".into())),
         }
+        // Parsed once; each plan optimises its own copy.
+        let parsed = tract_onnx::onnx()
+            .model_for_proto_model(&proto)
+            .map_err(|e| err(format!("tract cannot load the graph: {e:#}")))?;
         let optimize = |batch: Option<usize>| {
-            let mut m = tract_onnx::onnx().model_for_proto_model(&proto)?;
-            if let Some(b) = batch {
-                m = m
+            let typed = match batch {
+                Some(b) => parsed
+                    .clone()
                     .with_input_fact(0, f32::fact([b, f]).into())?
                     .with_input_fact(1, f32::fact([l, b, h]).into())?
-                    .with_input_fact(2, f32::fact([l, b, h]).into())?;
-            }
-            let typed = m.into_typed()?;
-            // Without it tract cannot prove that a [B, H] operand has more than a few elements
-            // and keeps its generic element-wise Add/Mul: 2.5× slower per step.
-            typed.symbols.add_assertion("B >= 1")?;
-            let runnable = typed.into_optimized()?.into_runnable()?;
+                    .with_input_fact(2, f32::fact([l, b, h]).into())?
+                    .into_typed()?,
+                None => {
+                    let typed = parsed.clone().into_typed()?;
+                    // Without it tract cannot prove that a [B, H] operand has more than a few
+                    // elements and keeps its generic element-wise Add/Mul: 2.5× slower per step.
+                    typed.symbols.add_assertion("B >= 1")?;
+                    typed
+                }
+            };
             Ok::<_, TractError>(Plan {
-                runnable,
+                runnable: typed.into_optimized()?.into_runnable()?,
                 idle: std::sync::Mutex::new(Vec::new()),
             })
         };
