@@ -9,6 +9,8 @@
 #   a                                     (the fold settings)
 #   slow  --lr 0.0005 --lr2 0.0003 --epochs 24 --epochs2 6 --patience 8
 #   heading  --position-mode heading
+#   roll12y-rotate-w30-{mirror,reverse,speed30,mrs}  shipped flags + --mirror / --reverse /
+#     --speed-jitter 0.3 / all three
 set -euo pipefail
 cd "$(dirname "$0")/.."
 name=${1:?usage: $0 NAME [TRAIN FLAG…]}; shift

@@ -145,6 +145,15 @@ struct TrainArgs {
     /// Rotate each training slice by a random angle about its first pose (augmentation).
     #[arg(long)]
     rotate: bool,
+    /// Mirror each training slice with probability ½ (augmentation).
+    #[arg(long)]
+    mirror: bool,
+    /// Run each training slice backwards in time with probability ½ (augmentation).
+    #[arg(long)]
+    reverse: bool,
+    /// Walk each training slice faster or slower by a factor log-uniform in [1/(1+S), 1+S].
+    #[arg(long, default_value_t = 0.0)]
+    speed_jitter: f64,
     /// Normalise (dx, dy, qz, qw) with the statistics of the training set turned every way.
     #[arg(long)]
     isotropic_norm: bool,
@@ -360,6 +369,9 @@ fn run_train(a: &TrainArgs) -> Result<()> {
         val_pred: a.val_pred,
         val_windows: a.val_windows,
         rotate: a.rotate,
+        mirror: a.mirror,
+        reverse: a.reverse,
+        speed_jitter: a.speed_jitter,
         isotropic_norm: a.isotropic_norm,
         rollout_steps: a.rollout_steps,
         rollout_weight: a.rollout_weight,

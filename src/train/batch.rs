@@ -4,7 +4,7 @@
 use burn::tensor::{Device, Tensor, TensorData};
 
 use crate::features::FeatureSpec;
-use crate::pose::{Pose, wrap_angle};
+use crate::pose::Pose;
 
 /// A batch: inputs `[T, B, F]`, targets `[T, B, 4]`, mask `[T, B]`.
 #[derive(Debug)]
@@ -50,48 +50,8 @@ pub fn make_batch(
     }
 }
 
-/// `seq` rotated by `angle` about its first pose: positions and headings alike.
-pub fn rotated(seq: &[Pose], angle: f64) -> Vec<Pose> {
-    let Some(o) = seq.first() else {
-        return Vec::new();
-    };
-    let (s, c) = angle.sin_cos();
-    seq.iter()
-        .map(|p| {
-            let (dx, dy) = (p.x - o.x, p.y - o.y);
-            Pose::new(
-                p.t,
-                o.x + c * dx - s * dy,
-                o.y + s * dx + c * dy,
-                wrap_angle(p.yaw + angle),
-            )
-        })
-        .collect()
-}
-
 /// The input tensor `[T, B, F]` alone of full-length examples (for parity checks).
 pub fn batch_inputs(spec: &FeatureSpec, seqs: &[&[Pose]], t: usize, device: &Device) -> Tensor<3> {
     let lens = vec![t; seqs.len()];
     make_batch(spec, seqs, &lens, t, device).x
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn rotation_keeps_shape_and_turns_headings() {
-        let seq = [
-            Pose::new(0.0, 1.0, 1.0, 0.0),
-            Pose::new(0.4, 2.0, 1.0, 0.0),
-            Pose::new(0.8, 2.0, 3.0, 1.5),
-        ];
-        let r = rotated(&seq, std::f64::consts::FRAC_PI_2);
-        assert_eq!((r[0].x, r[0].y), (1.0, 1.0));
-        assert!((r[1].x - 1.0).abs() < 1e-12 && (r[1].y - 2.0).abs() < 1e-12);
-        let d = |a: &Pose, b: &Pose| (a.x - b.x).hypot(a.y - b.y);
-        assert!((d(&r[1], &r[2]) - d(&seq[1], &seq[2])).abs() < 1e-12);
-        assert!((r[2].yaw - wrap_angle(1.5 + std::f64::consts::FRAC_PI_2)).abs() < 1e-12);
-        assert_eq!(r[2].t, 0.8);
-    }
 }

@@ -3,6 +3,7 @@
 //! validated each epoch through the exported ONNX file in tract — the serving path — with early
 //! stopping on validation ADE, a resumable checkpoint, and the σ scale calibrated on validation.
 
+mod augment;
 mod batch;
 mod checkpoint;
 mod loss;
@@ -10,6 +11,7 @@ mod net;
 mod rollout_loss;
 mod validate;
 
+pub use augment::Augment;
 pub use batch::batch_inputs;
 pub use checkpoint::Checkpoint;
 pub use loss::{sequence_loss, step_loss};
@@ -32,7 +34,6 @@ use rand::{Rng, SeedableRng};
 
 use crate::calibration::RegionCalibration;
 use crate::data::Dataset;
-use std::f64::consts::PI;
 
 use crate::error::{Error, Result};
 
@@ -74,6 +75,16 @@ pub struct TrainConfig {
     /// the paper): scenes differ in their main directions, and people walk alike in all of them.
     #[serde(default)]
     pub rotate: bool,
+    /// Mirror each training slice with probability ½ ([`Augment`]).
+    #[serde(default)]
+    pub mirror: bool,
+    /// Run each training slice backwards in time with probability ½ ([`Augment`]).
+    #[serde(default)]
+    pub reverse: bool,
+    /// Walk each training slice faster or slower, by a factor log-uniform in
+    /// [1 / (1 + s), 1 + s] ([`Augment`]); 0: off.
+    #[serde(default)]
+    pub speed_jitter: f64,
     /// Rollout training (not in the paper; `rollout_loss`): the last this many positions of
     /// every slice predicted by feeding the model its own predictions, their mean distance to
     /// the truth added to the loss with weight `rollout_weight`. 0: teacher forcing only.
@@ -85,6 +96,18 @@ pub struct TrainConfig {
     pub rollout_steps: usize,
     #[serde(default)]
     pub rollout_weight: f64,
+}
+
+impl TrainConfig {
+    /// The augmentation of training slices this configuration asks for.
+    pub fn augment(&self) -> Augment {
+        Augment {
+            rotate: self.rotate,
+            mirror: self.mirror,
+            reverse: self.reverse,
+            speed_jitter: self.speed_jitter,
+        }
+    }
 }
 
 impl Default for TrainConfig {
@@ -112,6 +135,9 @@ impl Default for TrainConfig {
             val_pred: 12,
             val_windows: 3000,
             rotate: false,
+            mirror: false,
+            reverse: false,
+            speed_jitter: 0.0,
             isotropic_norm: false,
             rollout_steps: 0,
             rollout_weight: 0.0,
@@ -205,11 +231,18 @@ pub fn train(
             "need 0 < min_len ≤ seq_len, batch > 0, layers > 0".into(),
         ));
     }
-    if cfg.rotate && cfg.position_mode == PositionMode::Absolute {
+    let augment = cfg.augment();
+    if augment.moves_positions() && cfg.position_mode == PositionMode::Absolute {
         return Err(Error::InvalidArgument(
-            "--rotate turns slices about their start, which absolute positions cannot follow"
+            "--rotate, --mirror and --speed-jitter move slices about their start, which absolute positions cannot follow"
                 .into(),
         ));
+    }
+    if !(cfg.speed_jitter >= 0.0 && cfg.speed_jitter <= 1.0) {
+        return Err(Error::InvalidArgument(format!(
+            "--speed-jitter {} is outside [0, 1]",
+            cfg.speed_jitter
+        )));
     }
     if cfg.rollout_steps > 0 && cfg.position_mode == PositionMode::Heading {
         return Err(Error::InvalidArgument(
@@ -292,15 +325,15 @@ pub fn train(
         let batches = order.len().div_ceil(cfg.batch);
         let (mut loss_sum, mut loss_n) = (0.0, 0usize);
         for (bi, idx) in order.chunks(cfg.batch).enumerate() {
-            let rotated: Vec<Vec<crate::pose::Pose>> = if cfg.rotate {
+            let augmented: Vec<Vec<crate::pose::Pose>> = if augment.is_active() {
                 idx.iter()
-                    .map(|&i| batch::rotated(seqs[i], rng.random_range(-PI..PI)))
+                    .map(|&i| augment.apply(seqs[i], &mut rng))
                     .collect()
             } else {
                 Vec::new()
             };
-            let batch_seqs: Vec<&[crate::pose::Pose]> = if cfg.rotate {
-                rotated.iter().map(Vec::as_slice).collect()
+            let batch_seqs: Vec<&[crate::pose::Pose]> = if augment.is_active() {
+                augmented.iter().map(Vec::as_slice).collect()
             } else {
                 idx.iter().map(|&i| seqs[i]).collect()
             };
