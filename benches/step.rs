@@ -2,6 +2,8 @@
 //! 20, 256 and 1024, as the server calls it (`TractModel::step`: inputs copied in, outputs out).
 //! `cargo bench --bench step [-- MODEL.onnx…]` prints JSON lines, one per model and batch, and one
 //! with this CPU's fp32 peak; `benches/run.sh` puts them beside onnxruntime's.
+//! `TPOSE_STEP_BATCHES=183,…` times those batch sizes instead, `TPOSE_STEP_SECONDS` for at least
+//! that long each (default 0.5).
 //!
 //! The peak of one core: FMA pipes × fp32 lanes per pipe × 2 FLOP × clock. Lanes come from
 //! `/proc/cpuinfo` (`avx512f` → 16 lanes, else `avx2`+`fma` → 8); AMD's Zen 4 (family 25) runs
@@ -83,6 +85,19 @@ fn main() {
             return;
         }
     };
+    // TPOSE_STEP_BATCHES=183,200 times other batch sizes (benches/profile.sh: the server's).
+    let batches: Vec<usize> = match std::env::var("TPOSE_STEP_BATCHES") {
+        Ok(v) => v
+            .split(',')
+            .filter_map(|b| b.trim().parse().ok())
+            .filter(|&b| b > 0)
+            .collect(),
+        Err(_) => vec![1, 20, 256, 1024],
+    };
+    let seconds: f64 = std::env::var("TPOSE_STEP_SECONDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0.5);
     println!("{}", peak_json(&isa));
     for path in models {
         let m = match TractModel::load(&path) {
@@ -93,7 +108,7 @@ fn main() {
             }
         };
         let (f, l, h) = (m.input_dim(), m.layers(), m.hidden());
-        for b in [1usize, 20, 256, 1024] {
+        for &b in &batches {
             let x: Vec<f32> = (0..b * f).map(|i| ((i % 7) as f32 - 3.0) * 0.3).collect();
             let st: Vec<f32> = (0..l * b * h)
                 .map(|i| ((i % 11) as f32 - 5.0) * 0.05)
@@ -101,10 +116,10 @@ fn main() {
             for _ in 0..5 {
                 let _ = m.step(&x, b, &st, &st);
             }
-            // At least 50 calls and 0.5 s.
+            // At least 50 calls and `seconds`.
             let mut t = Vec::new();
             let t0 = Instant::now();
-            while t.len() < 50 || t0.elapsed().as_secs_f64() < 0.5 {
+            while t.len() < 50 || t0.elapsed().as_secs_f64() < seconds {
                 let s = Instant::now();
                 let _ = m.step(&x, b, &st, &st);
                 t.push(s.elapsed().as_secs_f64() * 1e6);
