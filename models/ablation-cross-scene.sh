@@ -11,6 +11,7 @@
 #   heading  --position-mode heading
 #   roll12y-rotate-w30-{mirror,reverse,speed30,mrs}  shipped flags + --mirror / --reverse /
 #     --speed-jitter 0.3 / all three
+#   roll12y-rotate-w30-noise{05,10,20}[h]  shipped flags + --position-noise 0.05 / 0.1 / 0.2
 set -euo pipefail
 cd "$(dirname "$0")/.."
 name=${1:?usage: $0 NAME [TRAIN FLAG…]}; shift

@@ -154,6 +154,9 @@ struct TrainArgs {
     /// Walk each training slice faster or slower by a factor log-uniform in [1/(1+S), 1+S].
     #[arg(long, default_value_t = 0.0)]
     speed_jitter: f64,
+    /// Add Gaussian position noise, σ uniform in [0, S] m per slice (headings re-derived).
+    #[arg(long, default_value_t = 0.0)]
+    position_noise: f64,
     /// Normalise (dx, dy, qz, qw) with the statistics of the training set turned every way.
     #[arg(long)]
     isotropic_norm: bool,
@@ -372,6 +375,7 @@ fn run_train(a: &TrainArgs) -> Result<()> {
         mirror: a.mirror,
         reverse: a.reverse,
         speed_jitter: a.speed_jitter,
+        position_noise: a.position_noise,
         isotropic_norm: a.isotropic_norm,
         rollout_steps: a.rollout_steps,
         rollout_weight: a.rollout_weight,

@@ -1,13 +1,16 @@
 //! Augmentation of training slices (not in the paper): each slice is turned, mirrored, run
-//! backwards in time or walked faster or slower at random, so that the model learns how people
-//! walk rather than one scene's main directions, handedness or pace. Only displacements change
+//! backwards in time, walked faster or slower or observed with noise at random, so that the
+//! model learns how people walk rather than one scene's main directions, handedness, pace or
+//! annotation noise. Only displacements change
 //! their meaning under them, so they suit relative and heading positions, not absolute ones.
 
 use std::f64::consts::PI;
 
 use rand::Rng;
+use rand_distr::{Distribution, Normal};
 
 use crate::pose::{Pose, wrap_angle};
+use crate::resample::heading_from_motion;
 
 /// Which transforms a training slice may get (all off: the slice as recorded).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -21,12 +24,24 @@ pub struct Augment {
     /// Scale positions about the first pose by a factor drawn log-uniformly from
     /// [1 / (1 + s), 1 + s]: the same path walked faster or slower. 0: off.
     pub speed_jitter: f64,
+    /// With probability ½ add Gaussian noise to every position, its σ (m) drawn uniformly from
+    /// [0, s] per slice,
+    /// and derive the headings from the noisy motion again (as the loaders derive those of
+    /// files without headings, with steps under `heading_min_step` m keeping the last one).
+    /// Scenes are annotated with more or less jitter; a model that has seen both learns to
+    /// smooth a jittery history. 0: off.
+    pub position_noise: f64,
+    pub heading_min_step: f64,
 }
 
 impl Augment {
     /// Whether any transform is on.
     pub fn is_active(&self) -> bool {
-        self.rotate || self.mirror || self.reverse || self.speed_jitter > 0.0
+        self.rotate
+            || self.mirror
+            || self.reverse
+            || self.speed_jitter > 0.0
+            || self.position_noise > 0.0
     }
 
     /// Whether it moves positions about the first pose, which absolute positions (one site's
@@ -52,6 +67,11 @@ impl Augment {
         if self.speed_jitter > 0.0 {
             let m = (1.0 + self.speed_jitter).ln();
             out = scaled(&out, rng.random_range(-m..=m).exp());
+        }
+        // Half the slices stay as recorded, so that a clean history keeps meaning "no smoothing".
+        if self.position_noise > 0.0 && rng.random_bool(0.5) {
+            let sigma = rng.random_range(0.0..=self.position_noise);
+            out = noisy(&out, sigma, self.heading_min_step, rng);
         }
         out
     }
@@ -116,6 +136,24 @@ pub fn scaled(seq: &[Pose], factor: f64) -> Vec<Pose> {
         .collect()
 }
 
+/// `seq` with N(0, σ²) added to each coordinate of each position and the headings derived from
+/// the noisy motion ([`heading_from_motion`]).
+pub fn noisy(seq: &[Pose], sigma: f64, min_step: f64, rng: &mut impl Rng) -> Vec<Pose> {
+    let Ok(normal) = Normal::new(0.0, sigma) else {
+        return seq.to_vec();
+    };
+    let xy: Vec<(f64, f64)> = seq
+        .iter()
+        .map(|p| (p.x + normal.sample(rng), p.y + normal.sample(rng)))
+        .collect();
+    let yaw = heading_from_motion(&xy, min_step);
+    seq.iter()
+        .zip(xy)
+        .zip(yaw)
+        .map(|((p, (x, y)), yaw)| Pose::new(p.t, x, y, yaw))
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -176,9 +214,35 @@ mod tests {
             mirror: true,
             reverse: true,
             speed_jitter: 0.3,
+            position_noise: 0.1,
+            heading_min_step: 0.08,
         };
         let (mut a, mut b) = (StdRng::seed_from_u64(3), StdRng::seed_from_u64(3));
         assert_eq!(all.apply(&slice(), &mut a), all.apply(&slice(), &mut b));
         assert!(!Augment::default().is_active());
+    }
+
+    #[test]
+    fn noise_moves_positions_by_about_sigma_and_headings_follow() {
+        let seq: Vec<Pose> = (0..400)
+            .map(|i| Pose::new(0.4 * i as f64, 0.5 * i as f64, 0.0, 0.0))
+            .collect();
+        let mut rng = StdRng::seed_from_u64(1);
+        let n = noisy(&seq, 0.05, 0.08, &mut rng);
+        let rms = (n
+            .iter()
+            .zip(&seq)
+            .map(|(a, b)| d(a, b).powi(2))
+            .sum::<f64>()
+            / seq.len() as f64)
+            .sqrt();
+        // Two coordinates of σ 0.05: an rms offset of 0.05·√2.
+        assert!((rms - 0.05 * 2f64.sqrt()).abs() < 0.01, "rms {rms}");
+        let turned = n.windows(2).filter(|w| w[1].yaw.abs() > 0.01).count();
+        assert!(
+            turned > 100,
+            "headings derived from the noisy motion: {turned}"
+        );
+        assert_eq!(noisy(&seq, 0.0, 0.08, &mut rng), seq);
     }
 }

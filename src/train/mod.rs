@@ -33,7 +33,7 @@ use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 
 use crate::calibration::RegionCalibration;
-use crate::data::Dataset;
+use crate::data::{Dataset, LoadOptions};
 
 use crate::error::{Error, Result};
 
@@ -85,6 +85,10 @@ pub struct TrainConfig {
     /// [1 / (1 + s), 1 + s] ([`Augment`]); 0: off.
     #[serde(default)]
     pub speed_jitter: f64,
+    /// Add position noise of σ uniform in [0, s] m per slice, headings derived again
+    /// ([`Augment`]); 0: off.
+    #[serde(default)]
+    pub position_noise: f64,
     /// Rollout training (not in the paper; `rollout_loss`): the last this many positions of
     /// every slice predicted by feeding the model its own predictions, their mean distance to
     /// the truth added to the loss with weight `rollout_weight`. 0: teacher forcing only.
@@ -100,12 +104,15 @@ pub struct TrainConfig {
 
 impl TrainConfig {
     /// The augmentation of training slices this configuration asks for.
-    pub fn augment(&self) -> Augment {
+    /// `heading_min_step`: the loaders' standstill step at this data's Δt.
+    pub fn augment(&self, heading_min_step: f64) -> Augment {
         Augment {
             rotate: self.rotate,
             mirror: self.mirror,
             reverse: self.reverse,
             speed_jitter: self.speed_jitter,
+            position_noise: self.position_noise,
+            heading_min_step,
         }
     }
 }
@@ -138,6 +145,7 @@ impl Default for TrainConfig {
             mirror: false,
             reverse: false,
             speed_jitter: 0.0,
+            position_noise: 0.0,
             isotropic_norm: false,
             rollout_steps: 0,
             rollout_weight: 0.0,
@@ -231,12 +239,18 @@ pub fn train(
             "need 0 < min_len ≤ seq_len, batch > 0, layers > 0".into(),
         ));
     }
-    let augment = cfg.augment();
+    let augment = cfg.augment(LoadOptions::default().standstill_speed * job.train.dt);
     if augment.moves_positions() && cfg.position_mode == PositionMode::Absolute {
         return Err(Error::InvalidArgument(
             "--rotate, --mirror and --speed-jitter move slices about their start, which absolute positions cannot follow"
                 .into(),
         ));
+    }
+    if !(cfg.position_noise >= 0.0 && cfg.position_noise <= 1.0) {
+        return Err(Error::InvalidArgument(format!(
+            "--position-noise {} is outside [0, 1] m",
+            cfg.position_noise
+        )));
     }
     if !(cfg.speed_jitter >= 0.0 && cfg.speed_jitter <= 1.0) {
         return Err(Error::InvalidArgument(format!(
