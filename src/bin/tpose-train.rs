@@ -10,7 +10,9 @@ use tpose::data::{Format, LoadOptions, load};
 use tpose::eval::{EvalOptions, benchmark_eth_ucy, evaluate};
 use tpose::features::{PositionMode, Variant};
 use tpose::model::export_onnx;
-use tpose::predictor::{ConstantPosition, ConstantVelocity, LstmPredictor, Predictor};
+use tpose::predictor::{
+    ConstantPosition, ConstantVelocity, LstmPredictor, MeanVelocity, Predictor,
+};
 use tpose::train::{Progress, TrainConfig, TrainJob};
 use tpose::{Error, Result, data_root};
 
@@ -205,7 +207,8 @@ struct EvalArgs {
     /// Speed (m/s) below which a person counts as standing and keeps its heading.
     #[arg(long, default_value_t = 0.2)]
     standstill: f64,
-    /// cv (constant velocity) | static (constant position) | MODEL.onnx.
+    /// cv (constant velocity) | cvK (the mean of the last K displacements) | static (constant
+    /// position) | MODEL.onnx.
     #[arg(long, default_value = "cv")]
     predictor: String,
     /// Samples per window for sampled predictors (best-of-K, calibration).
@@ -237,11 +240,18 @@ fn predictor(spec: &str) -> Result<Box<dyn Predictor>> {
     match spec {
         "cv" => Ok(Box::new(ConstantVelocity)),
         "static" => Ok(Box::new(ConstantPosition)),
+        k if k.starts_with("cv")
+            && k[2..].parse::<usize>().is_ok_and(|w| (1..=50).contains(&w)) =>
+        {
+            Ok(Box::new(MeanVelocity {
+                window: k[2..].parse().unwrap_or(1),
+            }))
+        }
         path if path.ends_with(".onnx") => {
             Ok(Box::new(LstmPredictor::load(std::path::Path::new(path))?))
         }
         other => Err(Error::InvalidArgument(format!(
-            "unknown predictor `{other}`: expected cv, static or a MODEL.onnx file"
+            "unknown predictor `{other}`: expected cv, cvK (the mean of the last K ≤ 50 displacements), static or a MODEL.onnx file"
         ))),
     }
 }

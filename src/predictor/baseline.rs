@@ -1,5 +1,5 @@
-//! Baselines: constant velocity (the last displacement repeated) and constant position, both with
-//! constant heading for yaw.
+//! Baselines: constant velocity (the last displacement repeated, or the mean of the last K),
+//! and constant position, all with constant heading for yaw.
 
 use super::{PredictOptions, Predictor};
 use crate::calibration::RegionRadii;
@@ -10,6 +10,13 @@ use crate::pose::Pose;
 /// Repeats the last observed displacement; keeps the last heading.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct ConstantVelocity;
+
+/// Repeats the mean of the last `window` observed displacements (as many as the history has):
+/// constant velocity that smooths annotation jitter, at the price of lagging real turns.
+#[derive(Debug, Clone, Copy)]
+pub struct MeanVelocity {
+    pub window: usize,
+}
 
 /// Stays where the person was last seen, facing the same way.
 #[derive(Debug, Clone, Copy, Default)]
@@ -26,6 +33,25 @@ impl Predictor for ConstantVelocity {
             .map(|h| {
                 let (prev, last) = last_two(h)?;
                 let (vx, vy) = (last.x - prev.x, last.y - prev.y);
+                Ok(extrapolate(last, vx, vy, opts))
+            })
+            .collect()
+    }
+}
+
+impl Predictor for MeanVelocity {
+    fn name(&self) -> String {
+        format!("cv{}", self.window)
+    }
+
+    fn predict(&self, histories: &[&[Pose]], opts: &PredictOptions) -> Result<Vec<Forecast>> {
+        histories
+            .iter()
+            .map(|h| {
+                let (_, last) = last_two(h)?;
+                let k = self.window.clamp(1, h.len() - 1);
+                let first = &h[h.len() - 1 - k];
+                let (vx, vy) = ((last.x - first.x) / k as f64, (last.y - first.y) / k as f64);
                 Ok(extrapolate(last, vx, vy, opts))
             })
             .collect()
@@ -107,5 +133,35 @@ mod tests {
         let s = &ConstantPosition.predict(&[&h], &opts).unwrap_or_default()[0];
         assert_eq!((s.steps[2].x, s.steps[2].y), (1.0, 0.5));
         assert!(ConstantVelocity.predict(&[&h[..1]], &opts).is_err());
+    }
+
+    #[test]
+    fn mean_velocity_averages_the_last_displacements() {
+        let h = [
+            Pose::new(0.0, 0.0, 0.0, 0.0),
+            Pose::new(0.4, 1.0, 0.0, 0.0),
+            Pose::new(0.8, 1.0, 1.0, 0.0),
+            Pose::new(1.2, 2.0, 1.0, 0.0),
+        ];
+        let opts = PredictOptions {
+            horizon: 2,
+            dt: 0.4,
+            samples: 0,
+            seed: 0,
+        };
+        let two = &MeanVelocity { window: 2 }
+            .predict(&[&h], &opts)
+            .unwrap_or_default()[0];
+        assert!((two.steps[0].x - 2.5).abs() < 1e-12 && (two.steps[0].y - 1.5).abs() < 1e-12);
+        // A window longer than the history uses all of it; a window of 1 is constant velocity.
+        let all = &MeanVelocity { window: 9 }
+            .predict(&[&h], &opts)
+            .unwrap_or_default()[0];
+        assert!((all.steps[1].x - (2.0 + 2.0 * 2.0 / 3.0)).abs() < 1e-12);
+        let one = &MeanVelocity { window: 1 }
+            .predict(&[&h], &opts)
+            .unwrap_or_default()[0];
+        let cv = &ConstantVelocity.predict(&[&h], &opts).unwrap_or_default()[0];
+        assert_eq!(one.steps, cv.steps);
     }
 }

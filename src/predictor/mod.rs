@@ -4,7 +4,7 @@
 mod baseline;
 mod lstm;
 
-pub use baseline::{ConstantPosition, ConstantVelocity};
+pub use baseline::{ConstantPosition, ConstantVelocity, MeanVelocity};
 pub use lstm::LstmPredictor;
 
 use crate::error::Result;
