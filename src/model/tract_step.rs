@@ -20,13 +20,18 @@ use crate::error::{Error, Result};
 /// (batch 1: 31 → 20 µs), while from 20 rows on the symbolic plan is the faster one.
 pub const EXACT_BATCHES: usize = 4;
 
+/// Idle states kept per plan (a few per inference thread).
+const IDLE_STATES: usize = 8;
+
 /// One optimized plan and its idle states, reused across calls to save their allocation. Every
 /// call passes the whole recurrent state as inputs, and the graph has no stateful op, so a reused
-/// state carries nothing from one call (or track) to the next.
+/// state carries nothing from one call (or track) to the next. A state goes back to the thread
+/// that last ran it: tract keeps a session's packed operands in a per-thread cache ("a session
+/// moved to another thread just starts cold there"), and its scratch is warm in that core.
 #[derive(Debug)]
 struct Plan {
     runnable: Arc<TypedRunnableModel>,
-    idle: std::sync::Mutex<Vec<TypedSimpleState>>,
+    idle: std::sync::Mutex<Vec<(std::thread::ThreadId, TypedSimpleState)>>,
 }
 
 /// A loaded, checked, optimized model.
@@ -193,7 +198,11 @@ impl StepModel for TractModel {
             .plans
             .get(if batch <= EXACT_BATCHES { batch } else { 0 })
             .ok_or_else(|| Error::Inference("no plan for this batch".into()))?;
-        let pooled = plan.idle.lock().ok().and_then(|mut v| v.pop());
+        let me = std::thread::current().id();
+        let pooled = plan.idle.lock().ok().and_then(|mut v| {
+            let i = v.iter().position(|(t, _)| *t == me)?;
+            Some(v.swap_remove(i).1)
+        });
         let mut plan_state = match pooled {
             Some(s) => s,
             None => plan
@@ -204,10 +213,12 @@ impl StepModel for TractModel {
         let out = plan_state
             .run(inputs)
             .map_err(|e| Error::Inference(format!("{e:#}")))?;
-        if let Ok(mut v) = plan.idle.lock()
-            && v.len() < 8
-        {
-            v.push(plan_state);
+        if let Ok(mut v) = plan.idle.lock() {
+            // Threads come and go (tokio's blocking pool): the oldest state makes room.
+            if v.len() >= IDLE_STATES {
+                v.remove(0);
+            }
+            v.push((me, plan_state));
         }
         if out.len() != 3 {
             return Err(Error::Inference(format!(

@@ -70,6 +70,10 @@ pub struct ServerConfig {
     /// Frames run through the model at once (each on its own blocking thread); default: the
     /// CPUs this process may use.
     pub inference_threads: usize,
+    /// Split a step's rows over inference threads that are idle (`SplitStep`). Where waking
+    /// another core costs about what half a step does (a VM whose idle vCPUs sleep in the
+    /// host), it only adds hand-overs: turn it off there.
+    pub split_steps: bool,
     /// Grace period for in-flight frames at shutdown (s).
     pub shutdown_grace_s: f64,
     /// pretty | json.
@@ -104,6 +108,7 @@ impl Default for ServerConfig {
             // The CPUs this process may use (Rust's count honours cgroup quotas, so a container
             // limited to 2 CPUs gets 2 on a larger host).
             inference_threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            split_steps: true,
             shutdown_grace_s: 5.0,
             log_format: "pretty".into(),
             kernels: "auto".into(),
@@ -254,5 +259,8 @@ mod tests {
         assert_eq!(cfg.inference_threads, cpus);
         let two = ServerConfig::load(None, &[("inference_threads".into(), "2".into())]);
         assert_eq!(two.map(|c| c.inference_threads).ok(), Some(2));
+        assert!(cfg.split_steps);
+        let whole = ServerConfig::load(None, &[("split_steps".into(), "false".into())]);
+        assert_eq!(whole.map(|c| c.split_steps).ok(), Some(false));
     }
 }

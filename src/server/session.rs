@@ -303,7 +303,11 @@ impl Session {
         let split = SplitStep {
             inner: &model.model,
             pool: &self.state.pool,
-            min_rows: MIN_ROWS_PER_THREAD.div_ceil(meta.layers.max(1)),
+            min_rows: if self.state.cfg.split_steps {
+                MIN_ROWS_PER_THREAD.div_ceil(meta.layers.max(1))
+            } else {
+                usize::MAX
+            },
             threads_now: &threads_now,
         };
         let timed = Timed {
