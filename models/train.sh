@@ -62,8 +62,11 @@ ablation() {
 }
 
 lcas() {
-  run lcas-pose --data "$D/lcas" --val-fraction 0.33 --variant pose --out models/lcas-pose.onnx \
-    --epochs 14 --epochs2 6 --stride 2 --patience 5 --seed 0 "${ROLLOUT[@]}"
+  local v
+  for v in pose 2d; do
+    run "lcas-$v" --data "$D/lcas" --val-fraction 0.33 --variant "$v" --out "models/lcas-$v.onnx" \
+      --epochs 14 --epochs2 6 --stride 2 --patience 5 --seed 0 "${ROLLOUT[@]}"
+  done
 }
 
 # ATC: pose and tpose with rollout training over the 10 predicted seconds (validation ADE 1.31
@@ -94,7 +97,7 @@ calibrate() {
   for m in default default-l3; do
     cal "$m" "models/$m.onnx" --data "$D/eth-ucy/eth/val" --data "$D/eth-ucy/hotel/val/biwi_eth_val.txt"
   done
-  cal lcas-pose models/lcas-pose.onnx --data "$D/lcas" --val-fraction 0.33
+  for v in pose 2d; do cal "lcas-$v" "models/lcas-$v.onnx" --data "$D/lcas" --val-fraction 0.33; done
   for v in 2d pose tpose; do cal "atc-$v" "models/atc-$v.onnx" --data "$D/atc" --val-fraction 0.2; done
 }
 
