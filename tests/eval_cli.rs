@@ -127,6 +127,36 @@ fn bad_arguments_fail_clearly() {
         "magic",
     ]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown predictor `magic`"));
+    let out = tpose_train(&[
+        "eval",
+        "--data",
+        &data.to_string_lossy(),
+        "--predictor",
+        "cv0",
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("K of cvK must be 1 to 50"));
+}
+
+/// `cvK` smooths: on L-CAS's jittery tracker positions the mean of the last 6 displacements
+/// beats the last one, on the whole public two thirds.
+#[test]
+fn mean_velocity_baseline_smooths_jittery_tracks() {
+    let data = common::data_root().join("lcas");
+    let ade = |p: &str| {
+        json(&[
+            "eval",
+            "--data",
+            &data.to_string_lossy(),
+            "--predictor",
+            p,
+            "--json",
+        ])["ade"]
+            .as_f64()
+            .unwrap_or(f64::NAN)
+    };
+    let (cv, cv6) = (ade("cv"), ade("cv6"));
+    assert!(cv6 < 0.9 * cv, "cv6 {cv6} vs cv {cv}");
 }
 
 /// `calibrate` fits a model's 1σ / 2σ regions on validation data and writes them into a copy;

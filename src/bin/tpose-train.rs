@@ -237,16 +237,21 @@ struct EvalArgs {
 }
 
 fn predictor(spec: &str) -> Result<Box<dyn Predictor>> {
+    if let Some(window) = spec
+        .strip_prefix("cv")
+        .and_then(|k| k.parse::<usize>().ok())
+    {
+        return if (1..=50).contains(&window) {
+            Ok(Box::new(MeanVelocity { window }))
+        } else {
+            Err(Error::InvalidArgument(format!(
+                "predictor `{spec}`: K of cvK must be 1 to 50"
+            )))
+        };
+    }
     match spec {
         "cv" => Ok(Box::new(ConstantVelocity)),
         "static" => Ok(Box::new(ConstantPosition)),
-        k if k.starts_with("cv")
-            && k[2..].parse::<usize>().is_ok_and(|w| (1..=50).contains(&w)) =>
-        {
-            Ok(Box::new(MeanVelocity {
-                window: k[2..].parse().unwrap_or(1),
-            }))
-        }
         path if path.ends_with(".onnx") => {
             Ok(Box::new(LstmPredictor::load(std::path::Path::new(path))?))
         }
