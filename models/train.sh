@@ -61,11 +61,13 @@ ablation() {
     > models/logs/ablation/benchmark-eth-ucy-pose-l1-slow.json
 }
 
+# L-CAS: the laser tracker's positions jitter, so the correction's base is the mean of the last 6
+# displacements (6: the best cvK on the training persons, `eval --part train --predictor cvK`).
 lcas() {
   local v
   for v in pose 2d; do
     run "lcas-$v" --data "$D/lcas" --val-fraction 0.33 --variant "$v" --out "models/lcas-$v.onnx" \
-      --epochs 14 --epochs2 6 --stride 2 --patience 5 --seed 0 "${ROLLOUT[@]}"
+      --epochs 14 --epochs2 6 --stride 2 --patience 5 --seed 0 "${ROLLOUT[@]}" --base-window 6
   done
 }
 

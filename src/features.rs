@@ -1,7 +1,8 @@
 //! The one definition of the model's input features and of its per-step target, used by the
 //! trainer and by the server alike so that training and serving cannot drift apart.
 //!
-//! Feature spec version 1 (`FEATURE_SPEC_VERSION`), per observed pose o_t:
+//! Feature spec version 1, per observed pose o_t (version 2, `FEATURE_SPEC_VERSION`, adds only
+//! the base window below):
 //! - position: `absolute` (x, y in the world frame: the paper; the model learns one site),
 //!   `relative` (x_t − x_{t−1}, y_t − y_{t−1}: what transfers between scenes) or `heading` (that
 //!   displacement in the body frame of o_{t−1}, forward and left, so that a scene's main walking
@@ -15,7 +16,8 @@
 //!   with the model.
 //!
 //! The target of step t is o_{t+1} relative to what constant velocity predicts from o_{t−1}, o_t:
-//! (Δx, Δy) = (x_{t+1} − x_t) − (x_t − x_{t−1}) in metres, and the quaternion (qz, qw) of the
+//! (Δx, Δy) = (x_{t+1} − x_t) − (x_t − x_{t−1}) in metres (version 2 with base window K: minus
+//! the mean of the last K displacements, (x_t − x_{t−K}) / K, for data whose positions jitter), and the quaternion (qz, qw) of the
 //! turn from o_t's yaw to o_{t+1}'s (so that (0, 1) is constant heading); in `heading` mode
 //! (Δx, Δy) are in o_t's body frame ([`FeatureSpec::output_frame`]). The model predicts a Gaussian
 //! of that correction in every position mode, so the predicted spread is in metres whatever the
@@ -28,7 +30,7 @@ use crate::pose::{Pose, wrap_angle, yaw_to_quat};
 use crate::track::Track;
 
 /// Version of this feature definition; stored in every model and checked on load.
-pub const FEATURE_SPEC_VERSION: u32 = 1;
+pub const FEATURE_SPEC_VERSION: u32 = 2;
 /// Name of the time-context encoding of version 1.
 pub const TIME_ENCODING: &str = "day-hours/1";
 
@@ -107,21 +109,42 @@ pub struct FeatureSpec {
     /// Normalisation: feature = (raw − mean) / std, per dimension.
     pub mean: Vec<f64>,
     pub std: Vec<f64>,
+    /// Displacements averaged into the base the model's correction is added to
+    /// ([`FeatureSpec::base_displacement`]): 1, constant velocity (version 1); K > 1 (version 2),
+    /// the mean of the last K, for data whose positions jitter.
+    #[serde(default = "one")]
+    pub base_window: usize,
 }
+
+fn one() -> usize {
+    1
+}
+
+/// The longest base window: it must fit in the observed steps of a benchmark window (8 poses).
+pub const MAX_BASE_WINDOW: usize = 7;
 
 impl FeatureSpec {
     /// A spec with identity normalisation; call [`FeatureSpec::fit`] on training tracks.
     pub fn new(variant: Variant, position_mode: PositionMode, utc_offset_s: i32) -> Self {
         let dim = dim_of(variant);
         FeatureSpec {
-            version: FEATURE_SPEC_VERSION,
+            version: 1,
             variant,
             position_mode,
             time_encoding: TIME_ENCODING.into(),
             utc_offset_s,
             mean: vec![0.0; dim],
             std: vec![1.0; dim],
+            base_window: 1,
         }
+    }
+
+    /// The same spec with the mean of the last `k` displacements as the base of the correction
+    /// (version 2 when `k` > 1, so that a server that does not know the field refuses the file).
+    pub fn with_base_window(mut self, k: usize) -> Self {
+        self.base_window = k;
+        self.version = if k > 1 { 2 } else { 1 };
+        self
     }
 
     /// Length of one feature vector.
@@ -162,7 +185,7 @@ impl FeatureSpec {
     /// Poses needed before the first prediction: a feature vector, and a displacement for the
     /// constant-velocity base the target is relative to.
     pub fn min_history(&self) -> usize {
-        self.context().max(2)
+        self.context().max(self.base_window + 1).max(2)
     }
 
     /// Unnormalised features of the last pose of `ctx` (oldest first); `None` when `ctx` holds
@@ -231,12 +254,16 @@ impl FeatureSpec {
         }
     }
 
-    /// The training target of step `cur` → `next` (with `prev` one step before `cur`): the change
-    /// of displacement against constant velocity in the [`FeatureSpec::output_frame`] of `cur`,
-    /// and the quaternion of the turn to the next yaw: (Δx, Δy, qz, qw).
-    pub fn target(&self, prev: &Pose, cur: &Pose, next: &Pose) -> [f64; 4] {
+    /// The training target of the step from the last pose `cur` of `ctx` (oldest first, at least
+    /// two poses) to `next`: the next displacement against the base
+    /// ([`FeatureSpec::base_displacement`]) in the [`FeatureSpec::output_frame`] of `cur`, and the
+    /// quaternion of the turn to the next yaw: (Δx, Δy, qz, qw).
+    pub fn target(&self, ctx: &[Pose], next: &Pose) -> [f64; 4] {
+        let [.., prev, cur] = ctx else {
+            return [0.0, 0.0, 0.0, 1.0];
+        };
         let (qz, qw) = yaw_to_quat(wrap_angle(next.yaw - cur.yaw));
-        let (bx, by) = base_displacement(prev, cur);
+        let (bx, by) = self.base_displacement(ctx);
         let [dx, dy] = to_frame(
             self.output_frame(prev, cur),
             next.x - cur.x - bx,
@@ -299,13 +326,34 @@ impl FeatureSpec {
         self
     }
 
+    /// The displacement the model's (Δx, Δy) is added to for the step after the last pose of
+    /// `ctx` (oldest first): the mean of its last `base_window` displacements (as many as `ctx`
+    /// has), so 1 is constant velocity.
+    pub fn base_displacement(&self, ctx: &[Pose]) -> (f64, f64) {
+        let k = self.base_window.min(ctx.len().saturating_sub(1)).max(1);
+        match (ctx.len().checked_sub(k + 1).map(|i| &ctx[i]), ctx.last()) {
+            (Some(first), Some(cur)) => {
+                ((cur.x - first.x) / k as f64, (cur.y - first.y) / k as f64)
+            }
+            _ => (0.0, 0.0),
+        }
+    }
+
     /// Checks a spec read from a model file.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(Error::InvalidArgument(m));
-        if self.version != FEATURE_SPEC_VERSION {
+        if !(1..=FEATURE_SPEC_VERSION).contains(&self.version) {
             return bad(format!(
-                "feature spec version {} is not the supported {FEATURE_SPEC_VERSION}",
+                "feature spec version {} is not one of the supported 1-{FEATURE_SPEC_VERSION}",
                 self.version
+            ));
+        }
+        if !(1..=MAX_BASE_WINDOW).contains(&self.base_window)
+            || (self.version == 1 && self.base_window != 1)
+        {
+            return bad(format!(
+                "feature spec version {} with base window {} (version 1: 1; version 2: 1-{MAX_BASE_WINDOW})",
+                self.version, self.base_window
             ));
         }
         if self.variant == Variant::TPose && self.time_encoding != TIME_ENCODING {
@@ -348,12 +396,6 @@ pub fn motion_frame(prev: &Pose, cur: &Pose) -> f64 {
 fn to_frame(angle: f64, x: f64, y: f64) -> [f64; 2] {
     let (s, c) = angle.sin_cos();
     [c * x + s * y, -s * x + c * y]
-}
-
-/// The displacement constant velocity predicts for the step after `cur`; the model's (Δx, Δy)
-/// is added to it.
-pub fn base_displacement(prev: &Pose, cur: &Pose) -> (f64, f64) {
-    (cur.x - prev.x, cur.y - prev.y)
 }
 
 /// The longest feature vector (`tpose`).
@@ -470,10 +512,7 @@ mod tests {
         );
         // The second displacement, in the first one's frame: forward 0.5, left 0.1.
         assert!((fa[0] - 0.5).abs() < 1e-12 && (fa[1] - 0.1).abs() < 1e-12);
-        let (ta, tb) = (
-            spec.target(&a[1], &a[2], &a[3]),
-            spec.target(&b[1], &b[2], &b[3]),
-        );
+        let (ta, tb) = (spec.target(&a[1..3], &a[3]), spec.target(&b[1..3], &b[3]));
         assert!(ta.iter().zip(&tb).all(|(x, y)| (x - y).abs() < 1e-12));
         assert!(spec.raw(&a[..2]).is_none(), "three poses per feature");
         // A relative spec sees the turn of the scene.

@@ -12,7 +12,7 @@ use rand::rngs::StdRng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::{Error, Result};
-use crate::features::{FeatureSpec, Variant, base_displacement};
+use crate::features::{FeatureSpec, MAX_BASE_WINDOW, Variant};
 use crate::model::{PARAMS, StepModel};
 use crate::pose::{Pose, quat_to_yaw, wrap_angle};
 
@@ -42,13 +42,15 @@ pub struct WarmState {
     pub h: Vec<f32>,
     pub c: Vec<f32>,
     pub params: [f32; PARAMS],
-    /// The latest poses the state has seen, oldest first: at least two (the prediction is
-    /// relative to their displacement) and at most [`RECENT`].
+    /// The latest poses the state has seen, oldest first: as many as the spec reads
+    /// ([`FeatureSpec::min_history`]: at least two, the prediction is relative to their
+    /// displacement) and at most [`RECENT`].
     pub recent: RecentPoses,
 }
 
-/// Poses a [`WarmState`] keeps: the most any feature's context reads.
-pub const RECENT: usize = 3;
+/// Poses a [`WarmState`] keeps: the most any feature's context (3) or base window (its
+/// displacements and one pose more) reads.
+pub const RECENT: usize = MAX_BASE_WINDOW + 1;
 
 /// The latest (at most [`RECENT`]) poses of a track or rollout row, oldest first, in place:
 /// rollouts copy and extend them per row and step without allocating.
@@ -56,6 +58,9 @@ pub const RECENT: usize = 3;
 pub struct RecentPoses {
     poses: [Pose; RECENT],
     len: usize,
+    /// How many it keeps (at most [`RECENT`]): what the spec reads, so that a rollout of a
+    /// relative model moves two poses per row and step, not eight.
+    keep: usize,
 }
 
 impl PartialEq for RecentPoses {
@@ -65,21 +70,23 @@ impl PartialEq for RecentPoses {
 }
 
 impl RecentPoses {
-    /// The last [`RECENT`] poses of `from`.
-    pub fn new(from: &[Pose]) -> Self {
-        let from = &from[from.len().saturating_sub(RECENT)..];
+    /// The last `keep` (at most [`RECENT`]) poses of `from`.
+    pub fn new(from: &[Pose], keep: usize) -> Self {
+        let keep = keep.clamp(1, RECENT);
+        let from = &from[from.len().saturating_sub(keep)..];
         let mut poses = [Pose::new(0.0, 0.0, 0.0, 0.0); RECENT];
         poses[..from.len()].copy_from_slice(from);
         RecentPoses {
             poses,
             len: from.len(),
+            keep,
         }
     }
 
     fn push(&mut self, p: Pose) {
-        if self.len == RECENT {
-            self.poses.copy_within(1.., 0);
-            self.poses[RECENT - 1] = p;
+        if self.len == self.keep {
+            self.poses.copy_within(1..self.keep, 0);
+            self.poses[self.keep - 1] = p;
         } else {
             self.poses[self.len] = p;
             self.len += 1;
@@ -195,7 +202,7 @@ pub fn advance(
                 h: j.h,
                 c: j.c,
                 params,
-                recent: RecentPoses::new(&j.poses),
+                recent: RecentPoses::new(&j.poses, spec.min_history()),
             }),
             _ => Err(Error::InvalidArgument(format!(
                 "a history needs at least {} poses before the model can predict",
@@ -314,7 +321,7 @@ pub fn rollout_full(
                 covs[r / k].push(acc);
             }
             let rng = &mut rngs[r / k];
-            let (bx, by) = base_displacement(&prev, &cur);
+            let (bx, by) = spec.base_displacement(recent[r].as_slice());
             let d = Vector2::new(bx, by)
                 + match o.mode {
                     RolloutMode::Sampled { .. } => draw(mean, cov, rng),
@@ -366,15 +373,17 @@ mod tests {
     use super::*;
 
     #[test]
-    fn recent_poses_keep_the_latest_three() {
+    fn recent_poses_keep_the_latest_few() {
         let p = |t: f64| Pose::new(t, t, 0.0, 0.0);
-        let mut r = RecentPoses::new(&[p(0.0), p(1.0)]);
+        let mut r = RecentPoses::new(&[p(0.0), p(1.0)], 3);
         assert_eq!(r.as_slice(), &[p(0.0), p(1.0)]);
         r.push(p(2.0));
         r.push(p(3.0));
         assert_eq!(r.as_slice(), &[p(1.0), p(2.0), p(3.0)]);
-        let long = RecentPoses::new(&[p(0.0), p(1.0), p(2.0), p(3.0), p(4.0)]);
+        let long = RecentPoses::new(&[p(0.0), p(1.0), p(2.0), p(3.0), p(4.0)], 3);
         assert_eq!(long.as_slice(), &[p(2.0), p(3.0), p(4.0)]);
+        let all: Vec<Pose> = (0..20).map(|t| p(t as f64)).collect();
+        assert_eq!(RecentPoses::new(&all, 99).as_slice(), &all[20 - RECENT..]);
     }
 
     #[test]

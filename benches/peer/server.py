@@ -39,6 +39,8 @@ class Model:
         feats = json.loads(meta["tpose.features"])
         if feats["position_mode"] != "relative" or feats["variant"] not in ("pose", "2d"):
             raise SystemExit("the peer serves relative pose / 2d models")
+        if feats.get("base_window", 1) != 1:
+            raise SystemExit("the peer serves models whose base is the last displacement")
         self.pose = feats["variant"] == "pose"
         self.mean = np.asarray(feats["mean"], np.float32)
         self.std = np.asarray(feats["std"], np.float32)

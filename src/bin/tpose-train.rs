@@ -159,6 +159,10 @@ struct TrainArgs {
     /// Add Gaussian position noise, σ uniform in [0, S] m per slice (headings re-derived).
     #[arg(long, default_value_t = 0.0)]
     position_noise: f64,
+    /// Base of the model's correction: the mean of the last K displacements (1: constant
+    /// velocity; more for data whose positions jitter, e.g. 6 for L-CAS).
+    #[arg(long, default_value_t = 1)]
+    base_window: usize,
     /// Normalise (dx, dy, qz, qw) with the statistics of the training set turned every way.
     #[arg(long)]
     isotropic_norm: bool,
@@ -391,6 +395,7 @@ fn run_train(a: &TrainArgs) -> Result<()> {
         reverse: a.reverse,
         speed_jitter: a.speed_jitter,
         position_noise: a.position_noise,
+        base_window: a.base_window,
         isotropic_norm: a.isotropic_norm,
         rollout_steps: a.rollout_steps,
         rollout_weight: a.rollout_weight,

@@ -33,11 +33,7 @@ pub fn make_batch(
             let i = m - 1 + s; // ≥ 1: every step has a predecessor
             let at = s * b + j;
             spec.encode_into(&seq[..=i], &mut x[at * f..(at + 1) * f]);
-            for (d, v) in spec
-                .target(&seq[i - 1], &seq[i], &seq[i + 1])
-                .iter()
-                .enumerate()
-            {
+            for (d, v) in spec.target(&seq[..=i], &seq[i + 1]).iter().enumerate() {
                 y[at * 4 + d] = *v as f32;
             }
             mask[at] = 1.0;

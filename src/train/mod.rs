@@ -89,6 +89,10 @@ pub struct TrainConfig {
     /// ([`Augment`]); 0: off.
     #[serde(default)]
     pub position_noise: f64,
+    /// The base of the model's correction: the mean of the last this many displacements
+    /// ([`FeatureSpec::base_displacement`]); 1 (constant velocity) unless the data jitter.
+    #[serde(default = "one")]
+    pub base_window: usize,
     /// Rollout training (not in the paper; `rollout_loss`): the last this many positions of
     /// every slice predicted by feeding the model its own predictions, their mean distance to
     /// the truth added to the loss with weight `rollout_weight`. 0: teacher forcing only.
@@ -100,6 +104,10 @@ pub struct TrainConfig {
     pub rollout_steps: usize,
     #[serde(default)]
     pub rollout_weight: f64,
+}
+
+fn one() -> usize {
+    1
 }
 
 impl TrainConfig {
@@ -146,6 +154,7 @@ impl Default for TrainConfig {
             reverse: false,
             speed_jitter: 0.0,
             position_noise: 0.0,
+            base_window: 1,
             isotropic_norm: false,
             rollout_steps: 0,
             rollout_weight: 0.0,
@@ -246,6 +255,13 @@ pub fn train(
                 .into(),
         ));
     }
+    if !(1..=crate::features::MAX_BASE_WINDOW).contains(&cfg.base_window) {
+        return Err(Error::InvalidArgument(format!(
+            "--base-window {} is outside 1-{}",
+            cfg.base_window,
+            crate::features::MAX_BASE_WINDOW
+        )));
+    }
     if !(cfg.position_noise >= 0.0 && cfg.position_noise <= 1.0) {
         return Err(Error::InvalidArgument(format!(
             "--position-noise {} is outside [0, 1] m",
@@ -269,8 +285,9 @@ pub fn train(
         ));
     }
     let dt = job.train.dt;
-    let mut spec =
-        FeatureSpec::new(cfg.variant, cfg.position_mode, cfg.utc_offset_s).fit(&job.train.tracks);
+    let mut spec = FeatureSpec::new(cfg.variant, cfg.position_mode, cfg.utc_offset_s)
+        .with_base_window(cfg.base_window.max(1))
+        .fit(&job.train.tracks);
     if cfg.isotropic_norm {
         spec = spec.isotropic();
     }

@@ -41,6 +41,8 @@ pub struct RolloutBatch {
     /// quaternion, and the true next position and yaw quaternion: `[T, B, 2]` each.
     pos: Tensor<3>,
     disp: Tensor<3>,
+    /// The observed base of each step's correction ([`FeatureSpec::base_displacement`]) `[T, B, 2]`.
+    base: Tensor<3>,
     quat: Tensor<3>,
     next: Tensor<3>,
     next_quat: Tensor<3>,
@@ -70,6 +72,7 @@ pub fn make_rollout_batch(
         vec![0.0f32; t * b * 2],
         vec![0.0f32; t * b * 2],
     );
+    let mut base_disp = vec![0.0f32; t * b * 2];
     for (j, (seq, &len)) in seqs.iter().zip(lens).enumerate() {
         let len = len.min(t);
         let free = free_inputs(len, predict);
@@ -82,6 +85,8 @@ pub fn make_rollout_batch(
             let (qz, qw) = yaw_to_quat(p.yaw);
             pos[2 * at..2 * at + 2].copy_from_slice(&[(p.x - o.x) as f32, (p.y - o.y) as f32]);
             disp[2 * at..2 * at + 2].copy_from_slice(&[(p.x - q.x) as f32, (p.y - q.y) as f32]);
+            let (bx, by) = spec.base_displacement(&seq[..=i]);
+            base_disp[2 * at..2 * at + 2].copy_from_slice(&[bx as f32, by as f32]);
             quat[2 * at..2 * at + 2].copy_from_slice(&[qz as f32, qw as f32]);
             let n = &seq[i + 1];
             next[2 * at..2 * at + 2].copy_from_slice(&[(n.x - o.x) as f32, (n.y - o.y) as f32]);
@@ -107,6 +112,7 @@ pub fn make_rollout_batch(
         teacher: t3(teacher, 1),
         pos: t3(pos, 2),
         disp: t3(disp, 2),
+        base: t3(base_disp, 2),
         quat: t3(quat, 2),
         next: t3(next, 2),
         next_quat: t3(next_quat, 2),
@@ -151,6 +157,9 @@ pub fn forward_rollout(net: &TPoseNet, b: &RolloutBatch, spec: &FeatureSpec) -> 
     let mut c = h.clone();
     let (mut pos, mut disp, mut quat) = (at(&b.pos, 0, 2), at(&b.disp, 0, 2), at(&b.quat, 0, 2));
     let (mut raws, mut dists, mut yaw_errs) = (Vec::new(), Vec::new(), Vec::new());
+    // The last `base_window` displacements (observed or fed), for the base of fed steps.
+    let k = spec.base_window.max(1);
+    let mut recent: std::collections::VecDeque<Tensor<2>> = std::collections::VecDeque::new();
     for s in 0..t {
         let teach = at(&b.teacher, s, 1);
         let fed_w = teach.clone().neg().add_scalar(1.0);
@@ -179,7 +188,25 @@ pub fn forward_rollout(net: &TPoseNet, b: &RolloutBatch, spec: &FeatureSpec) -> 
         }
         let x = blend(x_obs, Tensor::cat(parts, 1), f);
         let raw = net.raw_step(x, &mut h, &mut c);
-        disp = disp + raw.clone().narrow(1, 0, 2);
+        let base = if k == 1 {
+            disp.clone()
+        } else {
+            recent.push_back(disp.clone());
+            if recent.len() > k {
+                recent.pop_front();
+            }
+            // Observed steps take the base from the slice (it reaches before the slice's first
+            // fed step); fed ones average the rollout's own last K displacements, as the
+            // server does. Fed steps come after MIN_OBSERVED_STEPS ≥ K observed ones.
+            let fed = recent
+                .iter()
+                .cloned()
+                .reduce(|a, d| a + d)
+                .unwrap_or_else(|| disp.clone())
+                .div_scalar(recent.len().max(1) as f32);
+            blend(at(&b.base, s, 2), fed, 2)
+        };
+        disp = base + raw.clone().narrow(1, 0, 2);
         pos = pos + disp.clone();
         let err = (pos.clone() - at(&b.next, s, 2)).square().sum_dim(1);
         dists.push(err.add_scalar(1e-9).sqrt().reshape([n]));
@@ -233,13 +260,20 @@ mod tests {
     #[test]
     fn the_training_rollout_is_the_serving_rollout() {
         // Relative features, and absolute ones (their statistics those of a scene's positions).
-        training_rollout_is_serving_rollout(PositionMode::Relative, [0.1, -0.05], [0.3, 0.25]);
-        training_rollout_is_serving_rollout(PositionMode::Absolute, [1.5, 0.8], [2.0, 1.2]);
+        training_rollout_is_serving_rollout(PositionMode::Relative, [0.1, -0.05], [0.3, 0.25], 1);
+        training_rollout_is_serving_rollout(PositionMode::Absolute, [1.5, 0.8], [2.0, 1.2], 1);
+        // The correction's base the mean of the last 3 displacements: observed, then fed ones.
+        training_rollout_is_serving_rollout(PositionMode::Relative, [0.1, -0.05], [0.3, 0.25], 3);
     }
 
-    fn training_rollout_is_serving_rollout(mode: PositionMode, mean: [f64; 2], std: [f64; 2]) {
+    fn training_rollout_is_serving_rollout(
+        mode: PositionMode,
+        mean: [f64; 2],
+        std: [f64; 2],
+        base_window: usize,
+    ) {
         let device = Device::flex();
-        let mut spec = FeatureSpec::new(Variant::Pose, mode, 0);
+        let mut spec = FeatureSpec::new(Variant::Pose, mode, 0).with_base_window(base_window);
         spec.mean = vec![mean[0], mean[1], 0.2, 0.7];
         spec.std = vec![std[0], std[1], 0.5, 0.3];
         let mut w: LstmWeights = super::super::init_weights(4, 16, 2, 3);
@@ -249,8 +283,9 @@ mod tests {
             *v = (k - 0.5) * 0.2;
         }
         let net = TPoseNet::from_weights(&w, &device);
-        // A curved walk of 21 poses with yaw from motion.
-        let poses: Vec<Pose> = (0..22)
+        // A curved walk with yaw from motion: the slice's 20 steps and the poses before them.
+        let m = spec.min_history();
+        let poses: Vec<Pose> = (0..20 + m)
             .map(|i| {
                 let a = i as f64 * 0.15;
                 Pose::new(
@@ -266,8 +301,9 @@ mod tests {
         let out = forward_rollout(&net, &b, &spec);
         let dist: Vec<f32> = super::super::net::values(out.dist);
         let yaw_err: Vec<f32> = super::super::net::values(out.yaw_err);
-        // Serving: observe the first 1 + 9 poses (inputs 1..=8 plus the first), roll 12 out.
-        let observed = &poses[..=len - free_inputs(len, predict)];
+        // Serving: observe the poses up to the last observed input (9 inputs from pose m − 1 on,
+        // after the poses their first needs), roll 12 out.
+        let observed = &poses[..=len - free_inputs(len, predict) + m - 2];
         let warm = advance(&w, &spec, vec![None], &[observed]).unwrap_or_else(|e| panic!("{e}"));
         let opts = RolloutOptions {
             horizon: predict,
@@ -277,14 +313,14 @@ mod tests {
             standstill_step: 0.08,
         };
         let traj = rollout(&w, &spec, &warm, &[0], &opts).unwrap_or_else(|e| panic!("{e}"));
-        let first = observed.len() - 2; // the step whose output is the first prediction
+        let first = len - free_inputs(len, predict) - 1; // the step whose output is the first prediction
         for (k, p) in traj[0][0].iter().enumerate() {
             let truth = &poses[observed.len() + k];
             let want = (p.x - truth.x).hypot(p.y - truth.y);
             let got = f64::from(dist[first + k]);
             assert!(
                 (got - want).abs() < 1e-3,
-                "{mode:?} step {k}: {got} vs {want}"
+                "{mode:?}, base window {base_window}, step {k}: {got} vs {want}"
             );
             let dyaw = crate::pose::wrap_angle(p.yaw - truth.yaw);
             let want = 2.0 - 2.0 * (0.5 * dyaw).cos().abs();
