@@ -808,3 +808,39 @@ async fn a_heading_model_warms_up_on_three_poses() {
     server.stop().await;
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A model whose correction's base is the mean of the last 6 displacements (feature spec
+/// version 2: the shipped L-CAS model), streamed one pose a frame: it warms up until it has 7
+/// poses, then answers what the offline evaluator predicts from the same history.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_base_window_model_streamed_pose_by_pose_is_the_offline_one() {
+    use tpose::predictor::LstmPredictor;
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/lcas-pose.onnx");
+    let offline = LstmPredictor::load(&path).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(offline.meta().features.base_window, 6);
+    let mut cfg = config();
+    cfg.models.push(tpose::server::config::ModelEntry {
+        name: "lcas".into(),
+        path,
+    });
+    let server = start(cfg).await;
+    let mut c = server.client().await;
+    let tracks = zara1();
+    let tr = tracks
+        .iter()
+        .find(|t| t.len() >= 12)
+        .unwrap_or_else(|| panic!("no track of 12 poses"));
+    let hist = &tr.poses[..10];
+    let mut o = opts(12, 1, api::RolloutMode::Mean);
+    if let Some(o) = o.as_mut() {
+        o.model = Some("lcas".into());
+    }
+    let r = stream(&mut c, track_frames("a", hist, o)).await;
+    for f in &r[..6] {
+        assert_eq!(error_code(&f.results[0]), Code::WarmingUp);
+    }
+    for (n, f) in r.iter().enumerate().skip(6) {
+        assert_offline_mean(prediction(&f.results[0]), &offline, &hist[..=n]);
+    }
+    server.stop().await;
+}
