@@ -692,6 +692,10 @@ async fn model_info_health_and_shutdown() {
         ("pose", "relative", 0.4)
     );
     assert_eq!(m.features, ["dx", "dy", "qz", "qw"]);
+    assert_eq!(
+        (m.feature_spec_version, m.base_window, m.min_history),
+        (1, 1, 2)
+    );
     assert!(
         m.validation
             .get("ade")
@@ -835,6 +839,16 @@ async fn a_base_window_model_streamed_pose_by_pose_is_the_offline_one() {
     if let Some(o) = o.as_mut() {
         o.model = Some("lcas".into());
     }
+    let info = c
+        .get_model_info(api::GetModelInfoRequest {})
+        .await
+        .unwrap_or_else(|e| panic!("{e}"))
+        .into_inner();
+    let lcas = info.models.iter().find(|m| m.name == "lcas");
+    assert_eq!(
+        lcas.map(|m| (m.feature_spec_version, m.base_window, m.min_history)),
+        Some((2, 6, 7))
+    );
     let r = stream(&mut c, track_frames("a", hist, o)).await;
     for f in &r[..6] {
         assert_eq!(error_code(&f.results[0]), Code::WarmingUp);

@@ -264,6 +264,8 @@ impl api::predictor_server::Predictor for PredictorService {
                     data: meta.data.clone(),
                     split: meta.split.clone(),
                     utc_offset_s: meta.features.utc_offset_s,
+                    base_window: meta.features.base_window as u32,
+                    min_history: meta.features.min_history() as u32,
                 }
             })
             .collect();
