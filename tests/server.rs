@@ -189,6 +189,23 @@ fn assert_offline_mean(
     steps
 }
 
+/// The first track of at least 12 poses.
+fn long_track(tracks: &[tpose::track::Track]) -> &tpose::track::Track {
+    tracks
+        .iter()
+        .find(|t| t.len() >= 12)
+        .unwrap_or_else(|| panic!("no track of 12 poses"))
+}
+
+/// 12 steps in mean mode from the model named `model`.
+fn mean_opts_of(model: &str) -> Option<api::PredictionOptions> {
+    let mut o = opts(12, 1, api::RolloutMode::Mean);
+    if let Some(o) = o.as_mut() {
+        o.model = Some(model.into());
+    }
+    o
+}
+
 fn prediction(r: &api::TrackResult) -> &api::Prediction {
     match &r.result {
         Some(R::Prediction(p)) => p,
@@ -776,15 +793,8 @@ async fn a_heading_model_warms_up_on_three_poses() {
     });
     let server = start(cfg).await;
     let mut c = server.client().await;
-    let tr = tracks
-        .iter()
-        .find(|t| t.len() >= 12)
-        .unwrap_or_else(|| panic!("no track of 12 poses"));
-    let hist = &tr.poses[..8];
-    let mut o = opts(12, 1, api::RolloutMode::Mean);
-    if let Some(o) = o.as_mut() {
-        o.model = Some("heading".into());
-    }
+    let hist = &long_track(&tracks).poses[..8];
+    let o = mean_opts_of("heading");
     // Track "a" every frame; track "b" joins at frame 6 with its first pose.
     let mut frames = track_frames("a", hist, o);
     for (f, p) in frames.iter_mut().zip(hist).skip(5) {
@@ -830,15 +840,8 @@ async fn a_base_window_model_streamed_pose_by_pose_is_the_offline_one() {
     let server = start(cfg).await;
     let mut c = server.client().await;
     let tracks = zara1();
-    let tr = tracks
-        .iter()
-        .find(|t| t.len() >= 12)
-        .unwrap_or_else(|| panic!("no track of 12 poses"));
-    let hist = &tr.poses[..10];
-    let mut o = opts(12, 1, api::RolloutMode::Mean);
-    if let Some(o) = o.as_mut() {
-        o.model = Some("lcas".into());
-    }
+    let hist = &long_track(&tracks).poses[..10];
+    let o = mean_opts_of("lcas");
     let info = c
         .get_model_info(api::GetModelInfoRequest {})
         .await
