@@ -73,13 +73,13 @@ lcas() {
 
 # ATC: pose and tpose with rollout training over the 10 predicted seconds (validation ADE 1.31
 # against 1.70 teacher-forced); 2d teacher-forced (1.55 against 1.60 with rollout training).
-# pose and tpose with base window 4: cv4 and cv5 tie as the best cvK on the training persons
-# (1.354 against constant velocity's 1.629 m).
+# All three with base window 4: cv4 and cv5 tie as the best cvK on the training persons (1.354
+# against constant velocity's 1.629 m).
 atc() {
   local v extra
   for v in 2d pose tpose; do
-    extra=()
-    [ "$v" = 2d ] || extra=(--rollout-steps 10 --rollout-weight 30 --base-window 4)
+    extra=(--base-window 4)
+    [ "$v" = 2d ] || extra+=(--rollout-steps 10 --rollout-weight 30)
     run "atc-$v" --data "$D/atc" --val-fraction 0.2 --variant "$v" --position-mode absolute \
       --utc-offset-hours 9 --layers 1 --val-obs 5 --val-pred 10 --out "models/atc-$v.onnx" \
       --epochs 8 --epochs2 2 --stride 10 --patience 3 --seed 0 "${extra[@]}"
