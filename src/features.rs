@@ -17,8 +17,8 @@
 //!
 //! The target of step t is o_{t+1} relative to what constant velocity predicts from o_{t−1}, o_t:
 //! (Δx, Δy) = (x_{t+1} − x_t) − (x_t − x_{t−1}) in metres (version 2 with base window K: minus
-//! the mean of the last K displacements, (x_t − x_{t−K}) / K, for data whose positions jitter), and the quaternion (qz, qw) of the
-//! turn from o_t's yaw to o_{t+1}'s (so that (0, 1) is constant heading); in `heading` mode
+//! the mean of the last K displacements, (x_t − x_{t−K}) / K, for data whose positions
+//! jitter), and the quaternion (qz, qw) of the turn from o_t's yaw to o_{t+1}'s (so that (0, 1) is constant heading); in `heading` mode
 //! (Δx, Δy) are in o_t's body frame ([`FeatureSpec::output_frame`]). The model predicts a Gaussian
 //! of that correction in every position mode, so the predicted spread is in metres whatever the
 //! input, and a model that outputs zero is constant velocity. (The paper regresses the next position itself; measured here, that one-step fit was
@@ -112,11 +112,12 @@ pub struct FeatureSpec {
     /// Displacements averaged into the base the model's correction is added to
     /// ([`FeatureSpec::base_displacement`]): 1, constant velocity (version 1); K > 1 (version 2),
     /// the mean of the last K, for data whose positions jitter.
-    #[serde(default = "one")]
+    #[serde(default = "default_base_window")]
     pub base_window: usize,
 }
 
-fn one() -> usize {
+/// The base window of version 1 files, which do not name one (also the trainer's default).
+pub fn default_base_window() -> usize {
     1
 }
 

@@ -100,6 +100,14 @@ fn fitted_model(
 }
 
 /// Asserts that two steps' params, h and c agree within `tol`.
+/// One step of `model` on `x` from a zero state: a real, non-zero state to step from.
+fn warmed(model: &dyn StepModel, x: &[f32], b: usize) -> StepOutput {
+    let zero = vec![0.0; b * model.state_len()];
+    model
+        .step(x, b, &zero, &zero)
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
 fn assert_steps_agree(what: &str, a: &StepOutput, b: (&[f32], &[f32], &[f32]), tol: f32) {
     for (name, x, y) in [
         ("params", &a.params[..], b.0),
@@ -156,10 +164,7 @@ fn exact_batch_plans_agree_with_the_reference() {
     let (_, spec, w, tract) = fitted_model("eth-ucy/zara1/train", l, hd, 11);
     for b in 1..=EXACT_BATCHES + 2 {
         let x = real_inputs(&spec, b);
-        let zero = vec![0.0; l * b * hd];
-        let warm = w
-            .step(&x, b, &zero, &zero)
-            .unwrap_or_else(|e| panic!("{e}"));
+        let warm = warmed(&w, &x, b);
         let t = tract
             .step(&x, b, &warm.h, &warm.c)
             .unwrap_or_else(|e| panic!("batch {b}: {e}"));
@@ -320,10 +325,7 @@ fn onnxruntime_runs_the_exported_file_like_tract() {
     std::fs::write(&model, &bytes).unwrap_or_else(|e| panic!("{e}"));
     let tract = TractModel::from_bytes("m", &bytes).unwrap_or_else(|e| panic!("{e}"));
     let x = real_inputs(&spec, b);
-    let zero = vec![0.0; l * b * hd];
-    let warm = tract
-        .step(&x, b, &zero, &zero)
-        .unwrap_or_else(|e| panic!("{e}"));
+    let warm = warmed(&tract, &x, b);
     let want = tract
         .step(&x, b, &warm.h, &warm.c)
         .unwrap_or_else(|e| panic!("{e}"));

@@ -24,8 +24,8 @@ use crate::track::Observation;
 /// A step is split over idle inference threads only in parts of at least this many rows of a
 /// one-layer model (a model of L layers: a L-th of it, its rows cost L times as much). A
 /// hand-over costs about what 10-15 one-layer rows of compute do, so one track's 20 samples stay
-/// whole in the one-layer model (split, its p50 was 2.6 ms against 2.0) and are split in the
-/// three-layer one (3.6-3.8 against 4.6-4.8 ms), on an Intel Xeon with two cores.
+/// whole (split in the one-layer model, its p50 was 2.6 ms against 2.0, on an Intel Xeon with two
+/// cores); the three-layer model splits from 22 rows, two tracks' samples.
 pub const MIN_ROWS_PER_THREAD: usize = 32;
 
 /// Longest track id accepted.

@@ -91,7 +91,7 @@ pub struct TrainConfig {
     pub position_noise: f64,
     /// The base of the model's correction: the mean of the last this many displacements
     /// ([`FeatureSpec::base_displacement`]); 1 (constant velocity) unless the data jitter.
-    #[serde(default = "one")]
+    #[serde(default = "crate::features::default_base_window")]
     pub base_window: usize,
     /// Rollout training (not in the paper; `rollout_loss`): the last this many positions of
     /// every slice predicted by feeding the model its own predictions, their mean distance to
@@ -104,10 +104,6 @@ pub struct TrainConfig {
     pub rollout_steps: usize,
     #[serde(default)]
     pub rollout_weight: f64,
-}
-
-fn one() -> usize {
-    1
 }
 
 impl TrainConfig {
@@ -286,7 +282,7 @@ pub fn train(
     }
     let dt = job.train.dt;
     let mut spec = FeatureSpec::new(cfg.variant, cfg.position_mode, cfg.utc_offset_s)
-        .with_base_window(cfg.base_window.max(1))
+        .with_base_window(cfg.base_window)
         .fit(&job.train.tracks);
     if cfg.isotropic_norm {
         spec = spec.isotropic();
