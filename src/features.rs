@@ -1,8 +1,8 @@
 //! The one definition of the model's input features and of its per-step target, used by the
 //! trainer and by the server alike so that training and serving cannot drift apart.
 //!
-//! Feature spec version 1, per observed pose o_t (version 2, `FEATURE_SPEC_VERSION`, adds only
-//! the base window below):
+//! Feature spec version 1, per observed pose o_t (version 2 adds only the base window below,
+//! version 3, `FEATURE_SPEC_VERSION`, its jitter gate):
 //! - position: `absolute` (x, y in the world frame: the paper; the model learns one site),
 //!   `relative` (x_t − x_{t−1}, y_t − y_{t−1}: what transfers between scenes) or `heading` (that
 //!   displacement in the body frame of o_{t−1}, forward and left, so that a scene's main walking
@@ -18,19 +18,22 @@
 //! The target of step t is o_{t+1} relative to what constant velocity predicts from o_{t−1}, o_t:
 //! (Δx, Δy) = (x_{t+1} − x_t) − (x_t − x_{t−1}) in metres (version 2 with base window K: minus
 //! the mean of the last K displacements, (x_t − x_{t−K}) / K, for data whose positions
-//! jitter), and the quaternion (qz, qw) of the turn from o_t's yaw to o_{t+1}'s (so that (0, 1) is constant heading); in `heading` mode
+//! jitter; version 3 with a jitter gate: that mean only for histories that look jittery,
+//! [`base`]), and the quaternion (qz, qw) of the turn from o_t's yaw to o_{t+1}'s (so that (0, 1) is constant heading); in `heading` mode
 //! (Δx, Δy) are in o_t's body frame ([`FeatureSpec::output_frame`]). The model predicts a Gaussian
 //! of that correction in every position mode, so the predicted spread is in metres whatever the
 //! input, and a model that outputs zero is constant velocity. (The paper regresses the next position itself; measured here, that one-step fit was
 //! three times worse than constant velocity after the epochs this machine affords: see the model
 //! cards.) Every prediction therefore needs two observed poses.
 
+pub mod base;
+
 use crate::error::{Error, Result};
 use crate::pose::{Pose, wrap_angle, yaw_to_quat};
 use crate::track::Track;
 
 /// Version of this feature definition; stored in every model and checked on load.
-pub const FEATURE_SPEC_VERSION: u32 = 2;
+pub const FEATURE_SPEC_VERSION: u32 = 3;
 /// Name of the time-context encoding of version 1.
 pub const TIME_ENCODING: &str = "day-hours/1";
 
@@ -114,6 +117,10 @@ pub struct FeatureSpec {
     /// the mean of the last K, for data whose positions jitter.
     #[serde(default = "default_base_window")]
     pub base_window: usize,
+    /// The jitter gate (version 3, [`base`]): the base window is used only for histories whose
+    /// changes of displacement correlate below this (noise); others keep the last displacement.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base_gate: Option<f64>,
 }
 
 /// The base window of version 1 files, which do not name one (also the trainer's default).
@@ -137,6 +144,7 @@ impl FeatureSpec {
             mean: vec![0.0; dim],
             std: vec![1.0; dim],
             base_window: 1,
+            base_gate: None,
         }
     }
 
@@ -144,8 +152,25 @@ impl FeatureSpec {
     /// (version 2 when `k` > 1, so that a server that does not know the field refuses the file).
     pub fn with_base_window(mut self, k: usize) -> Self {
         self.base_window = k;
-        self.version = if k > 1 { 2 } else { 1 };
+        self.version = self.required_version();
         self
+    }
+
+    /// The same spec with a jitter gate on its base window ([`base`]; version 3, so that a
+    /// server that does not know the gate refuses the file).
+    pub fn with_base_gate(mut self, gate: Option<f64>) -> Self {
+        self.base_gate = gate;
+        self.version = self.required_version();
+        self
+    }
+
+    /// The oldest version that describes this spec.
+    fn required_version(&self) -> u32 {
+        match (self.base_window, self.base_gate) {
+            (_, Some(_)) => 3,
+            (k, None) if k > 1 => 2,
+            _ => 1,
+        }
     }
 
     /// Length of one feature vector.
@@ -264,7 +289,7 @@ impl FeatureSpec {
             return [0.0, 0.0, 0.0, 1.0];
         };
         let (qz, qw) = yaw_to_quat(wrap_angle(next.yaw - cur.yaw));
-        let (bx, by) = self.base_displacement(ctx);
+        let (bx, by) = self.base_displacement(ctx, self.smooths(ctx));
         let [dx, dy] = to_frame(
             self.output_frame(prev, cur),
             next.x - cur.x - bx,
@@ -327,19 +352,6 @@ impl FeatureSpec {
         self
     }
 
-    /// The displacement the model's (Δx, Δy) is added to for the step after the last pose of
-    /// `ctx` (oldest first): the mean of its last `base_window` displacements (as many as `ctx`
-    /// has), so 1 is constant velocity.
-    pub fn base_displacement(&self, ctx: &[Pose]) -> (f64, f64) {
-        let k = self.base_window.min(ctx.len().saturating_sub(1)).max(1);
-        match (ctx.len().checked_sub(k + 1).map(|i| &ctx[i]), ctx.last()) {
-            (Some(first), Some(cur)) => {
-                ((cur.x - first.x) / k as f64, (cur.y - first.y) / k as f64)
-            }
-            _ => (0.0, 0.0),
-        }
-    }
-
     /// Checks a spec read from a model file.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(Error::InvalidArgument(m));
@@ -353,9 +365,19 @@ impl FeatureSpec {
             || (self.version == 1 && self.base_window != 1)
         {
             return bad(format!(
-                "feature spec version {} with base window {} (version 1: 1; version 2: 1-{MAX_BASE_WINDOW})",
+                "feature spec version {} with base window {} (version 1: 1; versions 2 and 3: 1-{MAX_BASE_WINDOW})",
                 self.version, self.base_window
             ));
+        }
+        match self.base_gate {
+            Some(g) if self.version < 3 || self.base_window < 2 || !(-1.0..=1.0).contains(&g) => {
+                return bad(format!(
+                    "jitter gate {g} needs feature spec version 3 (this is {}), a base window above 1 \
+                     (this is {}) and a correlation in [-1, 1]",
+                    self.version, self.base_window
+                ));
+            }
+            _ => {}
         }
         if self.variant == Variant::TPose && self.time_encoding != TIME_ENCODING {
             return bad(format!("unknown time encoding `{}`", self.time_encoding));

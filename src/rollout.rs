@@ -12,6 +12,7 @@ use rand::rngs::StdRng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::{Error, Result};
+use crate::features::base::GATE_POSES;
 use crate::features::{FeatureSpec, MAX_BASE_WINDOW, Variant};
 use crate::model::{PARAMS, StepModel};
 use crate::pose::{Pose, quat_to_yaw, wrap_angle};
@@ -43,14 +44,21 @@ pub struct WarmState {
     pub c: Vec<f32>,
     pub params: [f32; PARAMS],
     /// The latest poses the state has seen, oldest first: as many as the spec reads
-    /// ([`FeatureSpec::min_history`]: at least two, the prediction is relative to their
+    /// ([`FeatureSpec::reads`]: at least two, the prediction is relative to their
     /// displacement) and at most [`RECENT`].
     pub recent: RecentPoses,
+    /// Whether predictions from here add to the base window's mean ([`FeatureSpec::smooths`],
+    /// decided on these observed poses and kept through the rollout).
+    pub smooth: bool,
 }
 
-/// Poses a [`WarmState`] keeps: the most any feature's context (3) or base window (its
-/// displacements and one pose more) reads.
-pub const RECENT: usize = MAX_BASE_WINDOW + 1;
+/// Poses a [`WarmState`] keeps: the most any feature's context (3), base window (its
+/// displacements and one pose more) or jitter gate reads.
+pub const RECENT: usize = if MAX_BASE_WINDOW + 1 > GATE_POSES {
+    MAX_BASE_WINDOW + 1
+} else {
+    GATE_POSES
+};
 
 /// The latest (at most [`RECENT`]) poses of a track or rollout row, oldest first, in place:
 /// rollouts copy and extend them per row and step without allocating.
@@ -202,7 +210,8 @@ pub fn advance(
                 h: j.h,
                 c: j.c,
                 params,
-                recent: RecentPoses::new(&j.poses, spec.min_history()),
+                recent: RecentPoses::new(&j.poses, spec.reads()),
+                smooth: spec.smooths(&j.poses),
             }),
             _ => Err(Error::InvalidArgument(format!(
                 "a history needs at least {} poses before the model can predict",
@@ -296,6 +305,7 @@ pub fn rollout_full(
     let n = warm.len() * k;
     let mut params: Vec<[f32; PARAMS]> = (0..n).map(|r| warm[r / k].params).collect();
     let mut recent: Vec<RecentPoses> = (0..n).map(|r| warm[r / k].recent).collect();
+    let smooth: Vec<bool> = warm.iter().map(|w| w.smooth).collect();
     // The batch's recurrent state stays `[L, n, H]` from step to step: rows never change.
     let rows_h: Vec<&[f32]> = (0..n).map(|r| warm[r / k].h.as_slice()).collect();
     let rows_c: Vec<&[f32]> = (0..n).map(|r| warm[r / k].c.as_slice()).collect();
@@ -321,7 +331,7 @@ pub fn rollout_full(
                 covs[r / k].push(acc);
             }
             let rng = &mut rngs[r / k];
-            let (bx, by) = spec.base_displacement(recent[r].as_slice());
+            let (bx, by) = spec.base_displacement(recent[r].as_slice(), smooth[r / k]);
             let d = Vector2::new(bx, by)
                 + match o.mode {
                     RolloutMode::Sampled { .. } => draw(mean, cov, rng),

@@ -136,6 +136,34 @@ fn bad_arguments_fail_clearly() {
     ]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("K of cvK must be 1 to 50"));
+    let out = tpose_train(&[
+        "eval",
+        "--data",
+        &data.to_string_lossy(),
+        "--predictor",
+        "cv4@-2",
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("R of cvK@R must be a correlation"));
+}
+
+/// The jitter gate (`cvK@R`) smooths the histories that jitter and leaves clean ones alone: on
+/// biwi_hotel's annotations it gains most of what the mean of 4 gains, on crowds_zara02's
+/// (where that mean loses) it stays with constant velocity.
+#[test]
+fn jitter_gate_smooths_only_jittery_histories() {
+    let ade = |file: &str, p: &str| {
+        let data = common::data_root().join("eth-ucy").join(file);
+        json(&["eval", "--data", &data.to_string_lossy(), "--predictor", p, "--json"])["ade"]
+            .as_f64()
+            .unwrap_or(f64::NAN)
+    };
+    let hotel = "eth/train/biwi_hotel_train.txt";
+    let (cv, cv4, gated) = (ade(hotel, "cv"), ade(hotel, "cv4"), ade(hotel, "cv4@-0.1"));
+    assert!(cv4 < 0.85 * cv && gated < 0.9 * cv, "hotel: cv {cv}, cv4 {cv4}, gated {gated}");
+    let zara = "hotel/train/crowds_zara02_train.txt";
+    let (cv, cv4, gated) = (ade(zara, "cv"), ade(zara, "cv4"), ade(zara, "cv4@-0.1"));
+    assert!(cv4 > 1.1 * cv && gated < 1.01 * cv, "zara02: cv {cv}, cv4 {cv4}, gated {gated}");
 }
 
 /// `cvK` smooths: on L-CAS's jittery tracker positions the mean of the last 6 displacements

@@ -163,6 +163,10 @@ struct TrainArgs {
     /// velocity; more for data whose positions jitter, e.g. 6 for L-CAS).
     #[arg(long, default_value_t = 1)]
     base_window: usize,
+    /// Jitter gate on the base window: use its mean only for histories whose successive
+    /// changes of displacement correlate below R (jitter anticorrelates them; e.g. -0.1).
+    #[arg(long, allow_hyphen_values = true, value_name = "R")]
+    base_gate: Option<f64>,
     /// Normalise (dx, dy, qz, qw) with the statistics of the training set turned every way.
     #[arg(long)]
     isotropic_norm: bool,
@@ -241,17 +245,28 @@ struct EvalArgs {
 }
 
 fn predictor(spec: &str) -> Result<Box<dyn Predictor>> {
-    if let Some(window) = spec
-        .strip_prefix("cv")
-        .and_then(|k| k.parse::<usize>().ok())
-    {
-        return if (1..=50).contains(&window) {
-            Ok(Box::new(MeanVelocity { window }))
-        } else {
-            Err(Error::InvalidArgument(format!(
-                "predictor `{spec}`: K of cvK must be 1 to 50"
-            )))
-        };
+    // cvK, or cvK@R: the mean of the last K displacements, with jitter gate R.
+    if let Some((k, gate)) = spec.strip_prefix("cv").and_then(|rest| match rest.split_once('@') {
+        Some((k, r)) => Some((k, Some(r))),
+        None => Some((rest, None)),
+    }) {
+        if let Ok(window) = k.parse::<usize>() {
+            if !(1..=50).contains(&window) {
+                return Err(Error::InvalidArgument(format!(
+                    "predictor `{spec}`: K of cvK must be 1 to 50"
+                )));
+            }
+            let gate = match gate.map(str::parse::<f64>) {
+                None => None,
+                Some(Ok(g)) if (-1.0..=1.0).contains(&g) => Some(g),
+                Some(_) => {
+                    return Err(Error::InvalidArgument(format!(
+                        "predictor `{spec}`: R of cvK@R must be a correlation in [-1, 1]"
+                    )));
+                }
+            };
+            return Ok(Box::new(MeanVelocity { window, gate }));
+        }
     }
     match spec {
         "cv" => Ok(Box::new(ConstantVelocity)),
@@ -260,7 +275,7 @@ fn predictor(spec: &str) -> Result<Box<dyn Predictor>> {
             Ok(Box::new(LstmPredictor::load(std::path::Path::new(path))?))
         }
         other => Err(Error::InvalidArgument(format!(
-            "unknown predictor `{other}`: expected cv, cvK (the mean of the last K ≤ 50 displacements), static or a MODEL.onnx file"
+            "unknown predictor `{other}`: expected cv, cvK (the mean of the last K ≤ 50 displacements), cvK@R (with jitter gate R), static or a MODEL.onnx file"
         ))),
     }
 }
@@ -396,6 +411,7 @@ fn run_train(a: &TrainArgs) -> Result<()> {
         speed_jitter: a.speed_jitter,
         position_noise: a.position_noise,
         base_window: a.base_window,
+        base_gate: a.base_gate,
         isotropic_norm: a.isotropic_norm,
         rollout_steps: a.rollout_steps,
         rollout_weight: a.rollout_weight,

@@ -4,6 +4,7 @@
 use super::{PredictOptions, Predictor};
 use crate::calibration::RegionRadii;
 use crate::error::{Error, Result};
+use crate::features::base::{gate_smooths, mean_displacement};
 use crate::forecast::{Forecast, StepForecast};
 use crate::pose::Pose;
 
@@ -12,10 +13,13 @@ use crate::pose::Pose;
 pub struct ConstantVelocity;
 
 /// Repeats the mean of the last `window` observed displacements (as many as the history has):
-/// constant velocity that smooths annotation jitter, at the price of lagging real turns.
+/// constant velocity that smooths annotation jitter, at the price of lagging real turns. With a
+/// `gate`, only for histories the jitter gate calls jittery ([`crate::features::base`]), the
+/// last displacement for the others.
 #[derive(Debug, Clone, Copy)]
 pub struct MeanVelocity {
     pub window: usize,
+    pub gate: Option<f64>,
 }
 
 /// Stays where the person was last seen, facing the same way.
@@ -41,7 +45,10 @@ impl Predictor for ConstantVelocity {
 
 impl Predictor for MeanVelocity {
     fn name(&self) -> String {
-        format!("cv{}", self.window)
+        match self.gate {
+            Some(g) => format!("cv{}@{g}", self.window),
+            None => format!("cv{}", self.window),
+        }
     }
 
     fn predict(&self, histories: &[&[Pose]], opts: &PredictOptions) -> Result<Vec<Forecast>> {
@@ -49,9 +56,8 @@ impl Predictor for MeanVelocity {
             .iter()
             .map(|h| {
                 let (_, last) = last_two(h)?;
-                let k = self.window.clamp(1, h.len() - 1);
-                let first = &h[h.len() - 1 - k];
-                let (vx, vy) = ((last.x - first.x) / k as f64, (last.y - first.y) / k as f64);
+                let smooth = self.gate.is_none_or(|g| gate_smooths(g, h));
+                let (vx, vy) = mean_displacement(h, if smooth { self.window } else { 1 });
                 Ok(extrapolate(last, vx, vy, opts))
             })
             .collect()
@@ -149,19 +155,30 @@ mod tests {
             samples: 0,
             seed: 0,
         };
-        let two = &MeanVelocity { window: 2 }
+        let two = &MeanVelocity { window: 2, gate: None }
             .predict(&[&h], &opts)
             .unwrap_or_default()[0];
         assert!((two.steps[0].x - 2.5).abs() < 1e-12 && (two.steps[0].y - 1.5).abs() < 1e-12);
         // A window longer than the history uses all of it; a window of 1 is constant velocity.
-        let all = &MeanVelocity { window: 9 }
+        let all = &MeanVelocity { window: 9, gate: None }
             .predict(&[&h], &opts)
             .unwrap_or_default()[0];
         assert!((all.steps[1].x - (2.0 + 2.0 * 2.0 / 3.0)).abs() < 1e-12);
-        let one = &MeanVelocity { window: 1 }
+        let one = &MeanVelocity { window: 1, gate: None }
             .predict(&[&h], &opts)
             .unwrap_or_default()[0];
         let cv = &ConstantVelocity.predict(&[&h], &opts).unwrap_or_default()[0];
         assert_eq!(one.steps, cv.steps);
+        // This zigzag's changes of displacement correlate at −½: a gate above smooths it, one
+        // below keeps constant velocity.
+        let gated = |g: f64| {
+            MeanVelocity { window: 2, gate: Some(g) }
+                .predict(&[&h], &opts)
+                .unwrap_or_default()[0]
+                .steps
+                .clone()
+        };
+        assert_eq!(gated(-0.4), two.steps);
+        assert_eq!(gated(-0.6), cv.steps);
     }
 }

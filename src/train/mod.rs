@@ -93,6 +93,10 @@ pub struct TrainConfig {
     /// ([`FeatureSpec::base_displacement`]); 1 (constant velocity) unless the data jitter.
     #[serde(default = "crate::features::default_base_window")]
     pub base_window: usize,
+    /// The jitter gate on the base window ([`crate::features::base`]): the mean only for
+    /// histories whose changes of displacement correlate below this. None: always the mean.
+    #[serde(default)]
+    pub base_gate: Option<f64>,
     /// Rollout training (not in the paper; `rollout_loss`): the last this many positions of
     /// every slice predicted by feeding the model its own predictions, their mean distance to
     /// the truth added to the loss with weight `rollout_weight`. 0: teacher forcing only.
@@ -151,6 +155,7 @@ impl Default for TrainConfig {
             speed_jitter: 0.0,
             position_noise: 0.0,
             base_window: 1,
+            base_gate: None,
             isotropic_norm: false,
             rollout_steps: 0,
             rollout_weight: 0.0,
@@ -258,6 +263,14 @@ pub fn train(
             crate::features::MAX_BASE_WINDOW
         )));
     }
+    if let Some(g) = cfg.base_gate {
+        if cfg.base_window < 2 || !(-1.0..=1.0).contains(&g) {
+            return Err(Error::InvalidArgument(format!(
+                "--base-gate {g} needs --base-window above 1 (it is {}) and a correlation in [-1, 1]",
+                cfg.base_window
+            )));
+        }
+    }
     if !(cfg.position_noise >= 0.0 && cfg.position_noise <= 1.0) {
         return Err(Error::InvalidArgument(format!(
             "--position-noise {} is outside [0, 1] m",
@@ -283,6 +296,7 @@ pub fn train(
     let dt = job.train.dt;
     let mut spec = FeatureSpec::new(cfg.variant, cfg.position_mode, cfg.utc_offset_s)
         .with_base_window(cfg.base_window)
+        .with_base_gate(cfg.base_gate)
         .fit(&job.train.tracks);
     if cfg.isotropic_norm {
         spec = spec.isotropic();

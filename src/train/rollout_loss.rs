@@ -43,6 +43,9 @@ pub struct RolloutBatch {
     disp: Tensor<3>,
     /// The observed base of each step's correction ([`FeatureSpec::base_displacement`]) `[T, B, 2]`.
     base: Tensor<3>,
+    /// `[B, 1]`: 1 where the fed steps' base is the base window's mean
+    /// ([`FeatureSpec::smooths`] on the slice's observed poses), 0 where it is the last displacement.
+    smooth: Tensor<2>,
     quat: Tensor<3>,
     next: Tensor<3>,
     next_quat: Tensor<3>,
@@ -73,11 +76,17 @@ pub fn make_rollout_batch(
         vec![0.0f32; t * b * 2],
     );
     let mut base_disp = vec![0.0f32; t * b * 2];
+    let mut smooth = vec![0.0f32; b];
     for (j, (seq, &len)) in seqs.iter().zip(lens).enumerate() {
         let len = len.min(t);
         let free = free_inputs(len, predict);
         let first_free = len - free;
         let o = &seq[0];
+        // The last observed input pose: index m − 1 + first_free − 1 (or the first input's).
+        let last_observed = m - 1 + first_free.saturating_sub(1);
+        if spec.smooths(&seq[..=last_observed.min(seq.len() - 1)]) {
+            smooth[j] = 1.0;
+        }
         origin[2 * j..2 * j + 2].copy_from_slice(&[o.x as f32, o.y as f32]);
         for s in 0..len {
             let (i, at) = (m - 1 + s, s * b + j);
@@ -85,7 +94,7 @@ pub fn make_rollout_batch(
             let (qz, qw) = yaw_to_quat(p.yaw);
             pos[2 * at..2 * at + 2].copy_from_slice(&[(p.x - o.x) as f32, (p.y - o.y) as f32]);
             disp[2 * at..2 * at + 2].copy_from_slice(&[(p.x - q.x) as f32, (p.y - q.y) as f32]);
-            let (bx, by) = spec.base_displacement(&seq[..=i]);
+            let (bx, by) = spec.base_displacement(&seq[..=i], spec.smooths(&seq[..=i]));
             base_disp[2 * at..2 * at + 2].copy_from_slice(&[bx as f32, by as f32]);
             quat[2 * at..2 * at + 2].copy_from_slice(&[qz as f32, qw as f32]);
             let n = &seq[i + 1];
@@ -113,6 +122,7 @@ pub fn make_rollout_batch(
         pos: t3(pos, 2),
         disp: t3(disp, 2),
         base: t3(base_disp, 2),
+        smooth: Tensor::<2>::from_data(TensorData::new(smooth, [b, 1]), device),
         quat: t3(quat, 2),
         next: t3(next, 2),
         next_quat: t3(next_quat, 2),
@@ -197,13 +207,16 @@ pub fn forward_rollout(net: &TPoseNet, b: &RolloutBatch, spec: &FeatureSpec) -> 
             }
             // Observed steps take the base from the slice (it reaches before the slice's first
             // fed step); fed ones average the rollout's own last K displacements, as the
-            // server does. Fed steps come after MIN_OBSERVED_STEPS ≥ K observed ones.
-            let fed = recent
+            // server does, where the observed poses decided to smooth (otherwise the last
+            // displacement). Fed steps come after MIN_OBSERVED_STEPS ≥ K observed ones.
+            let mean = recent
                 .iter()
                 .cloned()
                 .reduce(|a, d| a + d)
                 .unwrap_or_else(|| disp.clone())
                 .div_scalar(recent.len().max(1) as f32);
+            let sm = b.smooth.clone().expand([n, 2]);
+            let fed = mean * sm.clone() + disp.clone() * sm.neg().add_scalar(1.0);
             blend(at(&b.base, s, 2), fed, 2)
         };
         disp = base + raw.clone().narrow(1, 0, 2);
@@ -260,20 +273,26 @@ mod tests {
     #[test]
     fn the_training_rollout_is_the_serving_rollout() {
         // Relative features, and absolute ones (their statistics those of a scene's positions).
-        training_rollout_is_serving_rollout(PositionMode::Relative, [0.1, -0.05], [0.3, 0.25], 1);
-        training_rollout_is_serving_rollout(PositionMode::Absolute, [1.5, 0.8], [2.0, 1.2], 1);
+        let (rel, abs) = (([0.1, -0.05], [0.3, 0.25]), ([1.5, 0.8], [2.0, 1.2]));
+        training_rollout_is_serving_rollout(PositionMode::Relative, rel, 1, None);
+        training_rollout_is_serving_rollout(PositionMode::Absolute, abs, 1, None);
         // The correction's base the mean of the last 3 displacements: observed, then fed ones.
-        training_rollout_is_serving_rollout(PositionMode::Relative, [0.1, -0.05], [0.3, 0.25], 3);
+        training_rollout_is_serving_rollout(PositionMode::Relative, rel, 3, None);
+        // With a jitter gate, on a jittery walk: one gate that smooths it, one that does not.
+        training_rollout_is_serving_rollout(PositionMode::Relative, rel, 4, Some(-0.1));
+        training_rollout_is_serving_rollout(PositionMode::Relative, rel, 4, Some(-0.999));
     }
 
     fn training_rollout_is_serving_rollout(
         mode: PositionMode,
-        mean: [f64; 2],
-        std: [f64; 2],
+        (mean, std): ([f64; 2], [f64; 2]),
         base_window: usize,
+        gate: Option<f64>,
     ) {
         let device = Device::flex();
-        let mut spec = FeatureSpec::new(Variant::Pose, mode, 0).with_base_window(base_window);
+        let mut spec = FeatureSpec::new(Variant::Pose, mode, 0)
+            .with_base_window(base_window)
+            .with_base_gate(gate);
         spec.mean = vec![mean[0], mean[1], 0.2, 0.7];
         spec.std = vec![std[0], std[1], 0.5, 0.3];
         let mut w: LstmWeights = super::super::init_weights(4, 16, 2, 3);
@@ -283,15 +302,17 @@ mod tests {
             *v = (k - 0.5) * 0.2;
         }
         let net = TPoseNet::from_weights(&w, &device);
-        // A curved walk with yaw from motion: the slice's 20 steps and the poses before them.
+        // A curved walk with yaw from motion: the slice's 20 steps and the poses before them;
+        // with a gate, every other position 4 cm off to the side (jitter).
         let m = spec.min_history();
+        let jitter = if gate.is_some() { 0.04 } else { 0.0 };
         let poses: Vec<Pose> = (0..20 + m)
             .map(|i| {
                 let a = i as f64 * 0.15;
                 Pose::new(
                     i as f64 * 0.4,
                     3.0 * a.sin(),
-                    2.0 * (1.0 - a.cos()),
+                    2.0 * (1.0 - a.cos()) + jitter * (i % 2) as f64,
                     a + 0.3,
                 )
             })
@@ -305,6 +326,9 @@ mod tests {
         // after the poses their first needs), roll 12 out.
         let observed = &poses[..=len - free_inputs(len, predict) + m - 2];
         let warm = advance(&w, &spec, vec![None], &[observed]).unwrap_or_else(|e| panic!("{e}"));
+        if let Some(g) = gate {
+            assert_eq!(warm[0].smooth, g > -0.5, "the gate {g} on a jittery walk");
+        }
         let opts = RolloutOptions {
             horizon: predict,
             dt: 0.4,
@@ -320,7 +344,7 @@ mod tests {
             let got = f64::from(dist[first + k]);
             assert!(
                 (got - want).abs() < 1e-3,
-                "{mode:?}, base window {base_window}, step {k}: {got} vs {want}"
+                "{mode:?}, base window {base_window}, gate {gate:?}, step {k}: {got} vs {want}"
             );
             let dyaw = crate::pose::wrap_angle(p.yaw - truth.yaw);
             let want = 2.0 - 2.0 * (0.5 * dyaw).cos().abs();
