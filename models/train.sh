@@ -27,10 +27,12 @@ general() { # name, layers, extra flags…
 
 # default, lcas and the ETH/UCY folds: one layer, rollout training and random rotations (chosen
 # by cross-scene validation, models/README.md "Ablations"); default-l3 the same with three shared
-# layers; atc-2d: teacher forcing only, as in the paper.
+# layers; atc-2d: teacher forcing only, as in the paper. ETH/UCY models (default and folds) also
+# smooth jittery histories: base window 4 behind the jitter gate -0.1 (cross-scene validation).
 ROLLOUT=(--layers 1 --rollout-steps 12 --rollout-weight 30 --rotate)
+GATE=(--base-window 4 --base-gate -0.1)
 fold() { # fold, variant
-  local extra=("${ROLLOUT[@]}")
+  local extra=("${ROLLOUT[@]}" "${GATE[@]}")
   run "eth-ucy-$1-$2" --data "$D/eth-ucy/$1/train" --val "$D/eth-ucy/$1/val" --variant "$2" \
     --out "models/eth-ucy/$1-$2.onnx" --epochs 10 --epochs2 4 --stride 3 --patience 4 --seed 0 "${extra[@]}"
 }
@@ -106,7 +108,7 @@ calibrate() {
 }
 
 case "${1:-all}" in
-  default) general default 1 "${ROLLOUT[@]}" ;;
+  default) general default 1 "${ROLLOUT[@]}" "${GATE[@]}" ;;
   default-l3) general default-l3 3 --rollout-steps 12 --rollout-weight 30 --rotate ;;
   eth-ucy-pose) eth_ucy pose ;;
   eth-ucy-2d) eth_ucy 2d ;;
@@ -114,6 +116,6 @@ case "${1:-all}" in
   atc) atc ;;
   ablation) ablation ;;
   calibrate) calibrate ;;
-  all) general default 1 "${ROLLOUT[@]}"; general default-l3 3 --rollout-steps 12 --rollout-weight 30 --rotate; eth_ucy pose; eth_ucy 2d; lcas; atc; calibrate ;;
+  all) general default 1 "${ROLLOUT[@]}" "${GATE[@]}"; general default-l3 3 --rollout-steps 12 --rollout-weight 30 --rotate; eth_ucy pose; eth_ucy 2d; lcas; atc; calibrate ;;
   *) echo "usage: $0 default|default-l3|eth-ucy-pose|eth-ucy-2d|lcas|atc|ablation|calibrate|all" >&2; exit 2 ;;
 esac

@@ -39,8 +39,11 @@ class Model:
         feats = json.loads(meta["tpose.features"])
         if feats["position_mode"] != "relative" or feats["variant"] not in ("pose", "2d"):
             raise SystemExit("the peer serves relative pose / 2d models")
-        if feats.get("base_window", 1) != 1:
-            raise SystemExit("the peer serves models whose base is the last displacement")
+        # The base of the predicted displacement (src/features/base.rs): the mean of the last K
+        # displacements, behind the jitter gate when the model has one.
+        self.base_window = int(feats.get("base_window", 1))
+        self.base_gate = feats.get("base_gate")
+        self.min_history = max(2, self.base_window + 1)
         self.pose = feats["variant"] == "pose"
         self.mean = np.asarray(feats["mean"], np.float32)
         self.std = np.asarray(feats["std"], np.float32)
@@ -75,13 +78,26 @@ class Model:
         return self.sess.run(None, {"features": x, "h": h, "c": c})
 
 
+GATE_POSES = 8
+
+
+def jitter_correlation(xy):
+    """Lag-one correlation of the changes of displacement of the last GATE_POSES positions."""
+    p = np.asarray(xy[-GATE_POSES:], np.float64)
+    if len(p) < 4:
+        return None
+    a = np.diff(p, 2, axis=0)
+    power = float((a * a).sum())
+    return float((a[1:] * a[:-1]).sum()) / power if power >= 1e-12 else None
+
+
 def wrap(a):
     """Angles to (-pi, pi]."""
     return np.pi - np.mod(np.pi - a, 2 * np.pi)
 
 
 class Track:
-    __slots__ = ("h", "c", "params", "prev", "last", "obs", "steps")
+    __slots__ = ("h", "c", "params", "prev", "last", "obs", "steps", "hist")
 
     def __init__(self, t, x, y, yaw):
         self.h = self.c = self.params = None
@@ -89,6 +105,16 @@ class Track:
         self.last = (t, x, y, yaw)           # latest grid pose
         self.obs = (t, x, y, yaw)            # latest raw observation
         self.steps = 1
+        self.hist = [(x, y)]                 # the latest grid positions, oldest first
+
+    def smooths(self, m):
+        """Whether predictions from here add to the mean of the base window."""
+        if m.base_window < 2:
+            return False
+        if m.base_gate is None:
+            return True
+        r = jitter_correlation(self.hist)
+        return r is not None and r < m.base_gate
 
 
 def grid_points(obs, g_last, t, x, y, yaw, dt):
@@ -115,7 +141,18 @@ class Peer(rpc.PredictorServicer):
         m = self.m
         longest = max((len(p) for _, p in jobs), default=0)
         for s in range(longest):
-            act = [(tr, ps[s]) for tr, ps in jobs if s < len(ps)]
+            # A track's first min_history - 1 poses only give the context of its first feature
+            # (as in training and tpose-server): they are recorded, not fed.
+            act = []
+            for tr, ps in ((tr, ps) for tr, ps in jobs if s < len(ps)):
+                if tr.steps < m.min_history - 1:
+                    tr.prev, tr.last = tr.last, ps[s]
+                    tr.steps += 1
+                    tr.hist.append(ps[s][1:3])
+                else:
+                    act.append((tr, ps[s]))
+            if not act:
+                continue
             h = np.stack([tr.h if tr.h is not None else np.zeros((m.layers, m.hidden), np.float32)
                           for tr, _ in act], 1)
             c = np.stack([tr.c if tr.c is not None else np.zeros((m.layers, m.hidden), np.float32)
@@ -128,6 +165,8 @@ class Peer(rpc.PredictorServicer):
                 tr.h, tr.c, tr.params = h[:, i].copy(), c[:, i].copy(), params[i].copy()
                 tr.prev, tr.last = tr.last, p
                 tr.steps += 1
+                tr.hist.append(p[1:3])
+                del tr.hist[:-max(GATE_POSES, m.base_window + 1)]
 
     def rollout(self, tracks, horizon, k, mean_mode, seed):
         """Per track: (steps [H] of (t, x, y, yaw, cxx, cxy, cyy, spread))."""
@@ -140,6 +179,15 @@ class Peer(rpc.PredictorServicer):
         c = np.repeat(np.stack([t.c for t in tracks], 1), k, axis=1)
         cur = rep(np.array([t.last[1:3] for t in tracks]))
         prev = rep(np.array([t.prev[1:3] for t in tracks]))
+        # The last K + 1 positions of each row, right-aligned, for the base of each step.
+        kb = m.base_window
+        win = np.zeros((len(tracks), kb + 1, 2))
+        have = np.array([min(len(t.hist), kb + 1) for t in tracks])
+        for i, t in enumerate(tracks):
+            win[i, kb + 1 - have[i]:] = t.hist[-have[i]:]
+        win, have = rep(win), rep(have)
+        smooth = rep(np.array([t.smooths(m) for t in tracks]))
+        rows = np.arange(n)
         yaw = rep(np.array([t.last[3] for t in tracks]))
         t0 = np.array([t.last[0] for t in tracks])
         xs = np.empty((horizon, n, 2))
@@ -152,7 +200,8 @@ class Peer(rpc.PredictorServicer):
             rho = np.clip(p[:, 4], -0.999, 0.999)
             acc += np.stack([sx * sx, rho * sx * sy, sy * sy], 1)
             accs[step] = acc
-            d = cur - prev + p[:, 0:2]
+            back = np.where(smooth, np.minimum(kb, have - 1), 1)
+            d = (win[:, -1] - win[rows, kb - back]) / back[:, None] + p[:, 0:2]
             if not mean_mode:
                 z = rng.standard_normal((n, 2))
                 d[:, 0] += sx * z[:, 0]
@@ -164,6 +213,8 @@ class Peer(rpc.PredictorServicer):
                                 np.arctan2(d[:, 1], d[:, 0]), yaw)
             nxt = cur + d
             xs[step], yaws[step] = nxt, nyaw
+            win = np.concatenate([win[:, 1:], nxt[:, None]], 1)
+            have = np.minimum(have + 1, kb + 1)
             if step + 1 < horizon:
                 params, h, c = m.step(m.features(cur, nxt, nyaw), h, c)
             prev, cur, yaw = cur, nxt, nyaw
@@ -224,10 +275,12 @@ class Peer(rpc.PredictorServicer):
                 jobs.append((tr, pts))
             ready.append((r, tr))
         self.feed([j for j in jobs if j[1]])
-        warm = [(r, tr) for r, tr in ready if tr.params is not None]
+        warm = [(r, tr) for r, tr in ready
+                if tr.params is not None and tr.steps >= self.m.min_history]
         for r, tr in ready:
-            if tr.params is None:
-                r.error.code, r.error.message = Code.CODE_WARMING_UP, "needs 2 grid steps"
+            if tr.params is None or tr.steps < self.m.min_history:
+                r.error.code = Code.CODE_WARMING_UP
+                r.error.message = f"needs {self.m.min_history} grid steps"
         if warm:
             pred = self.rollout([tr for _, tr in warm], opts["horizon"], opts["k"],
                                 opts["mean"], opts["seed"])

@@ -266,6 +266,7 @@ impl api::predictor_server::Predictor for PredictorService {
                     utc_offset_s: meta.features.utc_offset_s,
                     base_window: meta.features.base_window as u32,
                     min_history: meta.features.min_history() as u32,
+                    base_gate: meta.features.base_gate,
                 }
             })
             .collect();
