@@ -209,9 +209,13 @@ impl FeatureSpec {
     }
 
     /// Poses needed before the first prediction: a feature vector, and a displacement for the
-    /// constant-velocity base the target is relative to.
+    /// constant-velocity base the target is relative to; without a jitter gate, all of the base
+    /// window's displacements. With a gate, short histories take the last displacement (the
+    /// gate needs 4 poses to judge) or the mean of as many as they have, so a track is predicted
+    /// from its second pose on, in training as in serving.
     pub fn min_history(&self) -> usize {
-        self.context().max(self.base_window + 1).max(2)
+        let window = if self.base_gate.is_some() { 1 } else { self.base_window };
+        self.context().max(window + 1).max(2)
     }
 
     /// Unnormalised features of the last pose of `ctx` (oldest first); `None` when `ctx` holds

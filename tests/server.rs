@@ -709,9 +709,10 @@ async fn model_info_health_and_shutdown() {
         ("pose", "relative", 0.4)
     );
     assert_eq!(m.features, ["dx", "dy", "qz", "qw"]);
+    // The default smooths jittery histories: base window 4 behind the jitter gate -0.1.
     assert_eq!(
-        (m.feature_spec_version, m.base_window, m.min_history),
-        (1, 1, 2)
+        (m.feature_spec_version, m.base_window, m.min_history, m.base_gate),
+        (3, 4, 2, Some(-0.1))
     );
     assert!(
         m.validation
@@ -849,8 +850,8 @@ async fn a_base_window_model_streamed_pose_by_pose_is_the_offline_one() {
         .into_inner();
     let lcas = info.models.iter().find(|m| m.name == "lcas");
     assert_eq!(
-        lcas.map(|m| (m.feature_spec_version, m.base_window, m.min_history)),
-        Some((2, 6, 7))
+        lcas.map(|m| (m.feature_spec_version, m.base_window, m.min_history, m.base_gate)),
+        Some((2, 6, 7, None))
     );
     let r = stream(&mut c, track_frames("a", hist, o)).await;
     for f in &r[..6] {

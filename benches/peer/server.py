@@ -43,7 +43,8 @@ class Model:
         # displacements, behind the jitter gate when the model has one.
         self.base_window = int(feats.get("base_window", 1))
         self.base_gate = feats.get("base_gate")
-        self.min_history = max(2, self.base_window + 1)
+        # Poses before the first prediction (FeatureSpec::min_history): with a gate, 2.
+        self.min_history = 2 if self.base_gate is not None else max(2, self.base_window + 1)
         self.pose = feats["variant"] == "pose"
         self.mean = np.asarray(feats["mean"], np.float32)
         self.std = np.asarray(feats["std"], np.float32)

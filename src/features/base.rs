@@ -131,7 +131,7 @@ mod tests {
         let plain = FeatureSpec::new(Variant::Pose, PositionMode::Relative, 0).with_base_window(4);
         assert!(plain.smooths(&walk(&[(0.0, 0.0); 8])), "no gate: the base window always");
         assert!(!spec.smooths(&walk(&[(0.0, 0.0); 8])), "gate: constant velocity stays");
-        assert_eq!(spec.reads(), GATE_POSES);
-        assert_eq!(plain.reads(), 5);
+        assert_eq!((spec.min_history(), spec.reads()), (2, GATE_POSES));
+        assert_eq!((plain.min_history(), plain.reads()), (5, 5));
     }
 }
