@@ -214,7 +214,11 @@ impl FeatureSpec {
     /// gate needs 4 poses to judge) or the mean of as many as they have, so a track is predicted
     /// from its second pose on, in training as in serving.
     pub fn min_history(&self) -> usize {
-        let window = if self.base_gate.is_some() { 1 } else { self.base_window };
+        let window = if self.base_gate.is_some() {
+            1
+        } else {
+            self.base_window
+        };
         self.context().max(window + 1).max(2)
     }
 

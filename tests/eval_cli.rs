@@ -147,6 +147,28 @@ fn bad_arguments_fail_clearly() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("R of cvK@R must be a correlation"));
 }
 
+/// `eval --data A --data B` scores the windows of both (it once kept only the last flag).
+#[test]
+fn eval_joins_every_data_flag() {
+    let root = common::data_root().join("eth-ucy/eth");
+    let (a, b) = (
+        root.join("train/biwi_hotel_train.txt"),
+        root.join("val/biwi_hotel_val.txt"),
+    );
+    let windows = |paths: &[&std::path::Path]| {
+        let mut args = vec!["eval".to_string()];
+        for p in paths {
+            args.extend(["--data".to_string(), p.to_string_lossy().into_owned()]);
+        }
+        args.extend(["--json".to_string()]);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        json(&args)["windows"].as_u64().unwrap_or(0)
+    };
+    let (wa, wb) = (windows(&[&a]), windows(&[&b]));
+    assert!(wa > 0 && wb > 0);
+    assert_eq!(windows(&[&a, &b]), wa + wb);
+}
+
 /// The jitter gate (`cvK@R`) smooths the histories that jitter and leaves clean ones alone: on
 /// biwi_hotel's annotations it gains most of what the mean of 4 gains, on crowds_zara02's
 /// (where that mean loses) it stays with constant velocity.
@@ -154,16 +176,29 @@ fn bad_arguments_fail_clearly() {
 fn jitter_gate_smooths_only_jittery_histories() {
     let ade = |file: &str, p: &str| {
         let data = common::data_root().join("eth-ucy").join(file);
-        json(&["eval", "--data", &data.to_string_lossy(), "--predictor", p, "--json"])["ade"]
+        json(&[
+            "eval",
+            "--data",
+            &data.to_string_lossy(),
+            "--predictor",
+            p,
+            "--json",
+        ])["ade"]
             .as_f64()
             .unwrap_or(f64::NAN)
     };
     let hotel = "eth/train/biwi_hotel_train.txt";
     let (cv, cv4, gated) = (ade(hotel, "cv"), ade(hotel, "cv4"), ade(hotel, "cv4@-0.1"));
-    assert!(cv4 < 0.85 * cv && gated < 0.9 * cv, "hotel: cv {cv}, cv4 {cv4}, gated {gated}");
+    assert!(
+        cv4 < 0.85 * cv && gated < 0.9 * cv,
+        "hotel: cv {cv}, cv4 {cv4}, gated {gated}"
+    );
     let zara = "hotel/train/crowds_zara02_train.txt";
     let (cv, cv4, gated) = (ade(zara, "cv"), ade(zara, "cv4"), ade(zara, "cv4@-0.1"));
-    assert!(cv4 > 1.1 * cv && gated < 1.01 * cv, "zara02: cv {cv}, cv4 {cv4}, gated {gated}");
+    assert!(
+        cv4 > 1.1 * cv && gated < 1.01 * cv,
+        "zara02: cv {cv}, cv4 {cv4}, gated {gated}"
+    );
 }
 
 /// `cvK` smooths: on L-CAS's jittery tracker positions the mean of the last 6 displacements
@@ -223,9 +258,10 @@ fn calibrate_writes_regions_that_hold_their_shares() {
         "--json",
     ]);
     let all = |k: &str| v[k]["all"].as_f64().unwrap_or(f64::NAN);
-    // Other sampling noise than the fit's (other chunks), so within a few points.
-    assert!((all("coverage_1sigma") - 0.393).abs() < 0.04, "{v}");
-    assert!((all("coverage_2sigma") - 0.865).abs() < 0.04, "{v}");
+    // Other sampling noise than the fit's (other chunks), so within the round's ±5 points (the
+    // default's 1σ share moves by about 4 between seeds 0 and 1 on these 1259 windows).
+    assert!((all("coverage_1sigma") - 0.393).abs() < 0.05, "{v}");
+    assert!((all("coverage_2sigma") - 0.865).abs() < 0.05, "{v}");
     assert!(v["gaussian_coverage_1sigma"]["all"].as_f64().is_some());
     let _ = std::fs::remove_file(&out);
 }

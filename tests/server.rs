@@ -711,7 +711,12 @@ async fn model_info_health_and_shutdown() {
     assert_eq!(m.features, ["dx", "dy", "qz", "qw"]);
     // The default smooths jittery histories: base window 4 behind the jitter gate -0.1.
     assert_eq!(
-        (m.feature_spec_version, m.base_window, m.min_history, m.base_gate),
+        (
+            m.feature_spec_version,
+            m.base_window,
+            m.min_history,
+            m.base_gate
+        ),
         (3, 4, 2, Some(-0.1))
     );
     assert!(
@@ -850,7 +855,12 @@ async fn a_base_window_model_streamed_pose_by_pose_is_the_offline_one() {
         .into_inner();
     let lcas = info.models.iter().find(|m| m.name == "lcas");
     assert_eq!(
-        lcas.map(|m| (m.feature_spec_version, m.base_window, m.min_history, m.base_gate)),
+        lcas.map(|m| (
+            m.feature_spec_version,
+            m.base_window,
+            m.min_history,
+            m.base_gate
+        )),
         Some((2, 6, 7, None))
     );
     let r = stream(&mut c, track_frames("a", hist, o)).await;

@@ -193,10 +193,10 @@ struct TrainArgs {
 
 #[derive(Args, Debug)]
 struct EvalArgs {
-    /// Data file or folder (searched recursively). With --benchmark eth-ucy: the eth-ucy folder
-    /// (default $TPOSE_DATA/eth-ucy).
+    /// Data files or folders (searched recursively; repeat the flag to join several). With
+    /// --benchmark eth-ucy: the eth-ucy folder (default $TPOSE_DATA/eth-ucy).
     #[arg(long)]
-    data: Option<PathBuf>,
+    data: Vec<PathBuf>,
     /// eth-ucy | atc | trajnet | lcas-csv | csv; detected from the files when left out.
     #[arg(long, value_parser = Format::parse)]
     format: Option<Format>,
@@ -244,29 +244,35 @@ struct EvalArgs {
     plot: Option<PathBuf>,
 }
 
-fn predictor(spec: &str) -> Result<Box<dyn Predictor>> {
-    // cvK, or cvK@R: the mean of the last K displacements, with jitter gate R.
-    if let Some((k, gate)) = spec.strip_prefix("cv").and_then(|rest| match rest.split_once('@') {
-        Some((k, r)) => Some((k, Some(r))),
-        None => Some((rest, None)),
-    }) {
-        if let Ok(window) = k.parse::<usize>() {
-            if !(1..=50).contains(&window) {
-                return Err(Error::InvalidArgument(format!(
-                    "predictor `{spec}`: K of cvK must be 1 to 50"
-                )));
-            }
-            let gate = match gate.map(str::parse::<f64>) {
-                None => None,
-                Some(Ok(g)) if (-1.0..=1.0).contains(&g) => Some(g),
-                Some(_) => {
-                    return Err(Error::InvalidArgument(format!(
-                        "predictor `{spec}`: R of cvK@R must be a correlation in [-1, 1]"
-                    )));
-                }
-            };
-            return Ok(Box::new(MeanVelocity { window, gate }));
+/// `cvK`, or `cvK@R` (the mean of the last K displacements, with jitter gate R); `None` when
+/// `spec` is not of that form.
+fn mean_velocity(spec: &str) -> Option<Result<Box<dyn Predictor>>> {
+    let rest = spec.strip_prefix("cv")?;
+    let (k, gate) = match rest.split_once('@') {
+        Some((k, r)) => (k, Some(r)),
+        None => (rest, None),
+    };
+    let window = k.parse::<usize>().ok()?;
+    if !(1..=50).contains(&window) {
+        return Some(Err(Error::InvalidArgument(format!(
+            "predictor `{spec}`: K of cvK must be 1 to 50"
+        ))));
+    }
+    let gate = match gate.map(str::parse::<f64>) {
+        None => None,
+        Some(Ok(g)) if (-1.0..=1.0).contains(&g) => Some(g),
+        Some(_) => {
+            return Some(Err(Error::InvalidArgument(format!(
+                "predictor `{spec}`: R of cvK@R must be a correlation in [-1, 1]"
+            ))));
         }
+    };
+    Some(Ok(Box::new(MeanVelocity { window, gate })))
+}
+
+fn predictor(spec: &str) -> Result<Box<dyn Predictor>> {
+    if let Some(p) = mean_velocity(spec) {
+        return p;
     }
     match spec {
         "cv" => Ok(Box::new(ConstantVelocity)),
@@ -296,10 +302,15 @@ fn run_eval(a: &EvalArgs) -> Result<()> {
     };
     match a.benchmark.as_deref() {
         Some("eth-ucy") => {
-            let root = a
-                .data
-                .clone()
-                .unwrap_or_else(|| data_root().join("eth-ucy"));
+            let root = match a.data.as_slice() {
+                [] => data_root().join("eth-ucy"),
+                [one] => one.clone(),
+                _ => {
+                    return Err(Error::InvalidArgument(
+                        "--benchmark eth-ucy takes one --data folder".into(),
+                    ));
+                }
+            };
             let template = a.predictor.clone();
             let per_fold = move |fold: &str| predictor(&template.replace("{fold}", fold));
             let r = benchmark_eth_ucy(&root, &per_fold, &opts, &load_opts)?;
@@ -315,10 +326,12 @@ fn run_eval(a: &EvalArgs) -> Result<()> {
             )));
         }
         None => {
-            let path = a.data.clone().ok_or_else(|| {
-                Error::InvalidArgument("--data is required (or --benchmark eth-ucy)".into())
-            })?;
-            let mut ds = load(&path, a.format, &load_opts)?;
+            if a.data.is_empty() {
+                return Err(Error::InvalidArgument(
+                    "--data is required (or --benchmark eth-ucy)".into(),
+                ));
+            }
+            let mut ds = tpose::data::load_all(&a.data, a.format, &load_opts)?;
             if let Some(f) = a.val_fraction {
                 let part = if a.part == "train" {
                     Part::Train

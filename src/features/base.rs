@@ -26,16 +26,25 @@ pub fn jitter_correlation(poses: &[Pose]) -> Option<f64> {
     if p.len() < 4 {
         return None;
     }
-    let disp: Vec<(f64, f64)> = p.windows(2).map(|w| (w[1].x - w[0].x, w[1].y - w[0].y)).collect();
-    let change: Vec<(f64, f64)> = disp
-        .windows(2)
-        .map(|w| (w[1].0 - w[0].0, w[1].1 - w[0].1))
-        .collect();
-    let power: f64 = change.iter().map(|a| a.0 * a.0 + a.1 * a.1).sum();
+    // The change of displacement at pose i: x_{i+1} − 2 x_i + x_{i−1} (no allocation: the
+    // server runs this for every track of every frame).
+    let change = |i: usize| {
+        let (a, b, c) = (&p[i - 1], &p[i], &p[i + 1]);
+        (c.x - 2.0 * b.x + a.x, c.y - 2.0 * b.y + a.y)
+    };
+    let (mut power, mut lagged) = (0.0, 0.0);
+    let mut before: Option<(f64, f64)> = None;
+    for i in 1..p.len() - 1 {
+        let a = change(i);
+        power += a.0 * a.0 + a.1 * a.1;
+        if let Some(b) = before {
+            lagged += a.0 * b.0 + a.1 * b.1;
+        }
+        before = Some(a);
+    }
     if power < 1e-12 {
         return None;
     }
-    let lagged: f64 = change.windows(2).map(|w| w[0].0 * w[1].0 + w[0].1 * w[1].1).sum();
     Some(lagged / power)
 }
 
@@ -74,7 +83,11 @@ impl FeatureSpec {
     /// Poses of a track's history the spec reads at any step: its features' context, the base
     /// window's displacements and, with a jitter gate, [`GATE_POSES`].
     pub fn reads(&self) -> usize {
-        let gate = if self.base_gate.is_some() { GATE_POSES } else { 0 };
+        let gate = if self.base_gate.is_some() {
+            GATE_POSES
+        } else {
+            0
+        };
         self.min_history().max(gate)
     }
 }
@@ -94,7 +107,13 @@ mod tests {
     #[test]
     fn jitter_anticorrelates_and_turns_do_not() {
         // A straight walk with alternating position noise: every change reverses the last.
-        let jittery = walk(&[(0.0, 0.05), (0.0, -0.05), (0.0, 0.05), (0.0, -0.05), (0.0, 0.05)]);
+        let jittery = walk(&[
+            (0.0, 0.05),
+            (0.0, -0.05),
+            (0.0, 0.05),
+            (0.0, -0.05),
+            (0.0, 0.05),
+        ]);
         let r = jitter_correlation(&jittery).unwrap_or(0.0);
         assert!(r < -0.6, "alternating noise gives {r}");
         // A steady left turn: the displacement changes the same way every step.
@@ -109,8 +128,16 @@ mod tests {
     #[test]
     fn the_gate_reads_only_the_last_eight_poses() {
         let mut noisy = walk(&[(0.0, 0.1), (0.0, -0.1), (0.0, 0.1), (0.0, -0.1)]);
-        let clean_turn = walk(&(0..12).map(|i| (0.0, 0.02 * (i * i) as f64)).collect::<Vec<_>>());
-        noisy.extend(clean_turn.iter().map(|p| Pose::new(p.t + 1.6, p.x + 2.0, p.y, 0.0)));
+        let clean_turn = walk(
+            &(0..12)
+                .map(|i| (0.0, 0.02 * (i * i) as f64))
+                .collect::<Vec<_>>(),
+        );
+        noisy.extend(
+            clean_turn
+                .iter()
+                .map(|p| Pose::new(p.t + 1.6, p.x + 2.0, p.y, 0.0)),
+        );
         let last8 = &noisy[noisy.len() - GATE_POSES..];
         assert_eq!(jitter_correlation(&noisy), jitter_correlation(last8));
         assert!(!gate_smooths(-0.1, &noisy));
@@ -119,7 +146,16 @@ mod tests {
     #[test]
     fn the_base_follows_the_gate() {
         use crate::features::{PositionMode, Variant};
-        let jittery = walk(&[(0.0, 0.0), (0.0, 0.1), (0.0, -0.1), (0.0, 0.1), (0.0, -0.1), (0.0, 0.1), (0.0, -0.1), (0.0, 0.1)]);
+        let jittery = walk(&[
+            (0.0, 0.0),
+            (0.0, 0.1),
+            (0.0, -0.1),
+            (0.0, 0.1),
+            (0.0, -0.1),
+            (0.0, 0.1),
+            (0.0, -0.1),
+            (0.0, 0.1),
+        ]);
         let spec = FeatureSpec::new(Variant::Pose, PositionMode::Relative, 0)
             .with_base_window(4)
             .with_base_gate(Some(-0.1));
@@ -127,10 +163,19 @@ mod tests {
         let (bx, by) = spec.base_displacement(&jittery, true);
         assert!((bx - 0.5).abs() < 1e-12 && by.abs() < 0.1, "{bx} {by}");
         let (lx, ly) = spec.base_displacement(&jittery, false);
-        assert!((lx - 0.5).abs() < 1e-12 && (ly - 0.2).abs() < 1e-12, "{lx} {ly}");
+        assert!(
+            (lx - 0.5).abs() < 1e-12 && (ly - 0.2).abs() < 1e-12,
+            "{lx} {ly}"
+        );
         let plain = FeatureSpec::new(Variant::Pose, PositionMode::Relative, 0).with_base_window(4);
-        assert!(plain.smooths(&walk(&[(0.0, 0.0); 8])), "no gate: the base window always");
-        assert!(!spec.smooths(&walk(&[(0.0, 0.0); 8])), "gate: constant velocity stays");
+        assert!(
+            plain.smooths(&walk(&[(0.0, 0.0); 8])),
+            "no gate: the base window always"
+        );
+        assert!(
+            !spec.smooths(&walk(&[(0.0, 0.0); 8])),
+            "gate: constant velocity stays"
+        );
         assert_eq!((spec.min_history(), spec.reads()), (2, GATE_POSES));
         assert_eq!((plain.min_history(), plain.reads()), (5, 5));
     }

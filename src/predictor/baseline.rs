@@ -155,26 +155,38 @@ mod tests {
             samples: 0,
             seed: 0,
         };
-        let two = &MeanVelocity { window: 2, gate: None }
-            .predict(&[&h], &opts)
-            .unwrap_or_default()[0];
+        let two = &MeanVelocity {
+            window: 2,
+            gate: None,
+        }
+        .predict(&[&h], &opts)
+        .unwrap_or_default()[0];
         assert!((two.steps[0].x - 2.5).abs() < 1e-12 && (two.steps[0].y - 1.5).abs() < 1e-12);
         // A window longer than the history uses all of it; a window of 1 is constant velocity.
-        let all = &MeanVelocity { window: 9, gate: None }
-            .predict(&[&h], &opts)
-            .unwrap_or_default()[0];
+        let all = &MeanVelocity {
+            window: 9,
+            gate: None,
+        }
+        .predict(&[&h], &opts)
+        .unwrap_or_default()[0];
         assert!((all.steps[1].x - (2.0 + 2.0 * 2.0 / 3.0)).abs() < 1e-12);
-        let one = &MeanVelocity { window: 1, gate: None }
-            .predict(&[&h], &opts)
-            .unwrap_or_default()[0];
+        let one = &MeanVelocity {
+            window: 1,
+            gate: None,
+        }
+        .predict(&[&h], &opts)
+        .unwrap_or_default()[0];
         let cv = &ConstantVelocity.predict(&[&h], &opts).unwrap_or_default()[0];
         assert_eq!(one.steps, cv.steps);
         // This zigzag's changes of displacement correlate at −½: a gate above smooths it, one
         // below keeps constant velocity.
         let gated = |g: f64| {
-            MeanVelocity { window: 2, gate: Some(g) }
-                .predict(&[&h], &opts)
-                .unwrap_or_default()[0]
+            MeanVelocity {
+                window: 2,
+                gate: Some(g),
+            }
+            .predict(&[&h], &opts)
+            .unwrap_or_default()[0]
                 .steps
                 .clone()
         };

@@ -263,13 +263,13 @@ pub fn train(
             crate::features::MAX_BASE_WINDOW
         )));
     }
-    if let Some(g) = cfg.base_gate {
-        if cfg.base_window < 2 || !(-1.0..=1.0).contains(&g) {
-            return Err(Error::InvalidArgument(format!(
-                "--base-gate {g} needs --base-window above 1 (it is {}) and a correlation in [-1, 1]",
-                cfg.base_window
-            )));
-        }
+    if let Some(g) = cfg.base_gate
+        && (cfg.base_window < 2 || !(-1.0..=1.0).contains(&g))
+    {
+        return Err(Error::InvalidArgument(format!(
+            "--base-gate {g} needs --base-window above 1 (it is {}) and a correlation in [-1, 1]",
+            cfg.base_window
+        )));
     }
     if !(cfg.position_noise >= 0.0 && cfg.position_noise <= 1.0) {
         return Err(Error::InvalidArgument(format!(
