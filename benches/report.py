@@ -76,6 +76,9 @@ def main():
         for r in lines(raw, f"one-{name}.jsonl"):
             p(f"| {name} | {r['p50_ms']:.2f} | {r['p99_ms']:.2f} |")
     p("")
+    p("Tracks at 2.5 Hz, 10 per stream, 10 s per level; the two servers take turns at each level "
+      "(the same moods of the machine for both), and a level that misses is tried once more "
+      "(the row shows the last try).\n")
     p("| server | tracks | streams | frames/s (offered) | predictions/s | p50 (ms) | p95 (ms) | p99 (ms) | errors |")
     p("|---|---|---|---|---|---|---|---|---|")
     best = {}

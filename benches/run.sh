@@ -4,7 +4,8 @@
 # 1. the model step: tract (benches/step.rs) and onnxruntime (benches/peer/ort_bench.py), one
 #    thread each, batch 1/20/256/1024, both shipped models; FLOP/s against this CPU's fp32 peak;
 # 2. tpose-server and the Python peer (benches/peer/server.py) on the default model, checked to
-#    predict alike; one track back to back; tracks at 2.5 Hz (10 per stream) until p99 ≥ 100 ms;
+#    predict alike; one track back to back; tracks at 2.5 Hz (10 per stream) until p99 ≥ 100 ms,
+#    the two servers taking turns at each level;
 # 3. memory: server RSS with 10 000 idle tracks minus without (and minus with 2 000).
 # Reads $TPOSE_DATA (default ../shared/data). Takes about 10 minutes; run it on an idle machine.
 set -euo pipefail
@@ -56,11 +57,27 @@ for s in tpose:$pt peer:$pp; do
     --json > "$raw/one-${s%%:*}.jsonl"
 done
 
-step "tracks at 2.5 Hz, 10 per stream, 10 s per level, until p99 ≥ 100 ms"
-"$bin/tpose-load" --addr "http://127.0.0.1:$pt" --levels 100,200,300,400,450,500,550,600,700,800,1000 \
-  --seconds 10 --json > "$raw/load-tpose.jsonl"
-"$bin/tpose-load" --addr "http://127.0.0.1:$pp" --levels 50,100,150,200,250,300,350,400,500,600 \
-  --seconds 10 --json > "$raw/load-peer.jsonl"
+step "tracks at 2.5 Hz, 10 per stream, 10 s per level, until p99 ≥ 100 ms (servers alternating)"
+# The two servers take turns at each level, so that both see the same moods of this machine (its
+# speed drifts by up to 2× within an hour); a level that misses is tried once more, for either.
+passes() { "$py" -c 'import json,sys; r=json.loads(sys.stdin.read())
+sys.exit(0 if r["p99_ms"] < 100 and r["stream_errors"] + r["track_errors"] == 0
+         and r["frames_per_s"] >= 0.95 * r["offered_frames_per_s"] else 1)'; }
+: > "$raw/load-tpose.jsonl"; : > "$raw/load-peer.jsonl"
+alive=(tpose:$pt peer:$pp)
+for level in 50 100 150 200 250 300 350 400 450 500 550 600 700 800 1000 1200; do
+  next=()
+  for s in "${alive[@]}"; do
+    for try in 1 2; do
+      r=$("$bin/tpose-load" --addr "http://127.0.0.1:${s#*:}" --levels "$level" --seconds 10 --json)
+      if passes <<< "$r" || [ "$try" = 2 ]; then break; fi
+    done
+    echo "$r" >> "$raw/load-${s%%:*}.jsonl"
+    if passes <<< "$r"; then next+=("$s"); fi
+  done
+  [ "${#next[@]}" -gt 0 ] || break
+  alive=("${next[@]}")
+done
 
 step "memory: RSS with 10 000 idle tracks minus with none, and minus with 2 000 (same frames)"
 hold() { # pid, addr, streams → RSS (kB) while streams × 1000 idle tracks are held
