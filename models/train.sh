@@ -109,13 +109,13 @@ calibrate() {
 
 case "${1:-all}" in
   default) general default 1 "${ROLLOUT[@]}" "${GATE[@]}" ;;
-  default-l3) general default-l3 3 --rollout-steps 12 --rollout-weight 30 --rotate ;;
+  default-l3) general default-l3 3 --rollout-steps 12 --rollout-weight 30 --rotate "${GATE[@]}" ;;
   eth-ucy-pose) eth_ucy pose ;;
   eth-ucy-2d) eth_ucy 2d ;;
   lcas) lcas ;;
   atc) atc ;;
   ablation) ablation ;;
   calibrate) calibrate ;;
-  all) general default 1 "${ROLLOUT[@]}" "${GATE[@]}"; general default-l3 3 --rollout-steps 12 --rollout-weight 30 --rotate; eth_ucy pose; eth_ucy 2d; lcas; atc; calibrate ;;
+  all) general default 1 "${ROLLOUT[@]}" "${GATE[@]}"; general default-l3 3 --rollout-steps 12 --rollout-weight 30 --rotate "${GATE[@]}"; eth_ucy pose; eth_ucy 2d; lcas; atc; calibrate ;;
   *) echo "usage: $0 default|default-l3|eth-ucy-pose|eth-ucy-2d|lcas|atc|ablation|calibrate|all" >&2; exit 2 ;;
 esac
