@@ -52,6 +52,13 @@ def main():
         p(f"fp32 peak of one core: {peak['fma_pipes']} FMA pipes × {peak['lanes']} lanes × 2 FLOP × "
           f"{peak['mhz']:.0f} MHz = **{peak['gflops_per_core']:.1f} GFLOP/s** ({peak['cpu']}, "
           f"family {peak['family']} model {peak['model']}; the derivation is in `benches/step.rs`).\n")
+        gemm = lines(raw, "gemm.jsonl")
+        if gemm:
+            g = gemm[-1]
+            p(f"A check of that peak: the best one-thread SGEMM here ({g['blas']}, "
+              f"{g['n']}³) runs {g['gflops']:.1f} GFLOP/s, "
+              f"{100 * g['gflops'] / peak['gflops_per_core']:.0f} % of it "
+              f"(`benches/peer/gemm_check.py`).\n")
         p(f"tract kernels: `kernels = auto` → TRACT_CPU_ISA `{peak.get('tract_cpu_isa') or '(native)'}` "
           "(`src/model/kernels.rs`).\n")
     p("| model | batch | tract (µs) | onnxruntime (µs) | tract / onnxruntime | tract GFLOP/s | of peak |")

@@ -36,6 +36,9 @@ for _ in 1 2 3; do
   "$py" benches/peer/ort_bench.py "${models[@]}" >> "$raw/step-ort.jsonl"
 done
 
+step "a check of the derived peak: numpy's SGEMM, one thread"
+OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 "$py" benches/peer/gemm_check.py > "$raw/gemm.jsonl"
+
 step "servers: tpose-server and the Python peer on models/default.onnx"
 pt=$(port); pp=$(port); pm=$(port)
 "$bin/tpose-server" --listen "127.0.0.1:$pt" --metrics-listen "127.0.0.1:$pm" \

@@ -8,6 +8,11 @@
 //! spread far wider than they move (2σ radius about 0.6 on validation), while for walkers the
 //! errors are close to Gaussian (2σ radius 2.0-2.6). Radii per speed class fit both, and do not
 //! depend on a scene's mix of standing and walking people.
+//!
+//! Histories the jitter gate smooths ([`crate::features::base`]) get classes of their own: the
+//! mean of the base window averages the samples' noise too, so their spread grows more slowly
+//! than their error (on the eth fold's validation split, smoothed walkers' 1σ radius is about
+//! 1.25 against 0.41-0.90 for the others).
 
 use crate::error::{Error, Result};
 use crate::metrics::{GAUSSIAN2_1SIGMA, GAUSSIAN2_2SIGMA};
@@ -19,6 +24,14 @@ pub const SPEED_EDGES: [f64; 3] = [0.2, 0.8, 1.3];
 
 /// A class with fewer validation windows than this takes the radii of all windows.
 pub const MIN_CLASS_WINDOWS: usize = 100;
+
+/// Upper edges (m/s) of the classes of smoothed histories: standing, moving. Fewer, because the
+/// validation splits have few such windows.
+pub const SMOOTHED_SPEED_EDGES: [f64; 1] = [0.2];
+
+/// Smoothed histories get classes of their own only with at least this many validation windows
+/// (a class of them with fewer takes the radii of all smoothed windows).
+pub const MIN_SMOOTHED_WINDOWS: usize = 50;
 
 /// Radii, in Mahalanobis units of a step's covariance, of its 1σ region (meant to hold 39.3 % of
 /// true positions) and its 2σ region (86.5 %).
@@ -57,6 +70,10 @@ pub struct RegionCalibration {
     pub windows: usize,
     /// By increasing speed; the last has no upper edge.
     pub classes: Vec<RegionClass>,
+    /// The classes of histories the jitter gate smooths, by increasing speed; empty: those
+    /// histories take `classes` (models without a gate, or too few smoothed windows).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub smoothed: Vec<RegionClass>,
 }
 
 /// The speed (m/s) a history ends with: its last displacement over its last time step.
@@ -93,55 +110,102 @@ fn quantiles(d2: &[Vec<f64>], windows: &[usize]) -> Result<(Vec<f64>, Vec<f64>)>
     Ok((inner, outer))
 }
 
+/// The classes of `windows` split at `edges` (the last class without an upper edge); a class
+/// with fewer than `min` windows takes the radii of all of `windows`.
+fn speed_classes(
+    d2: &[Vec<f64>],
+    speeds: &[f64],
+    windows: &[usize],
+    edges: &[f64],
+    min: usize,
+) -> Result<Vec<RegionClass>> {
+    let pooled = quantiles(d2, windows)?;
+    let mut classes = Vec::new();
+    let mut lo = f64::NEG_INFINITY;
+    for max_speed in edges.iter().copied().map(Some).chain([None]) {
+        let hi = max_speed.unwrap_or(f64::INFINITY);
+        let mine: Vec<usize> = windows
+            .iter()
+            .copied()
+            .filter(|&w| speeds[w] >= lo && speeds[w] < hi)
+            .collect();
+        let (inner, outer) = if mine.len() >= min {
+            quantiles(d2, &mine)?
+        } else {
+            pooled.clone()
+        };
+        classes.push(RegionClass {
+            max_speed,
+            windows: mine.len(),
+            inner,
+            outer,
+        });
+        lo = hi;
+    }
+    Ok(classes)
+}
+
 impl RegionCalibration {
     /// Fits the radii from the squared Mahalanobis distances of the true positions,
-    /// `d2[step][window]`, and each window's [`last_speed`].
-    pub fn fit(d2: &[Vec<f64>], speeds: &[f64], samples: usize) -> Result<RegionCalibration> {
+    /// `d2[step][window]`, each window's [`last_speed`] and whether the jitter gate smoothed it.
+    pub fn fit(
+        d2: &[Vec<f64>],
+        speeds: &[f64],
+        smoothed: &[bool],
+        samples: usize,
+    ) -> Result<RegionCalibration> {
         let windows = speeds.len();
-        if windows == 0 || d2.is_empty() || d2.iter().any(|s| s.len() != windows) {
+        if windows == 0
+            || d2.is_empty()
+            || d2.iter().any(|s| s.len() != windows)
+            || smoothed.len() != windows
+        {
             return Err(Error::InvalidArgument(
-                "no validation windows (or not one speed per window) to fit the regions on".into(),
+                "no validation windows (or not one speed and gate decision per window) to fit \
+                 the regions on"
+                    .into(),
             ));
         }
-        let all: Vec<usize> = (0..windows).collect();
-        let pooled = quantiles(d2, &all)?;
-        let mut classes = Vec::new();
-        let mut lo = f64::NEG_INFINITY;
-        for max_speed in SPEED_EDGES.iter().copied().map(Some).chain([None]) {
-            let hi = max_speed.unwrap_or(f64::INFINITY);
-            let mine: Vec<usize> = all
-                .iter()
-                .copied()
-                .filter(|&w| speeds[w] >= lo && speeds[w] < hi)
-                .collect();
-            let (inner, outer) = if mine.len() >= MIN_CLASS_WINDOWS {
-                quantiles(d2, &mine)?
-            } else {
-                pooled.clone()
-            };
-            classes.push(RegionClass {
-                max_speed,
-                windows: mine.len(),
-                inner,
-                outer,
-            });
-            lo = hi;
-        }
+        let (plain, smooth): (Vec<usize>, Vec<usize>) = (0..windows).partition(|&w| !smoothed[w]);
+        // Too few smoothed windows for classes of their own: they join the others.
+        let (plain, smooth) = if smooth.len() >= MIN_SMOOTHED_WINDOWS && !plain.is_empty() {
+            (plain, smooth)
+        } else {
+            ((0..windows).collect(), Vec::new())
+        };
+        let classes = speed_classes(d2, speeds, &plain, &SPEED_EDGES, MIN_CLASS_WINDOWS)?;
+        let smoothed = if smooth.is_empty() {
+            Vec::new()
+        } else {
+            speed_classes(
+                d2,
+                speeds,
+                &smooth,
+                &SMOOTHED_SPEED_EDGES,
+                MIN_SMOOTHED_WINDOWS,
+            )?
+        };
         Ok(RegionCalibration {
             samples,
             windows,
             classes,
+            smoothed,
         })
     }
 
-    /// The radii of predicted step `step` (0-based) of a person last seen moving at `speed`;
-    /// steps past the validated horizon keep the last one's.
-    pub fn radii(&self, step: usize, speed: f64) -> RegionRadii {
-        let class = self
-            .classes
+    /// The radii of predicted step `step` (0-based) of a person last seen moving at `speed`,
+    /// whose history the jitter gate smoothed or not; steps past the validated horizon keep the
+    /// last one's.
+    pub fn radii(&self, step: usize, speed: f64, smoothed: bool) -> RegionRadii {
+        let classes = if smoothed && !self.smoothed.is_empty() {
+            &self.smoothed
+        } else {
+            &self.classes
+        };
+        let class = classes
             .iter()
             .find(|c| c.max_speed.is_none_or(|m| speed < m))
-            .or(self.classes.last());
+            .or(classes.last());
         let at = |v: &[f64]| v.get(step).or(v.last()).copied();
         match class.map(|c| (at(&c.inner), at(&c.outer))) {
             Some((Some(inner), Some(outer))) => RegionRadii { inner, outer },
@@ -152,15 +216,17 @@ impl RegionCalibration {
     /// Checks a calibration read from a file.
     pub fn validate(&self) -> Result<()> {
         let ok = |v: &[f64]| !v.is_empty() && v.iter().all(|r| r.is_finite() && *r >= 0.0);
-        let classes_ok = !self.classes.is_empty()
-            && self.classes.last().is_some_and(|c| c.max_speed.is_none())
-            && self.classes.iter().all(|c| {
-                c.inner.len() == c.outer.len()
-                    && ok(&c.inner)
-                    && ok(&c.outer)
-                    && c.max_speed.is_none_or(|m| m.is_finite())
-            });
-        if !classes_ok {
+        let set_ok = |classes: &[RegionClass]| {
+            !classes.is_empty()
+                && classes.last().is_some_and(|c| c.max_speed.is_none())
+                && classes.iter().all(|c| {
+                    c.inner.len() == c.outer.len()
+                        && ok(&c.inner)
+                        && ok(&c.outer)
+                        && c.max_speed.is_none_or(|m| m.is_finite())
+                })
+        };
+        if !set_ok(&self.classes) || !(self.smoothed.is_empty() || set_ok(&self.smoothed)) {
             return Err(Error::InvalidArgument(
                 "region radii must be one finite, non-negative pair per step in every speed \
                  class, the last class without an upper speed"
@@ -187,24 +253,54 @@ mod tests {
             d2.push(f64::from(i));
             speeds.push(1.0);
         }
-        let c = RegionCalibration::fit(&[d2.clone(), d2], &speeds, 20)
+        let c = RegionCalibration::fit(&[d2.clone(), d2], &speeds, &[false; 240], 20)
             .unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(c.windows, 240);
         assert_eq!(c.classes.len(), 4);
-        let standing = c.radii(0, 0.0);
+        let standing = c.radii(0, 0.0, false);
         assert!(
             (standing.inner - 0.48f64.sqrt()).abs() < 1e-12,
             "{standing:?}"
         );
-        let walking = c.radii(1, 1.0);
+        let walking = c.radii(1, 1.0, false);
         assert!((walking.inner - 48f64.sqrt()).abs() < 1e-12);
         assert!((walking.outer - 105f64.sqrt()).abs() < 1e-12);
         // Slow and fast have no windows: they take the pooled radii; past the fitted horizon the
         // last step's hold.
         assert_eq!(c.classes[1].windows, 0);
-        assert_eq!(c.radii(0, 0.5), c.radii(0, 3.0));
-        assert_eq!(c.radii(7, 1.0), c.radii(1, 1.0));
+        assert_eq!(c.radii(0, 0.5, false), c.radii(0, 3.0, false));
+        assert_eq!(c.radii(7, 1.0, false), c.radii(1, 1.0, false));
         assert!(c.validate().is_ok());
+    }
+
+    #[test]
+    fn smoothed_histories_get_classes_of_their_own() {
+        // 200 plain walkers with d² = 1..=200 and 60 smoothed ones with d² = 10·(1..=60).
+        let (mut d2, mut speeds, mut smoothed) = (Vec::new(), Vec::new(), Vec::new());
+        for i in 1..=200 {
+            d2.push(f64::from(i));
+            speeds.push(1.0);
+            smoothed.push(false);
+        }
+        for i in 1..=60 {
+            d2.push(10.0 * f64::from(i));
+            speeds.push(1.0);
+            smoothed.push(true);
+        }
+        let c = RegionCalibration::fit(&[d2.clone()], &speeds, &smoothed, 20)
+            .unwrap_or_else(|e| panic!("{e}"));
+        // The plain ones' 39.35 % quantile is their ⌈201·0.3935⌉ = 80th, the smoothed ones' the
+        // ⌈61·0.3935⌉ = 25th.
+        assert!((c.radii(0, 1.0, false).inner - 80f64.sqrt()).abs() < 1e-12);
+        assert!((c.radii(0, 1.0, true).inner - 250f64.sqrt()).abs() < 1e-12);
+        assert_eq!(c.smoothed.len(), SMOOTHED_SPEED_EDGES.len() + 1);
+        assert!(c.validate().is_ok());
+        // With fewer than MIN_SMOOTHED_WINDOWS smoothed windows they join the others.
+        let few =
+            RegionCalibration::fit(&[d2[..230].to_vec()], &speeds[..230], &smoothed[..230], 20)
+                .unwrap_or_else(|e| panic!("{e}"));
+        assert!(few.smoothed.is_empty());
+        assert_eq!(few.radii(0, 1.0, true), few.radii(0, 1.0, false));
     }
 
     #[test]
@@ -214,9 +310,9 @@ mod tests {
         let d2: Vec<f64> = (0..n)
             .map(|i| -2.0 * (1.0 - (i as f64 + 0.5) / n as f64).ln())
             .collect();
-        let r = RegionCalibration::fit(&[d2], &vec![1.0; n], 20)
+        let r = RegionCalibration::fit(&[d2], &vec![1.0; n], &vec![false; n], 20)
             .unwrap_or_else(|e| panic!("{e}"))
-            .radii(0, 1.0);
+            .radii(0, 1.0, false);
         assert!(
             (r.inner - 1.0).abs() < 0.01 && (r.outer - 2.0).abs() < 0.01,
             "{r:?}"
@@ -225,8 +321,9 @@ mod tests {
 
     #[test]
     fn bad_input_and_broken_files_are_refused() {
-        assert!(RegionCalibration::fit(&[], &[], 20).is_err());
-        assert!(RegionCalibration::fit(&[vec![1.0], vec![]], &[1.0], 20).is_err());
+        assert!(RegionCalibration::fit(&[], &[], &[], 20).is_err());
+        assert!(RegionCalibration::fit(&[vec![1.0], vec![]], &[1.0], &[false], 20).is_err());
+        assert!(RegionCalibration::fit(&[vec![1.0]], &[1.0], &[], 20).is_err());
         let class = |max_speed, inner: Vec<f64>| RegionClass {
             max_speed,
             windows: 1,
@@ -237,6 +334,7 @@ mod tests {
             samples: 20,
             windows: 1,
             classes,
+            smoothed: Vec::new(),
         };
         assert!(
             bad(vec![class(None, vec![1.0, f64::NAN])])

@@ -64,6 +64,9 @@ pub struct EvalReport {
     /// Each window's [`crate::calibration::last_speed`] (m/s), in the same order.
     #[serde(skip)]
     pub last_speeds: Vec<f64>,
+    /// Whether the predictor's jitter gate smoothed each window's history, in the same order.
+    #[serde(skip)]
+    pub smoothed: Vec<bool>,
     pub tracks: usize,
     pub load: LoadReport,
 }
@@ -90,6 +93,7 @@ pub fn evaluate(ds: &Dataset, predictor: &dyn Predictor, o: &EvalOptions) -> Res
     };
     let mut acc = MetricsAccumulator::new(o.pred);
     let mut last_speeds = Vec::with_capacity(all.len());
+    let mut smoothed = Vec::with_capacity(all.len());
     for (i, chunk) in all.chunks(o.batch.max(1)).enumerate() {
         let histories: Vec<_> = chunk.iter().map(|w| w.observed).collect();
         // A distinct seed per chunk, so that chunks do not repeat one another's noise.
@@ -101,6 +105,7 @@ pub fn evaluate(ds: &Dataset, predictor: &dyn Predictor, o: &EvalOptions) -> Res
         for (w, f) in chunk.iter().zip(&forecasts) {
             acc.add(w.future, f);
             last_speeds.push(crate::calibration::last_speed(w.observed));
+            smoothed.push(predictor.smooths(w.observed));
         }
     }
     let m = acc.finish();
@@ -123,6 +128,7 @@ pub fn evaluate(ds: &Dataset, predictor: &dyn Predictor, o: &EvalOptions) -> Res
         gaussian_coverage_2sigma: m.gaussian_coverage_2sigma,
         mahalanobis2: m.mahalanobis2,
         last_speeds,
+        smoothed,
         tracks: ds.tracks.len(),
         load: ds.report.clone(),
     })

@@ -222,6 +222,10 @@ fn damaged_model_files_are_refused_clearly() {
             class(Some(0.2), vec![0.2, 0.3]),
             class(None, vec![0.7, 0.9]),
         ],
+        smoothed: vec![
+            class(Some(0.2), vec![0.25, 0.3]),
+            class(None, vec![1.3, 1.4]),
+        ],
     });
     let back = TractModel::from_bytes("fitted", &onnx_bytes(&w, &fitted).unwrap_or_default())
         .unwrap_or_else(|e| panic!("{e}"));
@@ -232,6 +236,14 @@ fn damaged_model_files_are_refused_clearly() {
             class(Some(0.2), vec![0.2, f64::NAN]),
             class(None, vec![0.7]),
         ],
+        ..fitted.regions.clone().unwrap_or_else(|| panic!("regions"))
+    });
+    let e = err(&onnx_bytes(&w, &broken).unwrap_or_default());
+    assert!(e.contains("tpose.regions"), "{e}");
+    // So are broken classes of smoothed histories (the last one must have no upper speed).
+    let mut broken = fitted.clone();
+    broken.regions = Some(RegionCalibration {
+        smoothed: vec![class(Some(0.2), vec![0.25, 0.3])],
         ..fitted.regions.clone().unwrap_or_else(|| panic!("regions"))
     });
     let e = err(&onnx_bytes(&w, &broken).unwrap_or_default());

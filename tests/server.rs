@@ -282,11 +282,13 @@ async fn real_tracks_stream_frame_by_frame() {
             predictions += 1;
             assert_eq!(p.steps.len(), 12);
             for (k, s) in p.steps.iter().enumerate() {
-                // The default model's calibrated regions, step by step, of one speed class.
+                // The default model's calibrated regions, step by step, of one speed class
+                // (of the histories the jitter gate smoothed or of the others).
                 let served = (s.region_radius_1sigma, s.region_radius_2sigma);
                 let class = regions
                     .classes
                     .iter()
+                    .chain(&regions.smoothed)
                     .position(|c| (c.inner[k], c.outer[k]) == served)
                     .unwrap_or_else(|| panic!("step {k}: {served:?} is no class's radii"));
                 if k == 0 {
@@ -325,6 +327,10 @@ async fn real_tracks_stream_frame_by_frame() {
     assert!(
         classes_seen.len() >= 2,
         "standing and walking people get their own regions: {classes_seen:?}"
+    );
+    assert!(
+        !regions.smoothed.is_empty() && classes_seen.iter().any(|&c| c >= regions.classes.len()),
+        "jittery histories get the smoothed classes' regions: {classes_seen:?}"
     );
     server.stop().await;
 }

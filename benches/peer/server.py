@@ -56,13 +56,15 @@ class Model:
         self.regions = json.loads(meta["tpose.regions"]) if "tpose.regions" in meta else None
         self.meta = meta
 
-    def radii(self, h, sampled, speed):
-        """The step's 1-sigma / 2-sigma region radii for a person last seen at `speed` m/s."""
+    def radii(self, h, sampled, speed, smoothed):
+        """The step's 1-sigma / 2-sigma region radii for a person last seen at `speed` m/s, whose
+        history the jitter gate smoothed or not (src/calibration.rs)."""
         if not (sampled and self.regions):
             return 1.0, 2.0
-        cls = next((c for c in self.regions["classes"]
-                    if c["max_speed"] is None or speed < c["max_speed"]),
-                   self.regions["classes"][-1])
+        classes = self.regions.get("smoothed") if smoothed else None
+        classes = classes or self.regions["classes"]
+        cls = next((c for c in classes if c["max_speed"] is None or speed < c["max_speed"]),
+                   classes[-1])
         i = min(h, len(cls["inner"]) - 1)
         return cls["inner"][i], cls["outer"][i]
 
@@ -291,8 +293,9 @@ class Peer(rpc.PredictorServicer):
                 dt_last = tr.last[0] - tr.prev[0]
                 speed = (math.hypot(tr.last[1] - tr.prev[1], tr.last[2] - tr.prev[2]) / dt_last
                          if dt_last > 0 else 0.0)
+                smoothed = tr.smooths(self.m)
                 for h, (t, x, y, a, cxx, cxy, cyy, sp) in enumerate(steps):
-                    r1, r2 = self.m.radii(h, not opts["mean"], speed)
+                    r1, r2 = self.m.radii(h, not opts["mean"], speed, smoothed)
                     p.steps.add(t=t, x=x, y=y, yaw=a, cov_xx=cxx, cov_xy=cxy, cov_yy=cyy,
                                 yaw_spread=sp, region_radius_1sigma=r1, region_radius_2sigma=r2)
         return resp

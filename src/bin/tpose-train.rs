@@ -529,8 +529,12 @@ fn run_calibrate(a: &CalibrateArgs) -> Result<()> {
         batch: 1024,
     };
     let r = evaluate(&ds, &p, &opts)?;
-    let regions =
-        tpose::calibration::RegionCalibration::fit(&r.mahalanobis2, &r.last_speeds, opts.samples)?;
+    let regions = tpose::calibration::RegionCalibration::fit(
+        &r.mahalanobis2,
+        &r.last_speeds,
+        &r.smoothed,
+        opts.samples,
+    )?;
     let out = a.out.clone().unwrap_or_else(|| a.model.clone());
     let summary = serde_json::json!({
         "model": a.model,

@@ -52,11 +52,12 @@ pub struct ModelMeta {
 
 impl ModelMeta {
     /// The radii of predicted step `step`'s 1σ / 2σ regions for a person last seen at `speed`
-    /// (m/s): the fitted ones, or a Gaussian's without them.
-    pub fn region_radii(&self, step: usize, speed: f64) -> RegionRadii {
+    /// (m/s), whose history the jitter gate smoothed or not: the fitted ones, or a Gaussian's
+    /// without them.
+    pub fn region_radii(&self, step: usize, speed: f64, smoothed: bool) -> RegionRadii {
         self.regions
             .as_ref()
-            .map_or(RegionRadii::GAUSSIAN, |c| c.radii(step, speed))
+            .map_or(RegionRadii::GAUSSIAN, |c| c.radii(step, speed, smoothed))
     }
 
     /// The key/value pairs written into the ONNX file.

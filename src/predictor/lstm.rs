@@ -70,6 +70,10 @@ impl Predictor for LstmPredictor {
         self.meta.features.min_history()
     }
 
+    fn smooths(&self, history: &[crate::pose::Pose]) -> bool {
+        self.meta.features.smooths(history)
+    }
+
     fn predict(
         &self,
         histories: &[&[crate::pose::Pose]],
@@ -111,7 +115,8 @@ impl Predictor for LstmPredictor {
             .into_iter()
             .zip(sampled)
             .zip(histories)
-            .map(|((mean, samples), history)| {
+            .zip(&warm)
+            .map(|(((mean, samples), history), w)| {
                 let summary = (!samples.is_empty()).then(|| summarize(&samples));
                 let speed = last_speed(history);
                 let steps = mean[0]
@@ -126,7 +131,7 @@ impl Predictor for LstmPredictor {
                             yaw: yaw.then_some(p.yaw),
                             yaw_spread: s.and_then(|s| s.yaw_spread).filter(|_| yaw),
                             position: s.and_then(|s| s.position),
-                            regions: self.meta.region_radii(h, speed),
+                            regions: self.meta.region_radii(h, speed, w.smooth),
                         }
                     })
                     .collect();

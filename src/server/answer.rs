@@ -9,13 +9,13 @@ use crate::forecast::summarize;
 use crate::model::ModelMeta;
 use crate::rollout::{RolloutMode, TrackRollout};
 
-/// The API form of one track's rollout; `speed` is the track's last observed speed (m/s), which
-/// picks the speed class of its regions.
+/// The API form of one track's rollout; `speed` is the track's last observed speed (m/s) and
+/// `smoothed` whether the jitter gate smoothed its history, which pick the class of its regions.
 pub(crate) fn prediction(
     model: &str,
     meta: &ModelMeta,
     steps_seen: u32,
-    speed: f64,
+    (speed, smoothed): (f64, bool),
     r: TrackRollout,
     opts: &Options,
 ) -> api::Prediction {
@@ -24,7 +24,7 @@ pub(crate) fn prediction(
             .into_iter()
             .enumerate()
             .map(|(h, s)| {
-                let regions = meta.region_radii(h, speed);
+                let regions = meta.region_radii(h, speed, smoothed);
                 let g = s
                     .position
                     .map(|g| g.cov)

@@ -377,7 +377,8 @@ impl Session {
             Ok(rolled) => {
                 for ((&j, r), w) in ready.iter().zip(rolled).zip(&warm) {
                     let speed = last_speed(w.recent.as_slice());
-                    let p = prediction(&model.name, meta, jobs[j].track.grid_steps, speed, r, opts);
+                    let class = (speed, w.smooth);
+                    let p = prediction(&model.name, meta, jobs[j].track.grid_steps, class, r, opts);
                     results[jobs[j].index].result = Some(api::track_result::Result::Prediction(p));
                 }
             }

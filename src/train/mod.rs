@@ -476,6 +476,7 @@ pub fn train(
     meta.regions = Some(RegionCalibration::fit(
         &report.mahalanobis2,
         &report.last_speeds,
+        &report.smoothed,
         validate::CALIBRATION_SAMPLES,
     )?);
     meta.validation = ValidationMetrics {
