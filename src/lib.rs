@@ -4,7 +4,9 @@
 //! - [`pose`]: the 3DOF pose and angle arithmetic; [`track`]: tracks and raw observations.
 //! - [`data`]: one loader per file format behind [`data::load`]; [`resample`]: the Δt grid and
 //!   heading from motion.
-//! - [`features`]: **the** definition of the model's inputs and targets (trainer and server).
+//! - [`features`]: **the** definition of the model's inputs and targets (trainer and server);
+//!   [`features::base`]: the base the predicted displacement adds to, with its jitter gate;
+//!   [`features::normalise`]: the statistics fitted on training tracks.
 //! - [`windows`]: evaluation windows and seq2seq training examples.
 //! - [`forecast`]: what a predictor returns; [`predictor`]: the interface and the baselines.
 //! - [`model`]: the step model (weights, ONNX export, metadata, tract); [`rollout`]: warm-up and

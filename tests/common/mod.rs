@@ -3,6 +3,8 @@
 
 #![allow(dead_code)]
 
+pub mod server;
+
 use std::path::PathBuf;
 
 /// `$TPOSE_DATA` or `../shared/data`; panics with a clear message when the data are missing,

@@ -1,0 +1,219 @@
+//! A real tpose-server on a real port (port 0) with the shipped models, its tonic client, and
+//! the frames the server tests send.
+
+use std::sync::Arc;
+
+use tokio::net::TcpListener;
+use tokio::sync::oneshot;
+use tokio_stream::StreamExt;
+use tonic::transport::Channel;
+use tpose::api::{self, error::Code, predictor_client::PredictorClient, track_result::Result as R};
+use tpose::data::{LoadOptions, load};
+use tpose::pose::Pose;
+use tpose::server::config::ServerConfig;
+use tpose::server::registry::Registry;
+use tpose::server::state::AppState;
+
+pub struct Server {
+    pub addr: String,
+    pub state: Arc<AppState>,
+    pub stop: Option<oneshot::Sender<()>>,
+    pub task: tokio::task::JoinHandle<tpose::Result<()>>,
+}
+
+pub fn config() -> ServerConfig {
+    let mut cfg = ServerConfig::default();
+    for m in &mut cfg.models {
+        m.path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(&m.path);
+    }
+    cfg.metrics_listen = String::new();
+    cfg.listen = "127.0.0.1:0".into();
+    cfg
+}
+
+pub async fn start(cfg: ServerConfig) -> Server {
+    let registry = Registry::load(&cfg).unwrap_or_else(|e| panic!("{e}"));
+    let state = AppState::new(cfg, registry).unwrap_or_else(|e| panic!("{e}"));
+    let listener = TcpListener::bind("127.0.0.1:0")
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
+    let addr = format!(
+        "http://{}",
+        listener.local_addr().unwrap_or_else(|e| panic!("{e}"))
+    );
+    let (tx, rx) = oneshot::channel::<()>();
+    let task = tokio::spawn(tpose::server::serve(listener, state.clone(), async move {
+        let _ = rx.await;
+    }));
+    Server {
+        addr,
+        state,
+        stop: Some(tx),
+        task,
+    }
+}
+
+impl Server {
+    pub async fn client(&self) -> PredictorClient<Channel> {
+        for _ in 0..100 {
+            if let Ok(c) = PredictorClient::connect(self.addr.clone()).await {
+                return c;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+        }
+        panic!("server at {} never came up", self.addr)
+    }
+
+    pub async fn stop(mut self) {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+        let r = self.task.await.unwrap_or_else(|e| panic!("{e}"));
+        assert!(r.is_ok(), "serve ended with {r:?}");
+    }
+}
+
+pub fn obs(id: &str, p: &Pose) -> api::Observation {
+    api::Observation {
+        track_id: id.into(),
+        x: p.x,
+        y: p.y,
+        yaw: Some(p.yaw),
+        history: vec![],
+    }
+}
+
+/// A track's poses as a re-warm / Predict history.
+pub fn timed(poses: &[Pose]) -> Vec<api::TimedPose> {
+    poses.iter().map(api::TimedPose::from).collect()
+}
+
+pub fn opts(horizon: u32, samples: u32, mode: api::RolloutMode) -> Option<api::PredictionOptions> {
+    Some(api::PredictionOptions {
+        horizon_steps: Some(horizon),
+        samples: Some(samples),
+        seed: Some(7),
+        mode: mode as i32,
+        ..Default::default()
+    })
+}
+
+pub fn frame(
+    stamp: f64,
+    poses: Vec<api::Observation>,
+    options: Option<api::PredictionOptions>,
+) -> api::TrackRequest {
+    api::TrackRequest {
+        options,
+        stamp,
+        poses,
+        ended_track_ids: vec![],
+        frame_id: format!("f{stamp:.1}"),
+    }
+}
+
+/// One frame per pose of one track `id`, the options on the first frame (the stream's defaults).
+pub fn track_frames(
+    id: &str,
+    poses: &[Pose],
+    options: Option<api::PredictionOptions>,
+) -> Vec<api::TrackRequest> {
+    poses
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            frame(
+                p.t,
+                vec![obs(id, p)],
+                if i == 0 { options.clone() } else { None },
+            )
+        })
+        .collect()
+}
+
+/// Streams `frames` on one stream and returns every response.
+pub async fn stream(
+    c: &mut PredictorClient<Channel>,
+    frames: Vec<api::TrackRequest>,
+) -> Vec<api::TrackResponse> {
+    let n = frames.len();
+    let resp = c
+        .track(tokio_stream::iter(frames))
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut s = resp.into_inner();
+    let mut out = Vec::new();
+    while let Some(r) = s.next().await {
+        out.push(r.unwrap_or_else(|e| panic!("stream failed: {e}")));
+    }
+    assert_eq!(out.len(), n, "one response per frame");
+    out
+}
+
+pub fn zara1() -> Vec<tpose::track::Track> {
+    load(
+        &super::data_root().join("eth-ucy/zara1/test"),
+        None,
+        &LoadOptions::default(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"))
+    .tracks
+}
+
+/// Asserts that a served 12-step mean prediction is the offline evaluator's within 0.1 mm, and
+/// returns the offline steps.
+pub fn assert_offline_mean(
+    served: &api::Prediction,
+    offline: &tpose::predictor::LstmPredictor,
+    hist: &[Pose],
+) -> Vec<tpose::forecast::StepForecast> {
+    use tpose::predictor::{PredictOptions, Predictor};
+    let po = PredictOptions {
+        horizon: 12,
+        dt: 0.4,
+        samples: 0,
+        seed: 0,
+    };
+    let mut f = offline
+        .predict(&[hist], &po)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let steps = f.pop().map(|f| f.steps).unwrap_or_default();
+    for (s, o) in served.steps.iter().zip(&steps) {
+        assert!(
+            (s.x - o.x).abs() < 1e-4 && (s.y - o.y).abs() < 1e-4,
+            "served {s:?} offline {o:?}"
+        );
+    }
+    steps
+}
+
+/// The first track of at least 12 poses.
+pub fn long_track(tracks: &[tpose::track::Track]) -> &tpose::track::Track {
+    tracks
+        .iter()
+        .find(|t| t.len() >= 12)
+        .unwrap_or_else(|| panic!("no track of 12 poses"))
+}
+
+/// 12 steps in mean mode from the model named `model`.
+pub fn mean_opts_of(model: &str) -> Option<api::PredictionOptions> {
+    let mut o = opts(12, 1, api::RolloutMode::Mean);
+    if let Some(o) = o.as_mut() {
+        o.model = Some(model.into());
+    }
+    o
+}
+
+pub fn prediction(r: &api::TrackResult) -> &api::Prediction {
+    match &r.result {
+        Some(R::Prediction(p)) => p,
+        other => panic!("{}: expected a prediction, got {other:?}", r.track_id),
+    }
+}
+
+pub fn error_code(r: &api::TrackResult) -> Code {
+    match &r.result {
+        Some(R::Error(e)) => Code::try_from(e.code).unwrap_or(Code::Unspecified),
+        other => panic!("{}: expected an error, got {other:?}", r.track_id),
+    }
+}

@@ -1,0 +1,329 @@
+//! The prediction service's limits, in-band errors, track lifecycle, model info, health and
+//! shutdown, tested against a real server on a real port through the generated tonic client.
+
+mod common;
+
+use tokio_stream::StreamExt;
+use tonic::transport::Channel;
+use tpose::api::{self, error::Code, track_result::Result as R};
+use tpose::pose::Pose;
+
+use common::server::*;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sessions_are_independent_and_bad_input_stays_in_band() {
+    let server = start(config()).await;
+    let mut c = server.client().await;
+    let tracks = zara1();
+    let a = &tracks[0].poses;
+    let b = &tracks[3].poses;
+    let mk = |poses: &[Pose]| -> Vec<api::TrackRequest> {
+        track_frames("1", &poses[..6], opts(6, 10, api::RolloutMode::Sampled))
+    };
+    let alone_a = stream(&mut c, mk(a)).await;
+    let alone_b = stream(&mut c, mk(b)).await;
+    // The same ids on two concurrent streams.
+    let mut c2 = server.client().await;
+    let (ra, rb) = tokio::join!(stream(&mut c, mk(a)), stream(&mut c2, mk(b)));
+    assert_eq!(
+        prediction(&ra[5].results[0]).steps,
+        prediction(&alone_a[5].results[0]).steps
+    );
+    assert_eq!(
+        prediction(&rb[5].results[0]).steps,
+        prediction(&alone_b[5].results[0]).steps
+    );
+    assert_ne!(
+        prediction(&ra[5].results[0]).steps,
+        prediction(&rb[5].results[0]).steps
+    );
+
+    // Bad input, each case in-band; the stream goes on and a good track keeps predicting.
+    let p = &tracks[0].poses;
+    let good = |i: usize| obs("good", &p[i]);
+    let bad = |id: &str, x: f64, y: f64, yaw: Option<f64>| api::Observation {
+        track_id: id.into(),
+        x,
+        y,
+        yaw,
+        history: vec![],
+    };
+    let mut f = vec![
+        frame(
+            p[0].t,
+            vec![good(0)],
+            opts(12, 20, api::RolloutMode::Sampled),
+        ),
+        frame(
+            p[1].t,
+            vec![
+                good(1),
+                bad("nan", f64::NAN, 0.0, None),
+                bad("inf", f64::INFINITY, 0.0, None),
+                bad("ninf", 0.0, f64::NEG_INFINITY, None),
+                bad("yaw", 0.0, 0.0, Some(f64::NAN)),
+            ],
+            None,
+        ),
+        frame(p[2].t, vec![good(2), good(2)], None),
+        frame(p[1].t, vec![good(1)], None),
+        frame(p[3].t, vec![], None),
+    ];
+    let mut zero = frame(p[4].t, vec![good(4)], None);
+    zero.options = Some(api::PredictionOptions {
+        horizon_steps: Some(0),
+        ..Default::default()
+    });
+    f.push(zero);
+    let mut over = frame(p[4].t, vec![good(4)], None);
+    over.options = Some(api::PredictionOptions {
+        horizon_steps: Some(51),
+        ..Default::default()
+    });
+    f.push(over);
+    let mut many = frame(p[4].t, vec![good(4)], None);
+    many.options = Some(api::PredictionOptions {
+        samples: Some(101),
+        ..Default::default()
+    });
+    f.push(many);
+    let mut unknown = frame(p[4].t, vec![good(4)], None);
+    unknown.options = Some(api::PredictionOptions {
+        model: Some("nope".into()),
+        ..Default::default()
+    });
+    f.push(unknown);
+    f.push(frame(p[5].t, vec![good(5)], None));
+    let r = stream(&mut c, f).await;
+    assert_eq!(error_code(&r[0].results[0]), Code::WarmingUp);
+    assert_eq!(prediction(&r[1].results[0]).steps.len(), 12);
+    for res in &r[1].results[1..] {
+        assert_eq!(error_code(res), Code::InvalidPose, "{}", res.track_id);
+    }
+    assert!(matches!(&r[1].results[1].result, Some(R::Error(e)) if e.message.contains("x is NaN")));
+    prediction(&r[2].results[0]);
+    assert_eq!(error_code(&r[2].results[1]), Code::DuplicateTrack);
+    assert_eq!(
+        error_code(&r[3].results[0]),
+        Code::TimeNotIncreasing,
+        "time backwards"
+    );
+    assert!(
+        r[4].results.is_empty() && r[4].frame_error.is_none(),
+        "an empty frame is fine"
+    );
+    for (i, needle) in [
+        (5, "max_horizon_steps"),
+        (6, "max_horizon_steps = 50"),
+        (7, "max_samples = 100"),
+        (8, "unknown model `nope`"),
+    ] {
+        let e = r[i]
+            .frame_error
+            .as_ref()
+            .unwrap_or_else(|| panic!("frame {i} has no error"));
+        assert_eq!(e.code, Code::InvalidOptions as i32);
+        assert!(e.message.contains(needle), "{}", e.message);
+    }
+    // The stream survived all of it and the track kept its state.
+    let last = prediction(&r[9].results[0]);
+    assert!(last.observed_steps >= 5, "{}", last.observed_steps);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn limits_answer_with_the_limit_named() {
+    let mut cfg = config();
+    cfg.limits.max_sessions = 1;
+    cfg.limits.max_tracks_per_session = 2;
+    cfg.limits.max_frame_poses = 3;
+    let server = start(cfg).await;
+    let mut c = server.client().await;
+    let p = Pose::new(0.0, 0.0, 0.0, 0.0);
+    let poses: Vec<_> = (0..4).map(|i| obs(&i.to_string(), &p)).collect();
+    let (tx, rx) = tokio::sync::mpsc::channel(4);
+    let open = c
+        .track(tokio_stream::wrappers::ReceiverStream::new(rx))
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut s = open.into_inner();
+    let _ = tx.send(frame(0.0, poses.clone(), None)).await;
+    let r = s.next().await.and_then(Result::ok).unwrap_or_default();
+    let e = r.frame_error.unwrap_or_default();
+    assert_eq!(e.code, Code::LimitExceeded as i32);
+    assert!(e.message.contains("max_frame_poses = 3"), "{}", e.message);
+    let _ = tx.send(frame(0.4, poses[..3].to_vec(), None)).await;
+    let r = s.next().await.and_then(Result::ok).unwrap_or_default();
+    assert_eq!(error_code(&r.results[2]), Code::LimitExceeded);
+    assert!(
+        matches!(&r.results[2].result, Some(R::Error(e)) if e.message.contains("max_tracks_per_session = 2"))
+    );
+    // A second stream while the first is open: the session limit.
+    let mut c2 = server.client().await;
+    let second = c2
+        .track(tokio_stream::iter(vec![frame(0.0, vec![], None)]))
+        .await;
+    let status = match second {
+        Err(st) => st,
+        Ok(resp) => match resp.into_inner().next().await {
+            Some(Err(st)) => st,
+            other => panic!("second session accepted: {other:?}"),
+        },
+    };
+    assert_eq!(status.code(), tonic::Code::ResourceExhausted);
+    assert!(
+        status.message().contains("max_sessions = 1"),
+        "{}",
+        status.message()
+    );
+    drop(tx);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_message_over_max_message_bytes_names_the_limit() {
+    let mut cfg = config();
+    cfg.limits.max_message_bytes = 65536;
+    let server = start(cfg).await;
+    let mut c = server.client().await;
+    let p = Pose::new(0.0, 1.0, 2.0, 0.0);
+    // Track ids of 100 bytes: about 130 bytes per pose.
+    let big = |n: usize| {
+        let poses = (0..n).map(|i| obs(&format!("{i:0>100}"), &p)).collect();
+        frame(0.0, poses, None)
+    };
+    let fits = stream(&mut c, vec![big(300)]).await;
+    assert_eq!(fits[0].results.len(), 300, "a 40 kB frame fits");
+    let resp = c
+        .track(tokio_stream::iter(vec![big(800)]))
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut s = resp.into_inner();
+    match s.next().await {
+        Some(Err(st)) => {
+            assert_eq!(st.code(), tonic::Code::ResourceExhausted, "{st}");
+            assert!(
+                st.message()
+                    .contains("limit limits.max_message_bytes = 65536"),
+                "{st}"
+            );
+        }
+        other => panic!("a 100 kB frame over a 64 KiB limit: {other:?}"),
+    }
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn ended_and_idle_tracks_are_freed() {
+    use tpose::server::session::Session;
+    let server = start(config()).await;
+    let tracks = zara1();
+    let p = &tracks[0].poses;
+    // The session itself, with the clock passed in: the TTL is 10 s of wall time.
+    let mut s = Session::new(server.state.clone());
+    let now = tokio::time::Instant::now();
+    let f =
+        |i: usize, ids: &[&str]| frame(p[i].t, ids.iter().map(|id| obs(id, &p[i])).collect(), None);
+    s.process(f(0, &["a", "b"]), now);
+    s.process(f(1, &["a", "b"]), now);
+    assert_eq!(s.track_count(), 2);
+    assert_eq!(server.state.metrics.tracks.get(), 2, "active tracks gauge");
+    let mut end = f(2, &["a"]);
+    end.ended_track_ids = vec!["b".into()];
+    let r = s.process(end, now + std::time::Duration::from_secs(1));
+    prediction(&r.results[0]);
+    assert_eq!(s.track_count(), 1, "ended track freed");
+    // 11 s later, b's replacement and a are idle past the TTL: freed; a restarts cold.
+    let r = s.process(f(3, &["c"]), now + std::time::Duration::from_secs(12));
+    assert_eq!(s.track_count(), 1);
+    assert_eq!(error_code(&r.results[0]), Code::WarmingUp);
+    let r = s.process(f(4, &["a"]), now + std::time::Duration::from_secs(12));
+    assert_eq!(
+        error_code(&r.results[0]),
+        Code::WarmingUp,
+        "an idle track was freed and starts over"
+    );
+    drop(s);
+    assert_eq!(server.state.metrics.tracks.get(), 0);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn model_info_health_and_shutdown() {
+    let server = start(config()).await;
+    let mut c = server.client().await;
+    let info = c
+        .get_model_info(api::GetModelInfoRequest {})
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(info.metadata().get("x-tpose-replica").is_some());
+    let info = info.into_inner();
+    assert_eq!(info.default_model, "default");
+    let layers: Vec<(&str, u32)> = info
+        .models
+        .iter()
+        .map(|m| (m.name.as_str(), m.layers))
+        .collect();
+    assert_eq!(layers, [("default", 1), ("default-l3", 3)]);
+    let m = &info.models[0];
+    assert_eq!(
+        (m.variant.as_str(), m.position_mode.as_str(), m.dt),
+        ("pose", "relative", 0.4)
+    );
+    assert_eq!(m.features, ["dx", "dy", "qz", "qw"]);
+    // The default smooths jittery histories: base window 4 behind the jitter gate -0.1.
+    assert_eq!(
+        (
+            m.feature_spec_version,
+            m.base_window,
+            m.min_history,
+            m.base_gate
+        ),
+        (3, 4, 2, Some(-0.1))
+    );
+    assert!(
+        m.validation
+            .get("ade")
+            .is_some_and(|a| *a > 0.0 && *a < 1.0)
+    );
+    let ch = Channel::from_shared(server.addr.clone())
+        .unwrap_or_else(|e| panic!("{e}"))
+        .connect()
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut h = tonic_health::pb::health_client::HealthClient::new(ch);
+    let st = h
+        .check(tonic_health::pb::HealthCheckRequest {
+            service: "tpose.v1.Predictor".into(),
+        })
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(
+        st.into_inner().status,
+        tonic_health::pb::health_check_response::ServingStatus::Serving as i32
+    );
+    // An open stream at shutdown ends with UNAVAILABLE, and serve returns.
+    let (tx, rx) = tokio::sync::mpsc::channel(2);
+    let mut s = c
+        .track(tokio_stream::wrappers::ReceiverStream::new(rx))
+        .await
+        .unwrap_or_else(|e| panic!("{e}"))
+        .into_inner();
+    let _ = tx.send(frame(0.0, vec![], None)).await;
+    let _ = s.next().await;
+    let state = server.state.clone();
+    let stopper = tokio::spawn(server.stop());
+    let end = tokio::time::timeout(std::time::Duration::from_secs(10), s.next())
+        .await
+        .unwrap_or_else(|_| panic!("stream not ended"));
+    match end {
+        Some(Err(st)) => assert_eq!(st.code(), tonic::Code::Unavailable),
+        other => panic!("expected UNAVAILABLE, got {other:?}"),
+    }
+    drop(tx);
+    tokio::time::timeout(std::time::Duration::from_secs(10), stopper)
+        .await
+        .unwrap_or_else(|_| panic!("serve did not return"))
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(state.shutdown.is_cancelled());
+}
