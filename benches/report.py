@@ -54,8 +54,8 @@ def main():
           f"family {peak['family']} model {peak['model']}; the derivation is in `benches/step.rs`).\n")
         gemm = lines(raw, "gemm.jsonl")
         if gemm:
-            g = gemm[-1]
-            p(f"A check of that peak: the best one-thread SGEMM here ({g['blas']}, "
+            g = max(gemm, key=lambda r: r["gflops"])
+            p(f"A check of that peak: the best one-thread SGEMM here (the best of {len(gemm)} rounds, {g['blas']}, "
               f"{g['n']}³) runs {g['gflops']:.1f} GFLOP/s, "
               f"{100 * g['gflops'] / peak['gflops_per_core']:.0f} % of it "
               f"(`benches/peer/gemm_check.py`).\n")

@@ -31,13 +31,13 @@ models=(models/default.onnx models/default-l3.onnx)
 # Three rounds, alternating, so that both see the same moods of this machine; the table takes
 # each engine's best median.
 : > "$raw/step-tract.jsonl"; : > "$raw/step-ort.jsonl"
+# With them, a check of the derived peak: numpy's SGEMM on one thread (the table takes its best).
+: > "$raw/gemm.jsonl"
 for _ in 1 2 3; do
   cargo bench --locked --bench step -- "${models[@]}" >> "$raw/step-tract.jsonl"
   "$py" benches/peer/ort_bench.py "${models[@]}" >> "$raw/step-ort.jsonl"
+  OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 "$py" benches/peer/gemm_check.py >> "$raw/gemm.jsonl"
 done
-
-step "a check of the derived peak: numpy's SGEMM, one thread"
-OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 "$py" benches/peer/gemm_check.py > "$raw/gemm.jsonl"
 
 step "servers: tpose-server and the Python peer on models/default.onnx"
 pt=$(port); pp=$(port); pm=$(port)

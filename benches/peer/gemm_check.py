@@ -16,7 +16,7 @@ def main():
     a = rng.random((n, n), dtype=np.float32)
     b = rng.random((n, n), dtype=np.float32)
     a @ b
-    best = min(_timed(a, b) for _ in range(5))
+    best = min(_timed(a, b) for _ in range(10))
     blas = np.show_config(mode="dicts").get("Build Dependencies", {}).get("blas", {})
     print(json.dumps({"blas": f"{blas.get('name', '?')} {blas.get('version', '')}".strip(),
                       "n": n, "gflops": round(2 * n ** 3 / best / 1e9, 1)}))
