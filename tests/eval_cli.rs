@@ -169,24 +169,26 @@ fn eval_joins_every_data_flag() {
     assert_eq!(windows(&[&a, &b]), wa + wb);
 }
 
+/// The ADE of `predictor` on every window of `data`, through the real binary.
+fn eval_ade(data: &std::path::Path, predictor: &str) -> f64 {
+    json(&[
+        "eval",
+        "--data",
+        &data.to_string_lossy(),
+        "--predictor",
+        predictor,
+        "--json",
+    ])["ade"]
+        .as_f64()
+        .unwrap_or(f64::NAN)
+}
+
 /// The jitter gate (`cvK@R`) smooths the histories that jitter and leaves clean ones alone: on
 /// biwi_hotel's annotations it gains most of what the mean of 4 gains, on crowds_zara02's
 /// (where that mean loses) it stays with constant velocity.
 #[test]
 fn jitter_gate_smooths_only_jittery_histories() {
-    let ade = |file: &str, p: &str| {
-        let data = common::data_root().join("eth-ucy").join(file);
-        json(&[
-            "eval",
-            "--data",
-            &data.to_string_lossy(),
-            "--predictor",
-            p,
-            "--json",
-        ])["ade"]
-            .as_f64()
-            .unwrap_or(f64::NAN)
-    };
+    let ade = |file: &str, p: &str| eval_ade(&common::data_root().join("eth-ucy").join(file), p);
     let hotel = "eth/train/biwi_hotel_train.txt";
     let (cv, cv4, gated) = (ade(hotel, "cv"), ade(hotel, "cv4"), ade(hotel, "cv4@-0.1"));
     assert!(
@@ -206,18 +208,7 @@ fn jitter_gate_smooths_only_jittery_histories() {
 #[test]
 fn mean_velocity_baseline_smooths_jittery_tracks() {
     let data = common::data_root().join("lcas");
-    let ade = |p: &str| {
-        json(&[
-            "eval",
-            "--data",
-            &data.to_string_lossy(),
-            "--predictor",
-            p,
-            "--json",
-        ])["ade"]
-            .as_f64()
-            .unwrap_or(f64::NAN)
-    };
+    let ade = |p: &str| eval_ade(&data, p);
     let (cv, cv6) = (ade("cv"), ade("cv6"));
     assert!(cv6 < 0.9 * cv, "cv6 {cv6} vs cv {cv}");
 }
