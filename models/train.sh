@@ -28,9 +28,9 @@ general() { # name, layers, extra flags…
 # default, lcas and the ETH/UCY folds: one layer, rollout training and random rotations (chosen
 # by cross-scene validation, models/README.md "Ablations"); default-l3 the same with three shared
 # layers; atc-2d: teacher forcing only, as in the paper. ETH/UCY models (default and folds) also
-# smooth jittery histories: base window 4 behind the jitter gate -0.1 (cross-scene validation).
+# smooth jittery histories: base window 6 behind the jitter gate -0.05 (cross-scene validation).
 ROLLOUT=(--layers 1 --rollout-steps 12 --rollout-weight 30 --rotate)
-GATE=(--base-window 4 --base-gate -0.1)
+GATE=(--base-window 6 --base-gate -0.05)
 fold() { # fold, variant
   local extra=("${ROLLOUT[@]}" "${GATE[@]}")
   run "eth-ucy-$1-$2" --data "$D/eth-ucy/$1/train" --val "$D/eth-ucy/$1/val" --variant "$2" \

@@ -271,7 +271,7 @@ async fn model_info_health_and_shutdown() {
         ("pose", "relative", 0.4)
     );
     assert_eq!(m.features, ["dx", "dy", "qz", "qw"]);
-    // The default smooths jittery histories: base window 4 behind the jitter gate -0.1.
+    // The default smooths jittery histories: base window 6 behind the jitter gate -0.05.
     assert_eq!(
         (
             m.feature_spec_version,
@@ -279,7 +279,7 @@ async fn model_info_health_and_shutdown() {
             m.min_history,
             m.base_gate
         ),
-        (3, 4, 2, Some(-0.1))
+        (3, 6, 2, Some(-0.05))
     );
     assert!(
         m.validation
