@@ -3,8 +3,9 @@
 //! whose positions jitter (the jitter gate, version 3), judged from the observed poses alone.
 //!
 //! Why a gate: annotation jitter differs between scenes. On biwi_hotel the mean of the last 4
-//! displacements predicts 20 % better than the last one, on crowds_zara02 5 % worse, and a
-//! model trained on other scenes cannot tell which kind of history it reads. Measurement noise
+//! displacements predicts 24 % better than the last one, on crowds_zara02 17 % worse (ADE,
+//! train and val parts), and a model trained on other scenes cannot tell which kind of history
+//! it reads. Measurement noise
 //! on a walk makes successive changes of displacement anticorrelated (each noisy position
 //! pushes one displacement out and the next one back, correlation −½), while real turns and
 //! speed changes make them positively correlated; so the lag-one correlation of the changes of
