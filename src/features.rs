@@ -297,7 +297,7 @@ impl FeatureSpec {
             return [0.0, 0.0, 0.0, 1.0];
         };
         let (qz, qw) = yaw_to_quat(wrap_angle(next.yaw - cur.yaw));
-        let (bx, by) = self.base_displacement(ctx, self.smooths(ctx));
+        let (bx, by) = self.observed_base(ctx);
         let [dx, dy] = to_frame(
             self.output_frame(prev, cur),
             next.x - cur.x - bx,

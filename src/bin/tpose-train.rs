@@ -215,8 +215,8 @@ struct EvalArgs {
     /// Speed (m/s) below which a person counts as standing and keeps its heading.
     #[arg(long, default_value_t = 0.2)]
     standstill: f64,
-    /// cv (constant velocity) | cvK (the mean of the last K displacements) | static (constant
-    /// position) | MODEL.onnx.
+    /// cv (constant velocity) | cvK (the mean of the last K displacements) | cvK@R (that mean
+    /// behind the jitter gate R) | static (constant position) | MODEL.onnx.
     #[arg(long, default_value = "cv")]
     predictor: String,
     /// Samples per window for sampled predictors (best-of-K, calibration).

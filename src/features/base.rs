@@ -65,13 +65,37 @@ pub fn gate_smooths(gate: f64, history: &[Pose]) -> bool {
     jitter_correlation(history).is_some_and(|r| r < gate)
 }
 
+/// Whether a base window of `window` displacements behind `gate` (none: always) smooths the
+/// predictions after `history`.
+pub fn window_smooths(window: usize, gate: Option<f64>, history: &[Pose]) -> bool {
+    window > 1 && gate.is_none_or(|g| gate_smooths(g, history))
+}
+
+/// The base of the step after `history` (observed poses, oldest first), decided on `history`
+/// itself: the mean of its last `window` displacements where [`window_smooths`], else the last
+/// displacement. The `cvK@R` baseline repeats it; a model adds its correction to it.
+pub fn gated_displacement(history: &[Pose], window: usize, gate: Option<f64>) -> (f64, f64) {
+    let k = if window_smooths(window, gate, history) {
+        window
+    } else {
+        1
+    };
+    mean_displacement(history, k)
+}
+
 impl FeatureSpec {
     /// Whether the base of predictions made after `observed` (a track's observed poses, oldest
     /// first; the spec reads the last [`FeatureSpec::reads`]) is the mean of the base window
     /// rather than the last displacement. Decided on observed poses only and kept for the
     /// whole rollout that starts there.
     pub fn smooths(&self, observed: &[Pose]) -> bool {
-        self.base_window > 1 && self.base_gate.is_none_or(|g| gate_smooths(g, observed))
+        window_smooths(self.base_window, self.base_gate, observed)
+    }
+
+    /// The base of the step after the observed poses `ctx` (oldest first): the training target's
+    /// and the warm-up's, [`FeatureSpec::base_displacement`] with the gate decided on `ctx`.
+    pub fn observed_base(&self, ctx: &[Pose]) -> (f64, f64) {
+        gated_displacement(ctx, self.base_window, self.base_gate)
     }
 
     /// The displacement the model's (Δx, Δy) is added to for the step after the last pose of

@@ -4,7 +4,7 @@
 use super::{PredictOptions, Predictor};
 use crate::calibration::RegionRadii;
 use crate::error::{Error, Result};
-use crate::features::base::{gate_smooths, mean_displacement};
+use crate::features::base::gated_displacement;
 use crate::forecast::{Forecast, StepForecast};
 use crate::pose::Pose;
 
@@ -56,8 +56,7 @@ impl Predictor for MeanVelocity {
             .iter()
             .map(|h| {
                 let (_, last) = last_two(h)?;
-                let smooth = self.gate.is_none_or(|g| gate_smooths(g, h));
-                let (vx, vy) = mean_displacement(h, if smooth { self.window } else { 1 });
+                let (vx, vy) = gated_displacement(h, self.window, self.gate);
                 Ok(extrapolate(last, vx, vy, opts))
             })
             .collect()

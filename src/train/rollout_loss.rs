@@ -41,7 +41,7 @@ pub struct RolloutBatch {
     /// quaternion, and the true next position and yaw quaternion: `[T, B, 2]` each.
     pos: Tensor<3>,
     disp: Tensor<3>,
-    /// The observed base of each step's correction ([`FeatureSpec::base_displacement`]) `[T, B, 2]`.
+    /// The observed base of each step's correction ([`FeatureSpec::observed_base`]) `[T, B, 2]`.
     base: Tensor<3>,
     /// `[B, 1]`: 1 where the fed steps' base is the base window's mean
     /// ([`FeatureSpec::smooths`] on the slice's observed poses), 0 where it is the last displacement.
@@ -94,7 +94,7 @@ pub fn make_rollout_batch(
             let (qz, qw) = yaw_to_quat(p.yaw);
             pos[2 * at..2 * at + 2].copy_from_slice(&[(p.x - o.x) as f32, (p.y - o.y) as f32]);
             disp[2 * at..2 * at + 2].copy_from_slice(&[(p.x - q.x) as f32, (p.y - q.y) as f32]);
-            let (bx, by) = spec.base_displacement(&seq[..=i], spec.smooths(&seq[..=i]));
+            let (bx, by) = spec.observed_base(&seq[..=i]);
             base_disp[2 * at..2 * at + 2].copy_from_slice(&[bx as f32, by as f32]);
             quat[2 * at..2 * at + 2].copy_from_slice(&[qz as f32, qw as f32]);
             let n = &seq[i + 1];
