@@ -9,7 +9,7 @@ use tpose::features::{PositionMode, Variant};
 use tpose::metrics::{GAUSSIAN2_1SIGMA, GAUSSIAN2_2SIGMA};
 use tpose::predictor::ConstantPosition;
 use tpose::train::{
-    CALIBRATION_SAMPLES, TrainConfig, TrainJob, Trained, as_predictor, thin, train,
+    CALIBRATION_SAMPLES, Checkpoint, TrainConfig, TrainJob, Trained, as_predictor, thin, train,
 };
 
 fn slice(path: &str, every: usize) -> Dataset {
@@ -200,4 +200,73 @@ fn rollout_training_learns_and_heading_mode_trains() {
     .map(|e| e.to_string())
     .unwrap_or_default();
     assert!(err.contains("relative"), "{err}");
+}
+
+#[test]
+fn weight_averaging_exports_the_average_and_leaves_training_alone() {
+    let tr = slice("eth-ucy/zara1/train", 3);
+    let val = slice("eth-ucy/zara1/val", 2);
+    let cfg = TrainConfig {
+        epochs: 1,
+        epochs2: 0,
+        ..small(7)
+    };
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let ck_path = dir.path().join("avg.ckpt.json");
+    let averaged_cfg = TrainConfig {
+        weight_average: 0.9,
+        ..cfg.clone()
+    };
+    let averaged = train(
+        &averaged_cfg,
+        TrainJob {
+            checkpoint: Some(ck_path.clone()),
+            ..job(&tr, &val)
+        },
+        &mut |_| {},
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let ck = Checkpoint::load(&ck_path).unwrap_or_else(|e| panic!("{e}"));
+    let avg = ck
+        .average
+        .unwrap_or_else(|| panic!("no average in the checkpoint"));
+    // One epoch: the best is its average, which is what the run returns (and exports) …
+    assert_eq!(&averaged.weights, avg.weights(&ck.weights));
+    assert_ne!(
+        averaged.weights, ck.weights,
+        "the average is not the last batch's weights"
+    );
+    // … and what was validated: its ADE through the serving path is the logged one.
+    let p = as_predictor(&averaged.weights, &averaged.meta).unwrap_or_else(|e| panic!("{e}"));
+    let r = evaluate(
+        &thin(&val, 8, 12, cfg.val_windows),
+        &p,
+        &EvalOptions {
+            samples: 0,
+            ..EvalOptions::default()
+        },
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let ade = r.ade.unwrap_or(f64::NAN);
+    assert!(
+        (ade - averaged.log[0].val_ade).abs() < 1e-6,
+        "{ade} vs {}",
+        averaged.log[0].val_ade
+    );
+    // Averaging only watches: the trained weights are those of the same run without it.
+    let plain = run(&cfg, &tr, &val);
+    assert_eq!(plain.weights, ck.weights);
+
+    let err = train(
+        &TrainConfig {
+            weight_average: 1.0,
+            ..cfg
+        },
+        job(&tr, &val),
+        &mut |_| {},
+    )
+    .err()
+    .map(|e| e.to_string())
+    .unwrap_or_default();
+    assert!(err.contains("--weight-average"), "{err}");
 }

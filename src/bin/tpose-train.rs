@@ -177,6 +177,10 @@ struct TrainArgs {
     /// Weight of the rollout's mean distance (m) in the loss.
     #[arg(long, default_value_t = 10.0)]
     rollout_weight: f64,
+    /// Validate, stop early on and export a moving average of the weights with this decay per
+    /// batch (e.g. 0.99; 0: the weights as trained, the paper's).
+    #[arg(long, default_value_t = 0.0)]
+    weight_average: f64,
     /// Where to write the model.
     #[arg(long)]
     out: PathBuf,
@@ -428,6 +432,7 @@ fn run_train(a: &TrainArgs) -> Result<()> {
         isotropic_norm: a.isotropic_norm,
         rollout_steps: a.rollout_steps,
         rollout_weight: a.rollout_weight,
+        weight_average: a.weight_average,
         ..TrainConfig::default()
     };
     let checkpoint = a
@@ -460,6 +465,7 @@ fn run_train(a: &TrainArgs) -> Result<()> {
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let started = std::time::Instant::now();
+    let mut batches = 0;
     let mut progress = |p: Progress| match p {
         Progress::Batch {
             epoch,
@@ -468,6 +474,7 @@ fn run_train(a: &TrainArgs) -> Result<()> {
             total,
             loss,
         } => {
+            batches = total;
             bar.set_length(total as u64);
             bar.set_position(done as u64);
             bar.set_prefix(format!("epoch {}/{epochs}", epoch + 1));
@@ -483,7 +490,7 @@ fn run_train(a: &TrainArgs) -> Result<()> {
         } => {
             let left = seconds * (epochs - epoch - 1) as f64;
             let line = format!(
-                "epoch {}/{epochs}: loss {loss:.4}  val ADE {val_ade:.4} (best {best_ade:.4})  {seconds:.0} s  at most {:.0} min left",
+                "epoch {}/{epochs}: loss {loss:.4}  val ADE {val_ade:.4} (best {best_ade:.4})  {seconds:.0} s, {batches} batches  at most {:.0} min left",
                 epoch + 1,
                 left / 60.0
             );

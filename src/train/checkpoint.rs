@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use super::{EpochLog, TrainConfig};
+use super::{EpochLog, TrainConfig, WeightAverage};
 use crate::error::{Error, Result};
 use crate::features::FeatureSpec;
 use crate::model::LstmWeights;
@@ -17,6 +17,9 @@ pub struct Checkpoint {
     pub best_epoch: usize,
     pub best_ade: f64,
     pub log: Vec<EpochLog>,
+    /// The running weight average (`--weight-average`), absent in older checkpoints.
+    #[serde(default)]
+    pub average: Option<WeightAverage>,
 }
 
 impl Checkpoint {

@@ -4,16 +4,20 @@
 //! stopping on validation ADE, a resumable checkpoint, and the σ scale calibrated on validation.
 
 mod augment;
+mod average;
 mod batch;
 mod checkpoint;
+mod config;
 mod loss;
 mod net;
 mod rollout_loss;
 mod validate;
 
 pub use augment::Augment;
+pub use average::WeightAverage;
 pub use batch::batch_inputs;
 pub use checkpoint::Checkpoint;
+pub use config::TrainConfig;
 pub use loss::{sequence_loss, step_loss};
 pub use net::{TPoseNet, init_weights};
 pub use validate::{
@@ -37,131 +41,9 @@ use crate::data::{Dataset, LoadOptions};
 
 use crate::error::{Error, Result};
 
-use crate::features::{FeatureSpec, PositionMode, Variant};
+use crate::features::{FeatureSpec, Variant};
 use crate::model::{LstmWeights, ModelMeta, ValidationMetrics};
 use crate::windows::seq2seq;
-
-/// Everything that decides a training run.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct TrainConfig {
-    pub variant: Variant,
-    pub position_mode: PositionMode,
-    pub utc_offset_s: i32,
-    pub layers: usize,
-    pub hidden: usize,
-    pub batch: usize,
-    /// Phase 1: fixed length `seq_len`, this many epochs at `lr`.
-    pub epochs: usize,
-    pub lr: f64,
-    /// Phase 2: lengths drawn from [min_len, seq_len], this many epochs at `lr2`.
-    pub epochs2: usize,
-    pub lr2: f64,
-    pub lr_decay: f64,
-    pub seq_len: usize,
-    pub min_len: usize,
-    pub weight_decay: f64,
-    pub grad_clip: f64,
-    /// Start of consecutive training slices, in steps (1: every slice).
-    pub stride: usize,
-    pub seed: u64,
-    /// Epochs without a better validation ADE before stopping.
-    pub patience: usize,
-    /// Validation windows.
-    pub val_obs: usize,
-    pub val_pred: usize,
-    /// At most this many validation windows (evenly spaced) per epoch; 0: all.
-    pub val_windows: usize,
-    /// Rotate each training slice by a random angle about its first pose (augmentation, not in
-    /// the paper): scenes differ in their main directions, and people walk alike in all of them.
-    #[serde(default)]
-    pub rotate: bool,
-    /// Mirror each training slice with probability ½ ([`Augment`]).
-    #[serde(default)]
-    pub mirror: bool,
-    /// Run each training slice backwards in time with probability ½ ([`Augment`]).
-    #[serde(default)]
-    pub reverse: bool,
-    /// Walk each training slice faster or slower, by a factor log-uniform in
-    /// [1 / (1 + s), 1 + s] ([`Augment`]); 0: off.
-    #[serde(default)]
-    pub speed_jitter: f64,
-    /// Add position noise of σ uniform in [0, s] m per slice, headings derived again
-    /// ([`Augment`]); 0: off.
-    #[serde(default)]
-    pub position_noise: f64,
-    /// The base of the model's correction: the mean of the last this many displacements
-    /// ([`FeatureSpec::base_displacement`]); 1 (constant velocity) unless the data jitter.
-    #[serde(default = "crate::features::default_base_window")]
-    pub base_window: usize,
-    /// The jitter gate on the base window ([`crate::features::base`]): the mean only for
-    /// histories whose changes of displacement correlate below this. None: always the mean.
-    #[serde(default)]
-    pub base_gate: Option<f64>,
-    /// Rollout training (not in the paper; `rollout_loss`): the last this many positions of
-    /// every slice predicted by feeding the model its own predictions, their mean distance to
-    /// the truth added to the loss with weight `rollout_weight`. 0: teacher forcing only.
-    /// Normalise with the statistics of the training set turned every way
-    /// ([`FeatureSpec::isotropic`]): for `rotate`, and for scenes whose main directions differ.
-    #[serde(default)]
-    pub isotropic_norm: bool,
-    #[serde(default)]
-    pub rollout_steps: usize,
-    #[serde(default)]
-    pub rollout_weight: f64,
-}
-
-impl TrainConfig {
-    /// The augmentation of training slices this configuration asks for.
-    /// `heading_min_step`: the loaders' standstill step at this data's Δt.
-    pub fn augment(&self, heading_min_step: f64) -> Augment {
-        Augment {
-            rotate: self.rotate,
-            mirror: self.mirror,
-            reverse: self.reverse,
-            speed_jitter: self.speed_jitter,
-            position_noise: self.position_noise,
-            heading_min_step,
-        }
-    }
-}
-
-impl Default for TrainConfig {
-    fn default() -> Self {
-        TrainConfig {
-            variant: Variant::Pose,
-            position_mode: PositionMode::Relative,
-            utc_offset_s: 0,
-            layers: 3,
-            hidden: 128,
-            batch: 128,
-            epochs: 20,
-            lr: 0.001,
-            epochs2: 10,
-            lr2: 0.0006,
-            lr_decay: 0.98,
-            seq_len: 20,
-            min_len: 8,
-            weight_decay: 0.005,
-            grad_clip: 10.0,
-            stride: 1,
-            seed: 0,
-            patience: 6,
-            val_obs: 8,
-            val_pred: 12,
-            val_windows: 3000,
-            rotate: false,
-            mirror: false,
-            reverse: false,
-            speed_jitter: 0.0,
-            position_noise: 0.0,
-            base_window: 1,
-            base_gate: None,
-            isotropic_norm: false,
-            rollout_steps: 0,
-            rollout_weight: 0.0,
-        }
-    }
-}
 
 /// What a training run records per epoch.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -244,55 +126,8 @@ pub fn train(
     job: TrainJob<'_>,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<Trained> {
-    if cfg.min_len == 0 || cfg.min_len > cfg.seq_len || cfg.batch == 0 || cfg.layers == 0 {
-        return Err(Error::InvalidArgument(
-            "need 0 < min_len ≤ seq_len, batch > 0, layers > 0".into(),
-        ));
-    }
+    cfg.validate(job.train.absolute_time)?;
     let augment = cfg.augment(LoadOptions::default().standstill_speed * job.train.dt);
-    if augment.moves_positions() && cfg.position_mode == PositionMode::Absolute {
-        return Err(Error::InvalidArgument(
-            "--rotate, --mirror and --speed-jitter move slices about their start, which absolute positions cannot follow"
-                .into(),
-        ));
-    }
-    if !(1..=crate::features::MAX_BASE_WINDOW).contains(&cfg.base_window) {
-        return Err(Error::InvalidArgument(format!(
-            "--base-window {} is outside 1-{}",
-            cfg.base_window,
-            crate::features::MAX_BASE_WINDOW
-        )));
-    }
-    if let Some(g) = cfg.base_gate
-        && (cfg.base_window < 2 || !(-1.0..=1.0).contains(&g))
-    {
-        return Err(Error::InvalidArgument(format!(
-            "--base-gate {g} needs --base-window above 1 (it is {}) and a correlation in [-1, 1]",
-            cfg.base_window
-        )));
-    }
-    if !(cfg.position_noise >= 0.0 && cfg.position_noise <= 1.0) {
-        return Err(Error::InvalidArgument(format!(
-            "--position-noise {} is outside [0, 1] m",
-            cfg.position_noise
-        )));
-    }
-    if !(cfg.speed_jitter >= 0.0 && cfg.speed_jitter <= 1.0) {
-        return Err(Error::InvalidArgument(format!(
-            "--speed-jitter {} is outside [0, 1]",
-            cfg.speed_jitter
-        )));
-    }
-    if cfg.rollout_steps > 0 && cfg.position_mode == PositionMode::Heading {
-        return Err(Error::InvalidArgument(
-            "rollout training needs relative or absolute positions, not heading".into(),
-        ));
-    }
-    if cfg.variant == Variant::TPose && !job.train.absolute_time {
-        return Err(Error::InvalidArgument(
-            "variant tpose needs wall-clock time stamps (atc, or csv with unix times)".into(),
-        ));
-    }
     let dt = job.train.dt;
     let mut spec = FeatureSpec::new(cfg.variant, cfg.position_mode, cfg.utc_offset_s)
         .with_base_window(cfg.base_window)
@@ -323,11 +158,21 @@ pub fn train(
             "the checkpoint was made with another configuration or data: drop --resume".into(),
         ));
     }
-    let (mut weights, mut best, mut best_epoch, mut best_ade, mut log) = match resumed {
-        Some(ck) => (ck.weights, ck.best, ck.best_epoch, ck.best_ade, ck.log),
+    let (mut weights, mut best, mut best_epoch, mut best_ade, mut log, mut average) = match resumed
+    {
+        Some(ck) => (
+            ck.weights,
+            ck.best,
+            ck.best_epoch,
+            ck.best_ade,
+            ck.log,
+            ck.average
+                .unwrap_or_else(|| WeightAverage::new(cfg.weight_average)),
+        ),
         None => {
             let w = init_weights(spec.dim(), cfg.hidden, cfg.layers, cfg.seed);
-            (w.clone(), w, 0, f64::INFINITY, Vec::new())
+            let average = WeightAverage::new(cfg.weight_average);
+            (w.clone(), w, 0, f64::INFINITY, Vec::new(), average)
         }
     };
 
@@ -417,6 +262,9 @@ pub fn train(
             }
             let grads = GradientsParams::from_grads(loss.backward(), &net);
             net = optim.step(lr, net, grads);
+            if average.is_active() {
+                average.update(net.to_weights());
+            }
             loss_sum += value;
             loss_n += 1;
             progress(Progress::Batch {
@@ -428,14 +276,15 @@ pub fn train(
             });
         }
         weights = net.to_weights();
-        let r = validate(&weights, &meta, &val, cfg.val_obs, cfg.val_pred, 0)?;
+        let scored = average.weights(&weights);
+        let r = validate(scored, &meta, &val, cfg.val_obs, cfg.val_pred, 0)?;
         let (ade, fde) = (
             r.ade.unwrap_or(f64::INFINITY),
             r.fde.unwrap_or(f64::INFINITY),
         );
         if ade < best_ade {
             best_ade = ade;
-            best = weights.clone();
+            best = scored.clone();
             best_epoch = epoch + 1;
             since_best = 0;
         } else {
@@ -466,6 +315,7 @@ pub fn train(
                 best_epoch,
                 best_ade,
                 log: log.clone(),
+                average: Some(average.clone()),
             }
             .save(p)?;
         }
