@@ -31,10 +31,18 @@ general() { # name, layers, extra flags…
 # smooth jittery histories: base window 6 behind the jitter gate -0.05 (cross-scene validation).
 ROLLOUT=(--layers 1 --rollout-steps 12 --rollout-weight 30 --rotate)
 GATE=(--base-window 6 --base-gate -0.05)
+# …and validate and export a moving average of the weights (over about 50 batches; cross-scene
+# validation 0.265 → 0.262 m).
+AVERAGE=(--weight-average 0.98)
 fold() { # fold, variant
-  local extra=("${ROLLOUT[@]}" "${GATE[@]}")
+  local extra=("${ROLLOUT[@]}" "${GATE[@]}" "${AVERAGE[@]}")
   run "eth-ucy-$1-$2" --data "$D/eth-ucy/$1/train" --val "$D/eth-ucy/$1/val" --variant "$2" \
     --out "models/eth-ucy/$1-$2.onnx" --epochs 10 --epochs2 4 --stride 3 --patience 4 --seed 0 "${extra[@]}"
+}
+
+default() { general default 1 "${ROLLOUT[@]}" "${GATE[@]}" "${AVERAGE[@]}"; }
+default_l3() {
+  general default-l3 3 --rollout-steps 12 --rollout-weight 30 --rotate "${GATE[@]}" "${AVERAGE[@]}"
 }
 
 eth_ucy() { for f in ${FOLDS:-eth hotel univ zara1 zara2}; do fold "$f" "$1"; done; }
@@ -108,14 +116,14 @@ calibrate() {
 }
 
 case "${1:-all}" in
-  default) general default 1 "${ROLLOUT[@]}" "${GATE[@]}" ;;
-  default-l3) general default-l3 3 --rollout-steps 12 --rollout-weight 30 --rotate "${GATE[@]}" ;;
+  default) default ;;
+  default-l3) default_l3 ;;
   eth-ucy-pose) eth_ucy pose ;;
   eth-ucy-2d) eth_ucy 2d ;;
   lcas) lcas ;;
   atc) atc ;;
   ablation) ablation ;;
   calibrate) calibrate ;;
-  all) general default 1 "${ROLLOUT[@]}" "${GATE[@]}"; general default-l3 3 --rollout-steps 12 --rollout-weight 30 --rotate "${GATE[@]}"; eth_ucy pose; eth_ucy 2d; lcas; atc; calibrate ;;
+  all) default; default_l3; eth_ucy pose; eth_ucy 2d; lcas; atc; calibrate ;;
   *) echo "usage: $0 default|default-l3|eth-ucy-pose|eth-ucy-2d|lcas|atc|ablation|calibrate|all" >&2; exit 2 ;;
 esac
