@@ -53,26 +53,31 @@ pub struct TrainConfig {
     #[serde(default)]
     pub position_noise: f64,
     /// The base of the model's correction: the mean of the last this many displacements
-    /// ([`FeatureSpec::base_displacement`]); 1 (constant velocity) unless the data jitter.
+    /// ([`crate::features::FeatureSpec::base_displacement`]); 1 (constant velocity) unless the
+    /// data jitter.
     #[serde(default = "crate::features::default_base_window")]
     pub base_window: usize,
     /// The jitter gate on the base window ([`crate::features::base`]): the mean only for
     /// histories whose changes of displacement correlate below this. None: always the mean.
     #[serde(default)]
     pub base_gate: Option<f64>,
+    /// The gate's decision as an input feature ([`crate::features::FeatureSpec::gate_input`]).
+    #[serde(default)]
+    pub gate_input: bool,
+    /// Normalise with the statistics of the training set turned every way
+    /// ([`crate::features::FeatureSpec::isotropic`]): for `rotate`, and for scenes whose main
+    /// directions differ.
+    #[serde(default)]
+    pub isotropic_norm: bool,
     /// Rollout training (not in the paper; `rollout_loss`): the last this many positions of
     /// every slice predicted by feeding the model its own predictions, their mean distance to
     /// the truth added to the loss with weight `rollout_weight`. 0: teacher forcing only.
-    /// Normalise with the statistics of the training set turned every way
-    /// ([`FeatureSpec::isotropic`]): for `rotate`, and for scenes whose main directions differ.
-    #[serde(default)]
-    pub isotropic_norm: bool,
     #[serde(default)]
     pub rollout_steps: usize,
     #[serde(default)]
     pub rollout_weight: f64,
     /// Validate, stop early on and export an exponential moving average of the weights with
-    /// this decay per batch ([`WeightAverage`]); 0: the weights as trained.
+    /// this decay per batch ([`super::WeightAverage`]); 0: the weights as trained.
     #[serde(default)]
     pub weight_average: f64,
 }
@@ -106,6 +111,11 @@ impl TrainConfig {
                 "--base-gate {g} needs --base-window above 1 (it is {}) and a correlation in [-1, 1]",
                 self.base_window
             )));
+        }
+        if self.gate_input && self.base_gate.is_none() {
+            return Err(Error::InvalidArgument(
+                "--gate-input needs --base-gate".into(),
+            ));
         }
         if !(self.position_noise >= 0.0 && self.position_noise <= 1.0) {
             return Err(Error::InvalidArgument(format!(
@@ -183,6 +193,7 @@ impl Default for TrainConfig {
             position_noise: 0.0,
             base_window: 1,
             base_gate: None,
+            gate_input: false,
             isotropic_norm: false,
             rollout_steps: 0,
             rollout_weight: 0.0,
