@@ -2,7 +2,7 @@
 //! trainer and by the server alike so that training and serving cannot drift apart.
 //!
 //! Feature spec version 1, per observed pose o_t (version 2 adds only the base window below,
-//! version 3 its jitter gate, version 4, `FEATURE_SPEC_VERSION`, the gate's decision as an input):
+//! version 3, `FEATURE_SPEC_VERSION`, its jitter gate):
 //! - position: `absolute` (x, y in the world frame: the paper; the model learns one site),
 //!   `relative` (x_t − x_{t−1}, y_t − y_{t−1}: what transfers between scenes) or `heading` (that
 //!   displacement in the body frame of o_{t−1}, forward and left, so that a scene's main walking
@@ -12,9 +12,6 @@
 //! - `tpose` adds the time context of encoding `day-hours/1`: t_day = local day of week
 //!   (Monday 0 … Sunday 6) and t_hms = local hours since midnight (0 ≤ t_hms < 24), the paper's
 //!   calendar day and hour-minute-second, in the site's time zone (`utc_offset_s`);
-//! - with `gate_input` (version 4), last, `smoothed`: 1 where the jitter gate smooths the base
-//!   of the next step ([`FeatureSpec::smooths`] on the history up to o_t), else 0; in a rollout
-//!   the decision of the last observed pose, kept for every fed step as the base keeps it;
 //! - each dimension normalised to N(0, 1) with statistics of the training data, which travel
 //!   with the model.
 //!
@@ -36,7 +33,7 @@ use crate::error::{Error, Result};
 use crate::pose::{Pose, wrap_angle, yaw_to_quat};
 
 /// Version of this feature definition; stored in every model and checked on load.
-pub const FEATURE_SPEC_VERSION: u32 = 4;
+pub const FEATURE_SPEC_VERSION: u32 = 3;
 /// Name of the time-context encoding of version 1.
 pub const TIME_ENCODING: &str = "day-hours/1";
 
@@ -124,10 +121,6 @@ pub struct FeatureSpec {
     /// changes of displacement correlate below this (noise); others keep the last displacement.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub base_gate: Option<f64>,
-    /// The gate's decision as the last input feature (version 4), so that the model can tell
-    /// the histories whose base it smooths from the others.
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
-    pub gate_input: bool,
 }
 
 /// The base window of version 1 files, which do not name one (also the trainer's default).
@@ -152,7 +145,6 @@ impl FeatureSpec {
             std: vec![1.0; dim],
             base_window: 1,
             base_gate: None,
-            gate_input: false,
         }
     }
 
@@ -172,24 +164,8 @@ impl FeatureSpec {
         self
     }
 
-    /// The same spec with the jitter gate's decision as an input feature (version 4; the
-    /// normalisation grows by one dimension, so call this before [`FeatureSpec::fit`]).
-    pub fn with_gate_input(mut self, on: bool) -> Self {
-        if on != self.gate_input {
-            self.gate_input = on;
-            let dim = self.dim();
-            self.mean.resize(dim, 0.0);
-            self.std.resize(dim, 1.0);
-        }
-        self.version = self.required_version();
-        self
-    }
-
     /// The oldest version that describes this spec.
     fn required_version(&self) -> u32 {
-        if self.gate_input {
-            return 4;
-        }
         match (self.base_window, self.base_gate) {
             (_, Some(_)) => 3,
             (k, None) if k > 1 => 2,
@@ -199,7 +175,7 @@ impl FeatureSpec {
 
     /// Length of one feature vector.
     pub fn dim(&self) -> usize {
-        dim_of(self.variant) + usize::from(self.gate_input)
+        dim_of(self.variant)
     }
 
     /// Names of the feature dimensions, in order.
@@ -218,9 +194,6 @@ impl FeatureSpec {
         }
         if self.variant == Variant::TPose {
             n.extend(["t_day", "t_hms"]);
-        }
-        if self.gate_input {
-            n.push("smoothed");
         }
         n
     }
@@ -259,7 +232,6 @@ impl FeatureSpec {
     /// rollout row at every step, and this allocates nothing.
     fn raw_array(&self, ctx: &[Pose]) -> Option<([f64; MAX_DIM], usize)> {
         let n = self.context();
-        let history = ctx;
         let ctx = ctx.get(ctx.len().checked_sub(n)?..)?;
         let cur = ctx.last()?;
         let mut f = [0.0; MAX_DIM];
@@ -279,9 +251,6 @@ impl FeatureSpec {
         if self.variant == Variant::TPose {
             (f[4], f[5]) = time_context(cur.t, self.utc_offset_s);
         }
-        if self.gate_input {
-            f[self.dim() - 1] = f64::from(u8::from(self.smooths(history)));
-        }
         Some((f, self.dim()))
     }
 
@@ -295,24 +264,6 @@ impl FeatureSpec {
             *o = ((r - m) / s) as f32;
         }
         true
-    }
-
-    /// [`FeatureSpec::encode_into`] for a fed step of a rollout, whose `smoothed` input is the
-    /// decision `smooth` of the observed history, not one judged on the rollout's own poses.
-    pub fn encode_fed_into(&self, ctx: &[Pose], smooth: bool, out: &mut [f32]) -> bool {
-        if !self.encode_into(ctx, out) {
-            return false;
-        }
-        if self.gate_input {
-            let d = self.dim() - 1;
-            out[d] = self.normalised_flag(d, smooth);
-        }
-        true
-    }
-
-    /// The normalised value of the `smoothed` input (dimension `d`).
-    pub fn normalised_flag(&self, d: usize, smooth: bool) -> f32 {
-        ((f64::from(u8::from(smooth)) - self.mean[d]) / self.std[d]) as f32
     }
 
     /// Normalised feature vectors of a whole history: one per pose from `min_history() − 1` on
@@ -368,7 +319,7 @@ impl FeatureSpec {
             || (self.version == 1 && self.base_window != 1)
         {
             return bad(format!(
-                "feature spec version {} with base window {} (version 1: 1; versions 2-4: 1-{MAX_BASE_WINDOW})",
+                "feature spec version {} with base window {} (version 1: 1; versions 2 and 3: 1-{MAX_BASE_WINDOW})",
                 self.version, self.base_window
             ));
         }
@@ -381,12 +332,6 @@ impl FeatureSpec {
                 ));
             }
             _ => {}
-        }
-        if self.gate_input && (self.version < 4 || self.base_gate.is_none()) {
-            return bad(format!(
-                "the gate's decision as an input needs feature spec version 4 (this is {}) and a jitter gate",
-                self.version
-            ));
         }
         if self.variant == Variant::TPose && self.time_encoding != TIME_ENCODING {
             return bad(format!("unknown time encoding `{}`", self.time_encoding));
@@ -430,8 +375,8 @@ fn to_frame(angle: f64, x: f64, y: f64) -> [f64; 2] {
     [c * x + s * y, -s * x + c * y]
 }
 
-/// The longest feature vector (`tpose` with the gate's decision).
-const MAX_DIM: usize = 7;
+/// The longest feature vector (`tpose`).
+const MAX_DIM: usize = 6;
 
 fn dim_of(variant: Variant) -> usize {
     match variant {
@@ -533,38 +478,5 @@ mod tests {
         let mut bad = spec.clone();
         bad.version = 99;
         assert!(bad.validate().is_err());
-    }
-
-    #[test]
-    fn the_gate_decision_is_the_last_input() {
-        let spec = FeatureSpec::new(Variant::Pose, PositionMode::Relative, 0)
-            .with_base_window(4)
-            .with_base_gate(Some(-0.1))
-            .with_gate_input(true);
-        assert_eq!((spec.version, spec.dim()), (4, 5));
-        assert_eq!(spec.names().last(), Some(&"smoothed"));
-        assert!(spec.validate().is_ok());
-        // Every other position 5 cm to the side (jitter), then the same walk clean.
-        let walk = |jitter: f64| -> Vec<Pose> {
-            (0..10)
-                .map(|i| Pose::new(i as f64 * 0.4, i as f64 * 0.5, jitter * (i % 2) as f64, 0.0))
-                .collect()
-        };
-        let flag = |poses: &[Pose]| spec.raw(poses).and_then(|f| f.last().copied());
-        assert_eq!(flag(&walk(0.05)), Some(1.0));
-        assert_eq!(flag(&walk(0.0)), Some(0.0));
-        // A fed step takes the decision it is given, normalised like the observed ones.
-        let mut fitted = spec.clone();
-        (fitted.mean[4], fitted.std[4]) = (0.25, 0.5);
-        let mut out = [0.0f32; 5];
-        assert!(fitted.encode_fed_into(&walk(0.0), true, &mut out));
-        assert!((out[4] - 1.5).abs() < 1e-6, "{}", out[4]);
-        // The input needs the gate, and the version that knows it.
-        let mut no_gate = spec.clone();
-        no_gate.base_gate = None;
-        assert!(no_gate.validate().is_err());
-        let mut old = spec;
-        old.version = 3;
-        assert!(old.validate().is_err());
     }
 }

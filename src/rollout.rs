@@ -355,7 +355,7 @@ pub fn rollout_full(
             out[r / k][r % k].push(next);
             recent[r].push(next);
             if step + 1 < o.horizon {
-                spec.encode_fed_into(recent[r].as_slice(), smooth[r / k], &mut feats);
+                spec.encode_into(recent[r].as_slice(), &mut feats);
                 x.extend_from_slice(&feats);
             }
         }

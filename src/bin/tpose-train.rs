@@ -167,9 +167,6 @@ struct TrainArgs {
     /// changes of displacement correlate below R (jitter anticorrelates them; e.g. -0.1).
     #[arg(long, allow_hyphen_values = true, value_name = "R")]
     base_gate: Option<f64>,
-    /// Give the model the jitter gate's decision as an input feature (feature spec version 4).
-    #[arg(long)]
-    gate_input: bool,
     /// Normalise (dx, dy, qz, qw) with the statistics of the training set turned every way.
     #[arg(long)]
     isotropic_norm: bool,
@@ -432,7 +429,6 @@ fn run_train(a: &TrainArgs) -> Result<()> {
         position_noise: a.position_noise,
         base_window: a.base_window,
         base_gate: a.base_gate,
-        gate_input: a.gate_input,
         isotropic_norm: a.isotropic_norm,
         rollout_steps: a.rollout_steps,
         rollout_weight: a.rollout_weight,

@@ -61,9 +61,6 @@ pub struct TrainConfig {
     /// histories whose changes of displacement correlate below this. None: always the mean.
     #[serde(default)]
     pub base_gate: Option<f64>,
-    /// The gate's decision as an input feature ([`crate::features::FeatureSpec::gate_input`]).
-    #[serde(default)]
-    pub gate_input: bool,
     /// Normalise with the statistics of the training set turned every way
     /// ([`crate::features::FeatureSpec::isotropic`]): for `rotate`, and for scenes whose main
     /// directions differ.
@@ -111,11 +108,6 @@ impl TrainConfig {
                 "--base-gate {g} needs --base-window above 1 (it is {}) and a correlation in [-1, 1]",
                 self.base_window
             )));
-        }
-        if self.gate_input && self.base_gate.is_none() {
-            return Err(Error::InvalidArgument(
-                "--gate-input needs --base-gate".into(),
-            ));
         }
         if !(self.position_noise >= 0.0 && self.position_noise <= 1.0) {
             return Err(Error::InvalidArgument(format!(
@@ -193,7 +185,6 @@ impl Default for TrainConfig {
             position_noise: 0.0,
             base_window: 1,
             base_gate: None,
-            gate_input: false,
             isotropic_norm: false,
             rollout_steps: 0,
             rollout_weight: 0.0,

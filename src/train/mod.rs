@@ -132,7 +132,6 @@ pub fn train(
     let mut spec = FeatureSpec::new(cfg.variant, cfg.position_mode, cfg.utc_offset_s)
         .with_base_window(cfg.base_window)
         .with_base_gate(cfg.base_gate)
-        .with_gate_input(cfg.gate_input)
         .fit(&job.train.tracks);
     if cfg.isotropic_norm {
         spec = spec.isotropic();

@@ -161,16 +161,6 @@ pub fn forward_rollout(net: &TPoseNet, b: &RolloutBatch, spec: &FeatureSpec) -> 
     } else {
         (d_mean.clone(), d_std.clone())
     };
-    // The gate's decision as an input (version 4): the observed history's, normalised, for
-    // every fed step, as the server feeds it.
-    let smoothed_input = spec.gate_input.then(|| {
-        let d = f - 1;
-        let (off, on) = (
-            spec.normalised_flag(d, false),
-            spec.normalised_flag(d, true),
-        );
-        b.smooth.clone().mul_scalar(on - off).add_scalar(off)
-    });
     let mut h: Vec<Tensor<2>> = (0..layers)
         .map(|_| Tensor::zeros([n, hd], &device))
         .collect();
@@ -202,13 +192,9 @@ pub fn forward_rollout(net: &TPoseNet, b: &RolloutBatch, spec: &FeatureSpec) -> 
         if yaw {
             parts.push((quat.clone() - q_mean.clone()) / q_std.clone());
         }
-        let flag_dims = usize::from(spec.gate_input);
-        if f > fed_dims + flag_dims {
+        if f > fed_dims {
             // Time context: the same instants as the observed poses'.
-            parts.push(x_obs.clone().narrow(1, fed_dims, f - fed_dims - flag_dims));
-        }
-        if let Some(flag) = &smoothed_input {
-            parts.push(flag.clone());
+            parts.push(x_obs.clone().narrow(1, fed_dims, f - fed_dims));
         }
         let x = blend(x_obs, Tensor::cat(parts, 1), f);
         let raw = net.raw_step(x, &mut h, &mut c);
@@ -288,22 +274,14 @@ mod tests {
     fn the_training_rollout_is_the_serving_rollout() {
         // Relative features, and absolute ones (their statistics those of a scene's positions).
         let (rel, abs) = (([0.1, -0.05], [0.3, 0.25]), ([1.5, 0.8], [2.0, 1.2]));
-        training_rollout_is_serving_rollout(PositionMode::Relative, rel, 1, None, false);
-        training_rollout_is_serving_rollout(PositionMode::Absolute, abs, 1, None, false);
+        training_rollout_is_serving_rollout(PositionMode::Relative, rel, 1, None);
+        training_rollout_is_serving_rollout(PositionMode::Absolute, abs, 1, None);
         // The correction's base the mean of the last 3 displacements: observed, then fed ones.
-        training_rollout_is_serving_rollout(PositionMode::Relative, rel, 3, None, false);
-        // With a jitter gate, on a jittery walk: one gate that smooths it, one that does not;
-        // and each with the gate's decision as an input.
-        for input in [false, true] {
-            training_rollout_is_serving_rollout(PositionMode::Relative, rel, 4, Some(-0.1), input);
-            training_rollout_is_serving_rollout(
-                PositionMode::Relative,
-                rel,
-                4,
-                Some(-0.999),
-                input,
-            );
-        }
+        training_rollout_is_serving_rollout(PositionMode::Relative, rel, 3, None);
+        // With a jitter gate, on a walk that jitters while observed: one gate that smooths it,
+        // one that does not.
+        training_rollout_is_serving_rollout(PositionMode::Relative, rel, 4, Some(-0.1));
+        training_rollout_is_serving_rollout(PositionMode::Relative, rel, 4, Some(-0.999));
     }
 
     fn training_rollout_is_serving_rollout(
@@ -311,22 +289,14 @@ mod tests {
         (mean, std): ([f64; 2], [f64; 2]),
         base_window: usize,
         gate: Option<f64>,
-        gate_input: bool,
     ) {
         let device = Device::flex();
         let mut spec = FeatureSpec::new(Variant::Pose, mode, 0)
             .with_base_window(base_window)
-            .with_base_gate(gate)
-            .with_gate_input(gate_input);
+            .with_base_gate(gate);
         spec.mean = vec![mean[0], mean[1], 0.2, 0.7];
         spec.std = vec![std[0], std[1], 0.5, 0.3];
-        if gate_input {
-            // A decision fed as 0.3 and 0.3 + 1/0.4 (so a mix-up of the two would show).
-            spec.mean.push(0.3);
-            spec.std.push(0.4);
-        }
-        assert!(spec.validate().is_ok());
-        let mut w: LstmWeights = super::super::init_weights(spec.dim(), 16, 2, 3);
+        let mut w: LstmWeights = super::super::init_weights(4, 16, 2, 3);
         let mut k = 0.37f32;
         for v in w.head_w.iter_mut() {
             k = (k * 7.13).fract();
@@ -383,7 +353,7 @@ mod tests {
             let got = f64::from(dist[first + k]);
             assert!(
                 (got - want).abs() < 1e-3,
-                "{mode:?}, base window {base_window}, gate {gate:?} (input {gate_input}), step {k}: {got} vs {want}"
+                "{mode:?}, base window {base_window}, gate {gate:?}, step {k}: {got} vs {want}"
             );
             let dyaw = crate::pose::wrap_angle(p.yaw - truth.yaw);
             let want = 2.0 - 2.0 * (0.5 * dyaw).cos().abs();
