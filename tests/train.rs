@@ -57,6 +57,14 @@ fn run(cfg: &TrainConfig, train_ds: &Dataset, val: &Dataset) -> Trained {
     train(cfg, job(train_ds, val), &mut |_| {}).unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// The message a configuration that must not train is refused with.
+fn refusal(cfg: &TrainConfig, train_ds: &Dataset, val: &Dataset) -> String {
+    train(cfg, job(train_ds, val), &mut |_| {})
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default()
+}
+
 #[test]
 fn a_short_run_learns_and_the_seed_decides_the_weights() {
     let tr = slice("eth-ucy/zara1/train", 3);
@@ -188,17 +196,14 @@ fn rollout_training_learns_and_heading_mode_trains() {
     };
     let h = run(&heading, &tr, &val);
     assert!(h.meta.validation.ade.is_finite() && h.meta.features.min_history() == 3);
-    let err = train(
+    let err = refusal(
         &TrainConfig {
             rollout_steps: 12,
             ..heading
         },
-        job(&tr, &val),
-        &mut |_| {},
-    )
-    .err()
-    .map(|e| e.to_string())
-    .unwrap_or_default();
+        &tr,
+        &val,
+    );
     assert!(err.contains("relative"), "{err}");
 }
 
@@ -257,16 +262,13 @@ fn weight_averaging_exports_the_average_and_leaves_training_alone() {
     let plain = run(&cfg, &tr, &val);
     assert_eq!(plain.weights, ck.weights);
 
-    let err = train(
+    let err = refusal(
         &TrainConfig {
             weight_average: 1.0,
             ..cfg
         },
-        job(&tr, &val),
-        &mut |_| {},
-    )
-    .err()
-    .map(|e| e.to_string())
-    .unwrap_or_default();
+        &tr,
+        &val,
+    );
     assert!(err.contains("--weight-average"), "{err}");
 }
