@@ -10,9 +10,7 @@ use tpose::data::{Format, LoadOptions, load};
 use tpose::eval::{EvalOptions, benchmark_eth_ucy, evaluate};
 use tpose::features::{PositionMode, Variant};
 use tpose::model::export_onnx;
-use tpose::predictor::{
-    ConstantPosition, ConstantVelocity, LstmPredictor, MeanVelocity, Predictor,
-};
+use tpose::predictor::{self, LstmPredictor};
 use tpose::train::{Progress, TrainConfig, TrainJob};
 use tpose::{Error, Result, data_root};
 
@@ -248,48 +246,6 @@ struct EvalArgs {
     plot: Option<PathBuf>,
 }
 
-/// `cvK`, or `cvK@R` (the mean of the last K displacements, with jitter gate R); `None` when
-/// `spec` is not of that form.
-fn mean_velocity(spec: &str) -> Option<Result<Box<dyn Predictor>>> {
-    let rest = spec.strip_prefix("cv")?;
-    let (k, gate) = match rest.split_once('@') {
-        Some((k, r)) => (k, Some(r)),
-        None => (rest, None),
-    };
-    let window = k.parse::<usize>().ok()?;
-    if !(1..=50).contains(&window) {
-        return Some(Err(Error::InvalidArgument(format!(
-            "predictor `{spec}`: K of cvK must be 1 to 50"
-        ))));
-    }
-    let gate = match gate.map(str::parse::<f64>) {
-        None => None,
-        Some(Ok(g)) if (-1.0..=1.0).contains(&g) => Some(g),
-        Some(_) => {
-            return Some(Err(Error::InvalidArgument(format!(
-                "predictor `{spec}`: R of cvK@R must be a correlation in [-1, 1]"
-            ))));
-        }
-    };
-    Some(Ok(Box::new(MeanVelocity { window, gate })))
-}
-
-fn predictor(spec: &str) -> Result<Box<dyn Predictor>> {
-    if let Some(p) = mean_velocity(spec) {
-        return p;
-    }
-    match spec {
-        "cv" => Ok(Box::new(ConstantVelocity)),
-        "static" => Ok(Box::new(ConstantPosition)),
-        path if path.ends_with(".onnx") => {
-            Ok(Box::new(LstmPredictor::load(std::path::Path::new(path))?))
-        }
-        other => Err(Error::InvalidArgument(format!(
-            "unknown predictor `{other}`: expected cv, cvK (the mean of the last K ≤ 50 displacements), cvK@R (with jitter gate R), static or a MODEL.onnx file"
-        ))),
-    }
-}
-
 fn run_eval(a: &EvalArgs) -> Result<()> {
     let load_opts = LoadOptions {
         dt: a.dt,
@@ -316,7 +272,7 @@ fn run_eval(a: &EvalArgs) -> Result<()> {
                 }
             };
             let template = a.predictor.clone();
-            let per_fold = move |fold: &str| predictor(&template.replace("{fold}", fold));
+            let per_fold = move |fold: &str| predictor::by_name(&template.replace("{fold}", fold));
             let r = benchmark_eth_ucy(&root, &per_fold, &opts, &load_opts)?;
             if a.json {
                 println!("{}", json(&r)?);
@@ -344,7 +300,7 @@ fn run_eval(a: &EvalArgs) -> Result<()> {
                 };
                 ds.tracks = split_by_person(ds.tracks, f, part);
             }
-            let p = predictor(&a.predictor)?;
+            let p = predictor::by_name(&a.predictor)?;
             let r = evaluate(&ds, p.as_ref(), &opts)?;
             if let Some(out) = &a.plot {
                 tpose::plot::plot_examples(out, &ds, p.as_ref(), &opts, &r)?;

@@ -2,9 +2,11 @@
 //! evaluator and the server treat them alike.
 
 mod baseline;
+mod by_name;
 mod lstm;
 
 pub use baseline::{ConstantPosition, ConstantVelocity, MeanVelocity};
+pub use by_name::by_name;
 pub use lstm::LstmPredictor;
 
 use crate::error::Result;
