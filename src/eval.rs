@@ -105,7 +105,7 @@ pub fn evaluate(ds: &Dataset, predictor: &dyn Predictor, o: &EvalOptions) -> Res
         for (w, f) in chunk.iter().zip(&forecasts) {
             acc.add(w.future, f);
             last_speeds.push(crate::calibration::last_speed(w.observed));
-            smoothed.push(predictor.smooths(w.observed));
+            smoothed.push(f.smoothed);
         }
     }
     let m = acc.finish();

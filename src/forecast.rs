@@ -51,6 +51,9 @@ pub struct Forecast {
     pub steps: Vec<StepForecast>,
     /// Sampled trajectories, `samples[k][h]`; empty for deterministic predictors.
     pub samples: Vec<Vec<Pose>>,
+    /// Whether a model's jitter gate smoothed the history's base (the class of its fitted
+    /// regions), as decided when it was observed; false for the baselines.
+    pub smoothed: bool,
 }
 
 /// Per-step sample mean and covariance of positions, circular mean and spread of yaw.

@@ -211,6 +211,7 @@ mod tests {
         let f1 = Forecast {
             steps: vec![step(1.0, 3.0, 4.0, 0.5), step(2.0, 1.0, 0.0, 0.0)],
             samples: vec![],
+            smoothed: false,
         };
         // Yaw from a quaternion, as the model gives it: -170° is 20° from 170°, across the wrap.
         let (qz, qw) = yaw_to_quat(-170f64.to_radians());
@@ -220,6 +221,7 @@ mod tests {
                 step(2.0, 0.0, 2.0, quat_to_yaw(qz, qw)),
             ],
             samples: vec![],
+            smoothed: false,
         };
         let mut acc = MetricsAccumulator::new(2);
         acc.add(&truth1, &f1);
@@ -244,6 +246,7 @@ mod tests {
             steps: vec![step(1.0, 0.0, 0.0, 0.0), step(2.0, 0.0, 0.0, 0.0)],
             // ADE 1.5 / FDE 3 and ADE 2 / FDE 0: best ADE 1.5, best FDE 0.
             samples: vec![traj(0.0, 3.0), traj(4.0, 0.0)],
+            smoothed: false,
         };
         let mut acc = MetricsAccumulator::new(2);
         acc.add(&truth, &f);
@@ -265,6 +268,7 @@ mod tests {
         let f = Forecast {
             steps: vec![s],
             samples: vec![],
+            smoothed: false,
         };
         let mut acc = MetricsAccumulator::new(1);
         for r in [0.5, 1.5, 2.5] {

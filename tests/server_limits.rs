@@ -69,30 +69,30 @@ async fn sessions_are_independent_and_bad_input_stays_in_band() {
         frame(p[1].t, vec![good(1)], None),
         frame(p[3].t, vec![], None),
     ];
-    let mut zero = frame(p[4].t, vec![good(4)], None);
-    zero.options = Some(api::PredictionOptions {
+    // Pose 4 again under options out of range: zero steps, too many steps, too many samples, a
+    // model that is not loaded.
+    let asking = |options: api::PredictionOptions| {
+        let mut fr = frame(p[4].t, vec![good(4)], None);
+        fr.options = Some(options);
+        fr
+    };
+    let none = api::PredictionOptions::default;
+    f.push(asking(api::PredictionOptions {
         horizon_steps: Some(0),
-        ..Default::default()
-    });
-    f.push(zero);
-    let mut over = frame(p[4].t, vec![good(4)], None);
-    over.options = Some(api::PredictionOptions {
+        ..none()
+    }));
+    f.push(asking(api::PredictionOptions {
         horizon_steps: Some(51),
-        ..Default::default()
-    });
-    f.push(over);
-    let mut many = frame(p[4].t, vec![good(4)], None);
-    many.options = Some(api::PredictionOptions {
+        ..none()
+    }));
+    f.push(asking(api::PredictionOptions {
         samples: Some(101),
-        ..Default::default()
-    });
-    f.push(many);
-    let mut unknown = frame(p[4].t, vec![good(4)], None);
-    unknown.options = Some(api::PredictionOptions {
+        ..none()
+    }));
+    f.push(asking(api::PredictionOptions {
         model: Some("nope".into()),
-        ..Default::default()
-    });
-    f.push(unknown);
+        ..none()
+    }));
     f.push(frame(p[5].t, vec![good(5)], None));
     let r = stream(&mut c, f).await;
     assert_eq!(error_code(&r[0].results[0]), Code::WarmingUp);

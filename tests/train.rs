@@ -57,6 +57,16 @@ fn run(cfg: &TrainConfig, train_ds: &Dataset, val: &Dataset) -> Trained {
     train(cfg, job(train_ds, val), &mut |_| {}).unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// Constant position's ADE on `val` (what any trained model must beat).
+fn constant_position_ade(val: &Dataset) -> f64 {
+    let opts = EvalOptions {
+        samples: 0,
+        ..EvalOptions::default()
+    };
+    let stat = evaluate(val, &ConstantPosition, &opts).unwrap_or_else(|e| panic!("{e}"));
+    stat.ade.unwrap_or(0.0)
+}
+
 /// The message a configuration that must not train is refused with.
 fn refusal(cfg: &TrainConfig, train_ds: &Dataset, val: &Dataset) -> String {
     train(cfg, job(train_ds, val), &mut |_| {})
@@ -79,13 +89,8 @@ fn a_short_run_learns_and_the_seed_decides_the_weights() {
         first.loss,
         last.loss
     );
-    let opts = EvalOptions {
-        samples: 0,
-        ..EvalOptions::default()
-    };
-    let stat = evaluate(&val, &ConstantPosition, &opts).unwrap_or_else(|e| panic!("{e}"));
     let model_ade = a.meta.validation.ade;
-    let static_ade = stat.ade.unwrap_or(0.0);
+    let static_ade = constant_position_ade(&val);
     assert!(
         model_ade < static_ade,
         "model {model_ade} vs constant position {static_ade}"
@@ -176,16 +181,7 @@ fn rollout_training_learns_and_heading_mode_trains() {
         first.loss,
         last.loss
     );
-    let stat = evaluate(
-        &val,
-        &ConstantPosition,
-        &EvalOptions {
-            samples: 0,
-            ..EvalOptions::default()
-        },
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
-    assert!(a.meta.validation.ade < stat.ade.unwrap_or(0.0));
+    assert!(a.meta.validation.ade < constant_position_ade(&val));
 
     // Heading mode trains teacher-forced; rollout training refuses it by name.
     let heading = TrainConfig {

@@ -113,6 +113,7 @@ fn extrapolate(last: &Pose, vx: f64, vy: f64, opts: &PredictOptions) -> Forecast
     Forecast {
         steps,
         samples: Vec::new(),
+        smoothed: false,
     }
 }
 

@@ -70,10 +70,6 @@ impl Predictor for LstmPredictor {
         self.meta.features.min_history()
     }
 
-    fn smooths(&self, history: &[crate::pose::Pose]) -> bool {
-        self.meta.features.smooths(history)
-    }
-
     fn predict(
         &self,
         histories: &[&[crate::pose::Pose]],
@@ -135,7 +131,11 @@ impl Predictor for LstmPredictor {
                         }
                     })
                     .collect();
-                Forecast { steps, samples }
+                Forecast {
+                    steps,
+                    samples,
+                    smoothed: w.smooth,
+                }
             })
             .collect())
     }

@@ -36,12 +36,6 @@ pub trait Predictor: Send + Sync {
         2
     }
 
-    /// Whether the predictor's jitter gate smooths this history (its regions' class); none do
-    /// but gated models.
-    fn smooths(&self, _history: &[Pose]) -> bool {
-        false
-    }
-
     /// One forecast per history, in order; batching across histories is the predictor's business.
     fn predict(&self, histories: &[&[Pose]], opts: &PredictOptions) -> Result<Vec<Forecast>>;
 }

@@ -109,22 +109,20 @@ impl TrainConfig {
                 self.base_window
             )));
         }
-        if !(self.position_noise >= 0.0 && self.position_noise <= 1.0) {
-            return Err(Error::InvalidArgument(format!(
-                "--position-noise {} is outside [0, 1] m",
-                self.position_noise
-            )));
+        for (flag, v, unit) in [
+            ("--position-noise", self.position_noise, " m"),
+            ("--speed-jitter", self.speed_jitter, ""),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(Error::InvalidArgument(format!(
+                    "{flag} {v} is outside [0, 1]{unit}"
+                )));
+            }
         }
         if !(0.0..1.0).contains(&self.weight_average) {
             return Err(Error::InvalidArgument(format!(
                 "--weight-average {} is outside [0, 1)",
                 self.weight_average
-            )));
-        }
-        if !(self.speed_jitter >= 0.0 && self.speed_jitter <= 1.0) {
-            return Err(Error::InvalidArgument(format!(
-                "--speed-jitter {} is outside [0, 1]",
-                self.speed_jitter
             )));
         }
         if self.rollout_steps > 0 && self.position_mode == PositionMode::Heading {
