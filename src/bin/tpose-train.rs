@@ -36,16 +36,6 @@ enum Command {
     /// Fit a model's 1σ / 2σ probability regions on validation data and write them into its
     /// metadata (graph and weights unchanged); `train` does this itself.
     Calibrate(CalibrateArgs),
-    /// Join trained models of the same features into one model whose step is their mean
-    /// (`calibrate` it afterwards).
-    Ensemble {
-        /// The member models.
-        #[arg(required = true, num_args = 2..)]
-        members: Vec<PathBuf>,
-        /// The ensemble's model file.
-        #[arg(long)]
-        out: PathBuf,
-    },
     /// Print a model file's metadata as JSON (after checking it loads in tract).
     Info {
         /// The ONNX model.
@@ -539,13 +529,6 @@ fn main() -> ExitCode {
         Command::Eval(a) => run_eval(a),
         Command::Train(a) => run_train(a),
         Command::Calibrate(a) => run_calibrate(a),
-        Command::Ensemble { members, out } => {
-            let members: Vec<&std::path::Path> = members.iter().map(PathBuf::as_path).collect();
-            tpose::model::write_ensemble(&members, out)
-                .and_then(|_| LstmPredictor::load(out))
-                .and_then(|p| json(p.meta()))
-                .map(|j| println!("{j}"))
-        }
         Command::Info { model } => LstmPredictor::load(model)
             .and_then(|p| json(p.meta()))
             .map(|j| println!("{j}")),

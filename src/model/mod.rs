@@ -6,7 +6,6 @@
 //! the first layer and `h_{l−1}` after; `params = head(h_{L−1})` =
 //! `(μx, μy, σx = exp(·), σy = exp(·), ρ = tanh(·), qz, qw)`. Gate order i, f, g, o.
 
-mod ensemble;
 mod export;
 pub mod kernels;
 mod meta;
@@ -15,7 +14,6 @@ mod step;
 mod tract_step;
 mod weights;
 
-pub use ensemble::{ensemble, read_weights, write_ensemble};
 pub use export::{export_onnx, onnx_bytes, rewrite_meta};
 pub use meta::{META_VERSION, ModelMeta, ValidationMetrics};
 pub use split::SplitStep;
