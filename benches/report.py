@@ -68,7 +68,8 @@ def main():
         gf = 2 * t["macs_per_row"] * t["batch"] / t["median_us"] / 1e3
         frac = gf / peak["gflops_per_core"] if peak and peak["gflops_per_core"] else float("nan")
         ratio = t["median_us"] / o["median_us"] if o else float("nan")
-        p(f"| {t['model']} ({t['layers']} layer{'s' if t['layers'] > 1 else ''}) | {t['batch']} | "
+        size = f"{t['layers']} layer{'s' if t['layers'] > 1 else ''}" + (f" × {t['hidden']}" if "hidden" in t else "")
+        p(f"| {t['model']} ({size}) | {t['batch']} | "
           f"{t['median_us']:.0f} | {o['median_us'] if o else float('nan'):.0f} | {ratio:.2f}× | "
           f"{gf:.1f} | {100 * frac:.0f} % |")
     if ort:

@@ -27,7 +27,8 @@ pids=()
 trap 'for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done' EXIT
 
 step "model step: tract, then onnxruntime (one thread each)"
-models=(models/default.onnx models/default-l3.onnx)
+# The default (64 units), the same at the paper's 128 units, and the paper's three shared layers.
+models=(models/default.onnx models/default-h128.onnx models/default-l3.onnx)
 # Three rounds, alternating, so that both see the same moods of this machine; the table takes
 # each engine's best median.
 : > "$raw/step-tract.jsonl"; : > "$raw/step-ort.jsonl"
@@ -68,7 +69,7 @@ sys.exit(0 if r["p99_ms"] < 100 and r["stream_errors"] + r["track_errors"] == 0
          and r["frames_per_s"] >= 0.95 * r["offered_frames_per_s"] else 1)'; }
 : > "$raw/load-tpose.jsonl"; : > "$raw/load-peer.jsonl"
 alive=(tpose:$pt peer:$pp)
-for level in 50 100 150 200 250 300 350 400 450 500 550 600 700 800 1000 1200; do
+for level in 50 100 150 200 250 300 350 400 450 500 550 600 700 800 1000 1200 1400 1600 1800 2000 2400 2800 3200; do
   next=()
   for s in "${alive[@]}"; do
     for try in 1 2; do

@@ -126,7 +126,7 @@ fn main() {
             }
             let med = tpose::loadgen::quantile(&mut t, 0.5);
             println!(
-                "{{\"engine\":\"tract\",\"model\":{:?},\"layers\":{l},\"batch\":{b},\"median_us\":{med:.1},\"calls\":{},\"macs_per_row\":{}}}",
+                "{{\"engine\":\"tract\",\"model\":{:?},\"layers\":{l},\"hidden\":{h},\"batch\":{b},\"median_us\":{med:.1},\"calls\":{},\"macs_per_row\":{}}}",
                 path.file_name()
                     .map(|n| n.to_string_lossy())
                     .unwrap_or_default(),

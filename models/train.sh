@@ -34,13 +34,17 @@ GATE=(--base-window 6 --base-gate -0.05)
 # …and validate and export a moving average of the weights (over about 50 batches; cross-scene
 # validation 0.265 → 0.262 m).
 AVERAGE=(--weight-average 0.98)
+# …with 64 hidden units, not the paper's 128: as accurate on the cross-scene validation (128 / 64
+# / 32 units: 0.2619 / 0.2616 / 0.2616 m; 128 with seeds 1, 2: 0.2617, 0.2614) at about a third
+# of tract's step time.
+SIZE=(--hidden 64)
 fold() { # fold, variant
-  local extra=("${ROLLOUT[@]}" "${GATE[@]}" "${AVERAGE[@]}")
+  local extra=("${ROLLOUT[@]}" "${GATE[@]}" "${AVERAGE[@]}" "${SIZE[@]}")
   run "eth-ucy-$1-$2" --data "$D/eth-ucy/$1/train" --val "$D/eth-ucy/$1/val" --variant "$2" \
     --out "models/eth-ucy/$1-$2.onnx" --epochs 10 --epochs2 4 --stride 3 --patience 4 --seed 0 "${extra[@]}"
 }
 
-default() { general default 1 "${ROLLOUT[@]}" "${GATE[@]}" "${AVERAGE[@]}"; }
+default() { general default 1 "${ROLLOUT[@]}" "${GATE[@]}" "${AVERAGE[@]}" "${SIZE[@]}"; }
 default_l3() {
   general default-l3 3 --rollout-steps 12 --rollout-weight 30 --rotate "${GATE[@]}" "${AVERAGE[@]}"
 }
