@@ -7,7 +7,7 @@
 #    predict alike; one track back to back; tracks at 2.5 Hz (10 per stream) until p99 ≥ 100 ms,
 #    the two servers taking turns at each level;
 # 3. memory: server RSS with 10 000 idle tracks minus without (and minus with 2 000).
-# Reads $TPOSE_DATA (default ../shared/data). Takes about 10 minutes; run it on an idle machine.
+# Reads $TPOSE_DATA (default ../shared/data). Takes about 10-15 minutes; run it on an idle machine.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export TPOSE_DATA="${TPOSE_DATA:-$(cd .. && pwd)/shared/data}"
@@ -69,7 +69,7 @@ sys.exit(0 if r["p99_ms"] < 100 and r["stream_errors"] + r["track_errors"] == 0
          and r["frames_per_s"] >= 0.95 * r["offered_frames_per_s"] else 1)'; }
 : > "$raw/load-tpose.jsonl"; : > "$raw/load-peer.jsonl"
 alive=(tpose:$pt peer:$pp)
-for level in 50 100 150 200 250 300 350 400 450 500 550 600 700 800 1000 1200 1400 1600 1800 2000 2400 2800 3200; do
+for level in 50 100 150 200 250 300 350 400 450 500 550 600 650 700 750 800 900 1000 1100 1200 1300 1400 1500 1600 1700 1800 1900 2000 2200 2400 2800 3200; do
   next=()
   for s in "${alive[@]}"; do
     for try in 1 2; do
