@@ -259,12 +259,13 @@ async fn model_info_health_and_shutdown() {
     assert!(info.metadata().get("x-tpose-replica").is_some());
     let info = info.into_inner();
     assert_eq!(info.default_model, "default");
-    let layers: Vec<(&str, u32)> = info
+    // The cards' sizes: the default one layer of 64 units, default-l3 the paper's 3 × 128.
+    let sizes: Vec<(&str, u32, u32)> = info
         .models
         .iter()
-        .map(|m| (m.name.as_str(), m.layers))
+        .map(|m| (m.name.as_str(), m.layers, m.hidden))
         .collect();
-    assert_eq!(layers, [("default", 1), ("default-l3", 3)]);
+    assert_eq!(sizes, [("default", 1, 64), ("default-l3", 3, 128)]);
     let m = &info.models[0];
     assert_eq!(
         (m.variant.as_str(), m.position_mode.as_str(), m.dt),
