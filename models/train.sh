@@ -29,7 +29,7 @@ general() { # name, layers, extra flags…
 # by cross-scene validation, models/README.md "Ablations"); default-l3 the same with three shared
 # layers; atc-2d: teacher forcing only, as in the paper. ETH/UCY models (default and folds) also
 # smooth jittery histories: base window 6 behind the jitter gate -0.05 (cross-scene validation).
-ROLLOUT=(--layers 1 --rollout-steps 12 --rollout-weight 30 --rotate)
+ROLLOUT=(--rollout-steps 12 --rollout-weight 30 --rotate)
 GATE=(--base-window 6 --base-gate -0.05)
 # …and validate and export a moving average of the weights (over about 50 batches; cross-scene
 # validation 0.265 → 0.262 m).
@@ -40,14 +40,12 @@ AVERAGE=(--weight-average 0.98)
 SIZE=(--hidden 64)
 fold() { # fold, variant
   local extra=("${ROLLOUT[@]}" "${GATE[@]}" "${AVERAGE[@]}" "${SIZE[@]}")
-  run "eth-ucy-$1-$2" --data "$D/eth-ucy/$1/train" --val "$D/eth-ucy/$1/val" --variant "$2" \
+  run "eth-ucy-$1-$2" --data "$D/eth-ucy/$1/train" --val "$D/eth-ucy/$1/val" --variant "$2" --layers 1 \
     --out "models/eth-ucy/$1-$2.onnx" --epochs 10 --epochs2 4 --stride 3 --patience 4 --seed 0 "${extra[@]}"
 }
 
 default() { general default 1 "${ROLLOUT[@]}" "${GATE[@]}" "${AVERAGE[@]}" "${SIZE[@]}"; }
-default_l3() {
-  general default-l3 3 --rollout-steps 12 --rollout-weight 30 --rotate "${GATE[@]}" "${AVERAGE[@]}"
-}
+default_l3() { general default-l3 3 "${ROLLOUT[@]}" "${GATE[@]}" "${AVERAGE[@]}"; }
 
 eth_ucy() { for f in ${FOLDS:-eth hotel univ zara1 zara2}; do fold "$f" "$1"; done; }
 
@@ -81,7 +79,7 @@ lcas() {
   local v
   for v in pose 2d; do
     run "lcas-$v" --data "$D/lcas" --val-fraction 0.33 --variant "$v" --out "models/lcas-$v.onnx" \
-      --epochs 14 --epochs2 6 --stride 2 --patience 5 --seed 0 "${ROLLOUT[@]}" --base-window 6
+      --epochs 14 --epochs2 6 --stride 2 --patience 5 --seed 0 --layers 1 "${ROLLOUT[@]}" --base-window 6
   done
 }
 
