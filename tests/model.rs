@@ -8,7 +8,7 @@ use tpose::data::{Dataset, LoadOptions, load};
 use tpose::features::{FeatureSpec, PositionMode, Variant};
 use tpose::model::{
     EXACT_BATCHES, LstmWeights, META_VERSION, ModelMeta, SplitStep, StepModel, StepOutput,
-    TractModel, ValidationMetrics, onnx_bytes,
+    TractModel, ValidationMetrics, WHOLE_PRODUCTS_BELOW, onnx_bytes,
 };
 use tpose::train::{TPoseNet, init_weights};
 
@@ -39,7 +39,8 @@ fn real_inputs(spec: &FeatureSpec, batch: usize) -> Vec<f32> {
     )
     .unwrap_or_else(|e| panic!("{e}"));
     let mut x = Vec::new();
-    for tr in ds.tracks.iter().take(batch) {
+    // More rows than the scene has tracks repeat them (the large plans' batches).
+    for tr in ds.tracks.iter().cycle().take(batch) {
         x.extend(
             spec.encode_history(&tr.poses[..2])
                 .pop()
@@ -158,11 +159,13 @@ fn trainer_reference_and_tract_agree_on_real_inputs() {
 
 #[test]
 fn exact_batch_plans_agree_with_the_reference() {
-    // Batches up to EXACT_BATCHES run on plans of their own size, the rest on the symbolic one:
-    // each must compute the reference step.
+    // Batches up to EXACT_BATCHES run on plans of their own size, the rest on a symbolic one
+    // with whole products below WHOLE_PRODUCTS_BELOW rows and on one with cut products from
+    // there: each must compute the reference step.
     let (l, hd) = (3, 128);
     let (_, spec, w, tract) = fitted_model("eth-ucy/zara1/train", l, hd, 11);
-    for b in 1..=EXACT_BATCHES + 2 {
+    let sizes = (1..=EXACT_BATCHES + 2).chain([WHOLE_PRODUCTS_BELOW - 1, WHOLE_PRODUCTS_BELOW]);
+    for b in sizes {
         let x = real_inputs(&spec, b);
         let warm = warmed(&w, &x, b);
         let t = tract

@@ -1,7 +1,7 @@
 //! An exported model loaded through tract: optimized plans behind an `Arc`, shared by every
-//! caller (one with a symbolic batch, and one per batch size up to [`EXACT_BATCHES`]); each call
-//! runs a plan state with the recurrent state passed in explicitly, so no state is ever shared
-//! between tracks (tract issue #2157 bites reused states).
+//! caller (two with a symbolic batch, for small and large batches, and one per batch size up to
+//! [`EXACT_BATCHES`]); each call runs a plan state with the recurrent state passed in explicitly,
+//! so no state is ever shared between tracks (tract issue #2157 bites reused states).
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -15,13 +15,38 @@ use super::meta::ModelMeta;
 use super::step::{StepModel, StepOutput};
 use crate::error::{Error, Result};
 
-/// Batches up to this size run on plans built for their exact size: tract then drops the
-/// per-call kernel choice of a symbolic batch, 20-35 % faster at 1-6 rows on an Intel Xeon
-/// (batch 1: 31 → 20 µs), while from 20 rows on the symbolic plan is the faster one.
-pub const EXACT_BATCHES: usize = 4;
+/// Batches up to this size run on plans built for their exact size. With whole products (below)
+/// only a single row gains (AMD EPYC Zen 3, one process: 10.4 µs against 12.5 on the symbolic
+/// plan; 2-4 rows 20-21 µs against 14-19): the steps of a mean-mode rollout of one track.
+pub const EXACT_BATCHES: usize = 1;
+
+/// Batches below this many rows run on plans whose gate and head products stay whole: tract's
+/// optimiser otherwise cuts each product into one per output slice (four gates, four head
+/// parts), which saves copying the gates out of one wide product but costs fixed time per
+/// operation. For `default` on an AMD EPYC Zen 3 (one process, alternating): 2-5 rows 14-19
+/// against 23-28 µs, 20 rows 35 against 43, 200 rows 235 against 244-255, 256-400 level, 512
+/// level (607-632 against 615-620), 1024 1 % slower (1195 against 1180). Identical outputs.
+pub const WHOLE_PRODUCTS_BELOW: usize = 512;
 
 /// Idle states kept per plan (a few per inference thread).
 const IDLE_STATES: usize = 8;
+
+/// tract's full optimisation, or (`whole_products`) the same without the declutter pass that
+/// pushes slices up through their producers (the pass is named by its `Debug` form; if a tract
+/// version renames it, nothing is left out and the plan is simply tract's usual one, which
+/// `whole_product_plans_have_fewer_nodes` then reports).
+fn optimized(mut typed: TypedModel, whole_products: bool) -> TractResult<TypedModel> {
+    if !whole_products {
+        return typed.into_optimized();
+    }
+    let mut declutter = tract_onnx::tract_core::optim::Optimizer::declutter();
+    declutter
+        .passes
+        .retain(|pass| format!("{pass:?}") != "PushSliceUp");
+    declutter.session().optimize(&mut typed)?;
+    typed.optimize()?;
+    Ok(typed)
+}
 
 /// One optimized plan and its idle states, reused across calls to save their allocation. Every
 /// call passes the whole recurrent state as inputs, and the graph has no stateful op, so a reused
@@ -37,7 +62,9 @@ struct Plan {
 /// A loaded, checked, optimized model.
 #[derive(Debug, Clone)]
 pub struct TractModel {
-    /// `plans[0]`: symbolic batch; `plans[b]` for `1 <= b <= EXACT_BATCHES`: batch `b`.
+    /// `plans[0]`: symbolic batch, cut products (from [`WHOLE_PRODUCTS_BELOW`] rows);
+    /// `plans[b]` for `1 <= b <= EXACT_BATCHES`: batch `b`; the last: symbolic batch, whole
+    /// products (the batches between).
     plans: Arc<Vec<Plan>>,
     pub meta: ModelMeta,
     /// Where it came from, for messages.
@@ -94,7 +121,7 @@ impl TractModel {
         let parsed = tract_onnx::onnx()
             .model_for_proto_model(&proto)
             .map_err(|e| err(format!("tract cannot load the graph: {e:#}")))?;
-        let optimize = |batch: Option<usize>| {
+        let optimize = |(batch, whole_products): (Option<usize>, bool)| {
             let typed = match batch {
                 Some(b) => parsed
                     .clone()
@@ -111,12 +138,13 @@ impl TractModel {
                 }
             };
             Ok::<_, TractError>(Plan {
-                runnable: typed.into_optimized()?.into_runnable()?,
+                runnable: optimized(typed, whole_products)?.into_runnable()?,
                 idle: std::sync::Mutex::new(Vec::new()),
             })
         };
-        let plans = std::iter::once(None)
-            .chain((1..=EXACT_BATCHES).map(Some))
+        let plans = std::iter::once((None, false))
+            .chain((1..=EXACT_BATCHES).map(|b| (Some(b), true)))
+            .chain(std::iter::once((None, true)))
             .map(optimize)
             .collect::<TractResult<Vec<Plan>>>()
             .map_err(|e| err(format!("tract cannot load the graph: {e:#}")))?;
@@ -126,7 +154,7 @@ impl TractModel {
             source: source.into(),
         };
         // A batch through every plan proves the shapes the metadata claims.
-        for b in 1..=EXACT_BATCHES + 1 {
+        for b in (1..=EXACT_BATCHES + 1).chain([WHOLE_PRODUCTS_BELOW]) {
             let out = model
                 .step(
                     &vec![0.0; b * f],
@@ -194,10 +222,12 @@ impl StepModel for TractModel {
             tensor(&[l, batch, hd], h)?,
             tensor(&[l, batch, hd], c)?,
         ];
-        let plan = self
-            .plans
-            .get(if batch <= EXACT_BATCHES { batch } else { 0 })
-            .ok_or_else(|| Error::Inference("no plan for this batch".into()))?;
+        let plan = match batch {
+            b if b <= EXACT_BATCHES => self.plans.get(b),
+            b if b < WHOLE_PRODUCTS_BELOW => self.plans.last(),
+            _ => self.plans.first(),
+        }
+        .ok_or_else(|| Error::Inference("no plan for this batch".into()))?;
         let me = std::thread::current().id();
         let pooled = plan.idle.lock().ok().and_then(|mut v| {
             let i = v.iter().position(|(t, _)| *t == me)?;
@@ -231,5 +261,21 @@ impl StepModel for TractModel {
             h: values(&out[1], state, "h_out")?,
             c: values(&out[2], state, "c_out")?,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn whole_product_plans_have_fewer_nodes() {
+        // If tract renamed the pass this leaves out, both plans would be alike: say so here
+        // rather than lose the small batches' speed without notice.
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/default.onnx");
+        let model = TractModel::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        let nodes = |p: &Plan| p.runnable.model().nodes().len();
+        let (cut, whole) = (nodes(&model.plans[0]), model.plans.last().map_or(0, nodes));
+        assert!(whole > 0 && whole < cut, "whole {whole} nodes, cut {cut}");
     }
 }

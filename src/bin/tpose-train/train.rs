@@ -1,74 +1,20 @@
-//! `tpose-train`: the offline program. `eval` scores a predictor on real trajectories, `train`
-//! learns and exports a model, `calibrate` fits a model's probability regions on validation.
+//! `tpose-train train`: learns T-Pose-LSTM on real tracks, exports it as ONNX and calibrates
+//! its probability regions.
 
 use std::path::PathBuf;
-use std::process::ExitCode;
 
-use clap::{Args, Parser, Subcommand};
+use clap::Args;
+use tpose::Result;
 use tpose::data::split::{Part, split_by_person};
 use tpose::data::{Format, LoadOptions, load};
-use tpose::eval::{EvalOptions, benchmark_eth_ucy, evaluate};
 use tpose::features::{PositionMode, Variant};
 use tpose::model::export_onnx;
-use tpose::predictor::{self, LstmPredictor};
 use tpose::train::{Progress, TrainConfig, TrainJob};
-use tpose::{Error, Result, data_root};
 
-#[derive(Parser, Debug)]
-#[command(
-    name = "tpose-train",
-    version,
-    about = "T-Pose-LSTM: evaluate, train and export",
-    // A later flag overrides an earlier one (scripts add a configuration's flags to defaults).
-    args_override_self = true
-)]
-struct Cli {
-    #[command(subcommand)]
-    command: Command,
-}
-
-#[derive(Subcommand, Debug)]
-enum Command {
-    /// Score a predictor on every window of a data set (or on the ETH/UCY benchmark).
-    Eval(EvalArgs),
-    /// Train T-Pose-LSTM on real tracks and export it as ONNX.
-    Train(Box<TrainArgs>),
-    /// Fit a model's 1σ / 2σ probability regions on validation data and write them into its
-    /// metadata (graph and weights unchanged); `train` does this itself.
-    Calibrate(CalibrateArgs),
-    /// Print a model file's metadata as JSON (after checking it loads in tract).
-    Info {
-        /// The ONNX model.
-        model: PathBuf,
-    },
-}
+use crate::json;
 
 #[derive(Args, Debug)]
-struct CalibrateArgs {
-    /// The ONNX model.
-    model: PathBuf,
-    /// Validation data: files or folders (repeatable). Never the test scenes.
-    #[arg(long, required = true)]
-    data: Vec<PathBuf>,
-    /// eth-ucy | atc | trajnet | lcas-csv | csv; detected when left out.
-    #[arg(long, value_parser = Format::parse)]
-    format: Option<Format>,
-    /// Keep only the held-out persons of a split by person (as `train --val-fraction` makes it).
-    #[arg(long)]
-    val_fraction: Option<f64>,
-    /// Observed steps per window (default: the model's validation windows').
-    #[arg(long)]
-    obs: Option<usize>,
-    /// Predicted steps per window (default: the model's validated horizon).
-    #[arg(long)]
-    pred: Option<usize>,
-    /// Write here instead of rewriting the model in place.
-    #[arg(long)]
-    out: Option<PathBuf>,
-}
-
-#[derive(Args, Debug)]
-struct TrainArgs {
+pub struct TrainArgs {
     /// Training data: files or folders (repeat the flag to join several).
     #[arg(long, required = true)]
     data: Vec<PathBuf>,
@@ -193,129 +139,7 @@ struct TrainArgs {
     quiet: bool,
 }
 
-#[derive(Args, Debug)]
-struct EvalArgs {
-    /// Data files or folders (searched recursively; repeat the flag to join several). With
-    /// --benchmark eth-ucy: the eth-ucy folder (default $TPOSE_DATA/eth-ucy).
-    #[arg(long)]
-    data: Vec<PathBuf>,
-    /// eth-ucy | atc | trajnet | lcas-csv | csv; detected from the files when left out.
-    #[arg(long, value_parser = Format::parse)]
-    format: Option<Format>,
-    /// Observed steps per window.
-    #[arg(long, default_value_t = 8)]
-    obs: usize,
-    /// Predicted steps per window.
-    #[arg(long, default_value_t = 12)]
-    pred: usize,
-    /// Resampling step in seconds (default: the format's native step).
-    #[arg(long)]
-    dt: Option<f64>,
-    /// Frame rate of frame-numbered formats (trajnet without scene fps, lcas-csv).
-    #[arg(long)]
-    fps: Option<f64>,
-    /// Speed (m/s) below which a person counts as standing and keeps its heading.
-    #[arg(long, default_value_t = 0.2)]
-    standstill: f64,
-    /// cv (constant velocity) | cvK (the mean of the last K displacements) | cvK@R (that mean
-    /// behind the jitter gate R) | static (constant position) | MODEL.onnx.
-    #[arg(long, default_value = "cv")]
-    predictor: String,
-    /// Samples per window for sampled predictors (best-of-K, calibration).
-    #[arg(long, default_value_t = 20)]
-    samples: usize,
-    /// Seed of the sampling.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
-    /// Run a standard benchmark instead: eth-ucy (5 folds, each fold's test scene).
-    #[arg(long)]
-    benchmark: Option<String>,
-    /// Print one JSON object on stdout instead of the table.
-    #[arg(long)]
-    json: bool,
-    /// Evaluate only one side of a split by person (as `train --val-fraction` makes it): the
-    /// share of persons held out…
-    #[arg(long)]
-    val_fraction: Option<f64>,
-    /// …and which side: val (the held-out persons) or train.
-    #[arg(long, default_value = "val", value_parser = ["val", "train"])]
-    part: String,
-    /// Draw four windows (observed, true, predicted, samples, 1σ ellipses) and the error per
-    /// step of this predictor and of constant velocity into a PNG.
-    #[arg(long)]
-    plot: Option<PathBuf>,
-}
-
-fn run_eval(a: &EvalArgs) -> Result<()> {
-    let load_opts = LoadOptions {
-        dt: a.dt,
-        fps: a.fps,
-        standstill_speed: a.standstill,
-        ..LoadOptions::default()
-    };
-    let opts = EvalOptions {
-        obs: a.obs,
-        pred: a.pred,
-        samples: a.samples,
-        seed: a.seed,
-        ..EvalOptions::default()
-    };
-    match a.benchmark.as_deref() {
-        Some("eth-ucy") => {
-            let root = match a.data.as_slice() {
-                [] => data_root().join("eth-ucy"),
-                [one] => one.clone(),
-                _ => {
-                    return Err(Error::InvalidArgument(
-                        "--benchmark eth-ucy takes one --data folder".into(),
-                    ));
-                }
-            };
-            let template = a.predictor.clone();
-            let per_fold = move |fold: &str| predictor::by_name(&template.replace("{fold}", fold));
-            let r = benchmark_eth_ucy(&root, &per_fold, &opts, &load_opts)?;
-            if a.json {
-                println!("{}", json(&r)?);
-            } else {
-                print!("{}", r.table());
-            }
-        }
-        Some(other) => {
-            return Err(Error::InvalidArgument(format!(
-                "unknown benchmark `{other}`: expected eth-ucy"
-            )));
-        }
-        None => {
-            if a.data.is_empty() {
-                return Err(Error::InvalidArgument(
-                    "--data is required (or --benchmark eth-ucy)".into(),
-                ));
-            }
-            let mut ds = tpose::data::load_all(&a.data, a.format, &load_opts)?;
-            if let Some(f) = a.val_fraction {
-                let part = if a.part == "train" {
-                    Part::Train
-                } else {
-                    Part::Val
-                };
-                ds.tracks = split_by_person(ds.tracks, f, part);
-            }
-            let p = predictor::by_name(&a.predictor)?;
-            let r = evaluate(&ds, p.as_ref(), &opts)?;
-            if let Some(out) = &a.plot {
-                tpose::plot::plot_examples(out, &ds, p.as_ref(), &opts, &r)?;
-            }
-            if a.json {
-                println!("{}", json(&r)?);
-            } else {
-                print!("{}", r.table());
-            }
-        }
-    }
-    Ok(())
-}
-
-fn run_train(a: &TrainArgs) -> Result<()> {
+pub fn run_train(a: &TrainArgs) -> Result<()> {
     let load_opts = LoadOptions {
         dt: a.dt,
         fps: a.fps,
@@ -470,74 +294,4 @@ fn run_train(a: &TrainArgs) -> Result<()> {
     });
     println!("{}", json(&summary)?);
     Ok(())
-}
-
-fn run_calibrate(a: &CalibrateArgs) -> Result<()> {
-    let p = LstmPredictor::load(&a.model)?;
-    let mut meta = p.meta().clone();
-    let load_opts = LoadOptions {
-        dt: Some(meta.dt),
-        ..LoadOptions::default()
-    };
-    let mut ds = tpose::data::load_all(&a.data, a.format, &load_opts)?;
-    if let Some(f) = a.val_fraction {
-        ds.tracks = split_by_person(ds.tracks, f, Part::Val);
-    }
-    // The same windows, samples and seed as `train`'s own calibration.
-    let opts = EvalOptions {
-        obs: a.obs.unwrap_or(meta.trained_obs),
-        pred: a.pred.unwrap_or(meta.trained_horizon),
-        samples: tpose::train::CALIBRATION_SAMPLES,
-        seed: 1,
-        batch: 1024,
-    };
-    let r = evaluate(&ds, &p, &opts)?;
-    let regions = tpose::calibration::RegionCalibration::fit(
-        &r.mahalanobis2,
-        &r.last_speeds,
-        &r.smoothed,
-        opts.samples,
-    )?;
-    let out = a.out.clone().unwrap_or_else(|| a.model.clone());
-    let summary = serde_json::json!({
-        "model": a.model,
-        "out": out,
-        "data": ds.name,
-        "windows": r.windows,
-        // The plain ellipses' coverage (the stated regions' when the model has none yet).
-        "gaussian_coverage_1sigma": r.gaussian_coverage_1sigma.as_ref().or(r.coverage_1sigma.as_ref()).map(|c| c.all),
-        "gaussian_coverage_2sigma": r.gaussian_coverage_2sigma.as_ref().or(r.coverage_2sigma.as_ref()).map(|c| c.all),
-        "regions": regions,
-    });
-    meta.regions = Some(regions);
-    tpose::model::rewrite_meta(&a.model, &out, &meta)?;
-    // Read back through tract, as the server will.
-    LstmPredictor::load(&out)?;
-    println!("{}", json(&summary)?);
-    Ok(())
-}
-
-fn json<T: serde::Serialize>(v: &T) -> Result<String> {
-    serde_json::to_string(v).map_err(|e| Error::InvalidArgument(format!("json: {e}")))
-}
-
-fn main() -> ExitCode {
-    let cli = Cli::parse();
-    // The server's kernels, so that validation runs the model as it will be served.
-    tpose::model::kernels::choose(tpose::model::kernels::Kernels::Auto);
-    let result = match &cli.command {
-        Command::Eval(a) => run_eval(a),
-        Command::Train(a) => run_train(a),
-        Command::Calibrate(a) => run_calibrate(a),
-        Command::Info { model } => LstmPredictor::load(model)
-            .and_then(|p| json(p.meta()))
-            .map(|j| println!("{j}")),
-    };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::FAILURE
-        }
-    }
 }
