@@ -73,7 +73,8 @@ async fn main() {
         std::thread::available_parallelism().map_or(0, |n| n.get()),
         model_path().display()
     );
-    // 0. The model step alone, as the server calls it (median of 200 calls).
+    // 0. The model step alone, as the server calls it (its plans, wrappers and copies; median of
+    // 200 calls).
     if let Some(m) = served {
         use tpose::model::StepModel;
         println!("| model step | batch | median (µs) | GFLOP/s |\n|---|---|---|---|");
@@ -91,7 +92,7 @@ async fn main() {
             let med = quantile(&mut t, 0.5);
             let flop = 2.0 * (m.model.macs_per_row() * b) as f64;
             println!(
-                "| tract, symbolic batch | {b} | {med:.0} | {:.1} |",
+                "| tract, as the server calls it | {b} | {med:.0} | {:.1} |",
                 flop / med / 1e3
             );
         }
