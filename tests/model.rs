@@ -158,7 +158,7 @@ fn trainer_reference_and_tract_agree_on_real_inputs() {
 }
 
 #[test]
-fn exact_batch_plans_agree_with_the_reference() {
+fn every_plan_agrees_with_the_reference() {
     // Batches up to EXACT_BATCHES run on plans of their own size, the rest on a symbolic one
     // with whole products below WHOLE_PRODUCTS_BELOW rows and on one with cut products from
     // there: each must compute the reference step.
