@@ -59,13 +59,31 @@ struct Plan {
     idle: std::sync::Mutex<Vec<(std::thread::ThreadId, TypedSimpleState)>>,
 }
 
+/// A model's plans, one per range of batch sizes ([`Plans::for_batch`]).
+#[derive(Debug)]
+struct Plans {
+    /// `exact[b - 1]` runs batch `b`, for `1 <= b <= EXACT_BATCHES` (whole products).
+    exact: Vec<Plan>,
+    /// Symbolic batch, whole products: the batches between.
+    whole: Plan,
+    /// Symbolic batch, tract's cut products: from [`WHOLE_PRODUCTS_BELOW`] rows.
+    cut: Plan,
+}
+
+impl Plans {
+    fn for_batch(&self, batch: usize) -> &Plan {
+        match batch.checked_sub(1).and_then(|i| self.exact.get(i)) {
+            Some(p) => p,
+            None if batch < WHOLE_PRODUCTS_BELOW => &self.whole,
+            None => &self.cut,
+        }
+    }
+}
+
 /// A loaded, checked, optimized model.
 #[derive(Debug, Clone)]
 pub struct TractModel {
-    /// `plans[0]`: symbolic batch, cut products (from [`WHOLE_PRODUCTS_BELOW`] rows);
-    /// `plans[b]` for `1 <= b <= EXACT_BATCHES`: batch `b`; the last: symbolic batch, whole
-    /// products (the batches between).
-    plans: Arc<Vec<Plan>>,
+    plans: Arc<Plans>,
     pub meta: ModelMeta,
     /// Where it came from, for messages.
     pub source: String,
@@ -121,7 +139,7 @@ impl TractModel {
         let parsed = tract_onnx::onnx()
             .model_for_proto_model(&proto)
             .map_err(|e| err(format!("tract cannot load the graph: {e:#}")))?;
-        let optimize = |(batch, whole_products): (Option<usize>, bool)| {
+        let optimize = |batch: Option<usize>, whole_products: bool| {
             let typed = match batch {
                 Some(b) => parsed
                     .clone()
@@ -142,12 +160,17 @@ impl TractModel {
                 idle: std::sync::Mutex::new(Vec::new()),
             })
         };
-        let plans = std::iter::once((None, false))
-            .chain((1..=EXACT_BATCHES).map(|b| (Some(b), true)))
-            .chain(std::iter::once((None, true)))
-            .map(optimize)
-            .collect::<TractResult<Vec<Plan>>>()
-            .map_err(|e| err(format!("tract cannot load the graph: {e:#}")))?;
+        let plan = |batch, whole_products| {
+            optimize(batch, whole_products)
+                .map_err(|e| err(format!("tract cannot load the graph: {e:#}")))
+        };
+        let plans = Plans {
+            exact: (1..=EXACT_BATCHES)
+                .map(|b| plan(Some(b), true))
+                .collect::<Result<_>>()?,
+            whole: plan(None, true)?,
+            cut: plan(None, false)?,
+        };
         let model = TractModel {
             plans: Arc::new(plans),
             meta,
@@ -222,12 +245,7 @@ impl StepModel for TractModel {
             tensor(&[l, batch, hd], h)?,
             tensor(&[l, batch, hd], c)?,
         ];
-        let plan = match batch {
-            b if b <= EXACT_BATCHES => self.plans.get(b),
-            b if b < WHOLE_PRODUCTS_BELOW => self.plans.last(),
-            _ => self.plans.first(),
-        }
-        .ok_or_else(|| Error::Inference("no plan for this batch".into()))?;
+        let plan = self.plans.for_batch(batch);
         let me = std::thread::current().id();
         let pooled = plan.idle.lock().ok().and_then(|mut v| {
             let i = v.iter().position(|(t, _)| *t == me)?;
@@ -275,7 +293,7 @@ mod tests {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/default.onnx");
         let model = TractModel::load(&path).unwrap_or_else(|e| panic!("{e}"));
         let nodes = |p: &Plan| p.runnable.model().nodes().len();
-        let (cut, whole) = (nodes(&model.plans[0]), model.plans.last().map_or(0, nodes));
+        let (cut, whole) = (nodes(&model.plans.cut), nodes(&model.plans.whole));
         assert!(whole > 0 && whole < cut, "whole {whole} nodes, cut {cut}");
     }
 }
