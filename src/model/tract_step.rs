@@ -9,6 +9,8 @@ use std::sync::Arc;
 
 use prost::Message;
 use tract_onnx::prelude::*;
+use tract_onnx::tract_core::ops::array::Slice;
+use tract_onnx::tract_core::optim::{Optimizer, OptimizerSession, TypedPass};
 
 use super::PARAMS;
 use super::meta::ModelMeta;
@@ -20,32 +22,89 @@ use crate::error::{Error, Result};
 /// plan; 2-4 rows 20-21 µs against 14-19): the steps of a mean-mode rollout of one track.
 pub const EXACT_BATCHES: usize = 1;
 
-/// Batches below this many rows run on plans whose gate and head products stay whole: tract's
-/// optimiser otherwise cuts each product into one per output slice (four gates, four head
-/// parts), which saves copying the gates out of one wide product but costs fixed time per
-/// operation. For `default` on an AMD EPYC Zen 3 (one process, alternating): 2-5 rows 14-19
-/// against 23-28 µs, 20 rows 35 against 43, 200 rows 235 against 244-255, 256-400 level, 512
-/// level (607-632 against 615-620), 1024 1 % slower (1195 against 1180). Identical outputs.
-pub const WHOLE_PRODUCTS_BELOW: usize = 512;
+/// Batches below this many rows run on plans whose products all stay whole; from here on the
+/// gate products are cut into one per gate ([`Products::CutWide`]), which saves copying the gates
+/// out of one wide product but costs fixed time per operation. For `default` on an AMD EPYC
+/// Zen 3 (one process, alternating, medians): 20 rows 71 against 80 µs, 50 82 against 84, 100
+/// 151 against 152, 150 level (214), 200-1024 rows 1-4 % slower (1024: 1465 against 1406);
+/// `default-h128` and `default-l3` level at 100 rows, 0.5-4 % slower from 160. Every plan agrees
+/// with the reference step (`tests/model.rs`).
+pub const WHOLE_PRODUCTS_BELOW: usize = 128;
 
 /// Idle states kept per plan (a few per inference thread).
 const IDLE_STATES: usize = 8;
 
-/// tract's full optimisation, or (`whole_products`) the same without the declutter pass that
-/// pushes slices up through their producers (the pass is named by its `Debug` form; if a tract
-/// version renames it, nothing is left out and the plan is simply tract's usual one, which
-/// `whole_product_plans_have_fewer_nodes` then reports).
-fn optimized(mut typed: TypedModel, whole_products: bool) -> TractResult<TypedModel> {
-    if !whole_products {
-        return typed.into_optimized();
-    }
-    let mut declutter = tract_onnx::tract_core::optim::Optimizer::declutter();
-    declutter
-        .passes
-        .retain(|pass| format!("{pass:?}") != "PushSliceUp");
+/// In plans for large batches, products whose sliced output is narrower than this stay whole.
+/// tract cuts every product whose consumers are all slices into one product per slice; for the
+/// gates (4 × hidden columns) that saves copying them out of one wide product, but the head's
+/// 7 columns become four products of 1-2 columns, each with its own packing of h. Keeping the
+/// head whole: `default` at 1024 rows 1406 against 1440 µs and, another time, 1133-1148 against
+/// 1178-1211 (medians; 768 rows 1047 against 1088), `default-h128` 4193 against 4287 (AMD EPYC
+/// Zen 3, one process, alternating).
+const MIN_CUT_WIDTH: usize = 16;
+
+/// How a plan's products meet the slices after them.
+#[derive(Debug, Clone, Copy)]
+enum Products {
+    /// Never cut: fewer, larger operations (small batches).
+    Whole,
+    /// Cut into one product per slice where the product is at least [`MIN_CUT_WIDTH`] wide.
+    CutWide,
+}
+
+/// tract's full optimisation, with its declutter pass `PushSliceUp` (found by its `Debug` form,
+/// the only handle tract gives) left out or wrapped in [`CutWideOnly`]. If a tract version
+/// renames the pass, the plan is simply tract's usual one, which
+/// `plans_differ_from_tracts_usual_one` then reports.
+fn optimized(mut typed: TypedModel, products: Products) -> TractResult<TypedModel> {
+    let passes = Optimizer::declutter().passes.into_iter();
+    let is_slice_pass = |pass: &dyn TypedPass| format!("{pass:?}") == "PushSliceUp";
+    let passes = match products {
+        Products::Whole => passes.filter(|p| !is_slice_pass(p.as_ref())).collect(),
+        Products::CutWide => passes
+            .map(|p| match is_slice_pass(p.as_ref()) {
+                true => Box::new(CutWideOnly(p)) as Box<dyn TypedPass>,
+                false => p,
+            })
+            .collect(),
+    };
+    let mut declutter = Optimizer::declutter();
+    declutter.passes = passes;
     declutter.session().optimize(&mut typed)?;
     typed.optimize()?;
     Ok(typed)
+}
+
+/// tract's `PushSliceUp`, refusing the patches that would cut a product narrower than
+/// [`MIN_CUT_WIDTH`]. A refusal ends the pass: it walks the graph in evaluation order, one patch
+/// at a time, and the head, the one narrow product, comes after every gate.
+#[derive(Debug, Clone)]
+struct CutWideOnly(Box<dyn TypedPass>);
+
+impl TypedPass for CutWideOnly {
+    fn reset(&mut self) -> TractResult<()> {
+        self.0.reset()
+    }
+
+    fn next(
+        &mut self,
+        session: &mut OptimizerSession,
+        model: &TypedModel,
+    ) -> TractResult<Option<TypedModelPatch>> {
+        let Some(patch) = self.0.next(session, model)? else {
+            return Ok(None);
+        };
+        // The patch replaces the outputs of the slices (its shunts) with the cut products'.
+        let mut narrow = false;
+        for outlet in patch.shunts.keys() {
+            let node = model.node(outlet.node);
+            if let (Some(slice), Some(input)) = (node.op_as::<Slice>(), node.inputs.first()) {
+                let width = model.outlet_fact(*input)?.shape.get(slice.axis).cloned();
+                narrow |= width.is_some_and(|w| w.to_i64().is_ok_and(|w| w < MIN_CUT_WIDTH as i64));
+            }
+        }
+        Ok((!narrow).then_some(patch))
+    }
 }
 
 /// One optimized plan and its idle states, reused across calls to save their allocation. Every
@@ -66,7 +125,7 @@ struct Plans {
     exact: Vec<Plan>,
     /// Symbolic batch, whole products: the batches between.
     whole: Plan,
-    /// Symbolic batch, tract's cut products: from [`WHOLE_PRODUCTS_BELOW`] rows.
+    /// Symbolic batch, wide products cut per slice: from [`WHOLE_PRODUCTS_BELOW`] rows.
     cut: Plan,
 }
 
@@ -139,7 +198,7 @@ impl TractModel {
         let parsed = tract_onnx::onnx()
             .model_for_proto_model(&proto)
             .map_err(|e| err(format!("tract cannot load the graph: {e:#}")))?;
-        let optimize = |batch: Option<usize>, whole_products: bool| {
+        let optimize = |batch: Option<usize>, products: Products| {
             let typed = match batch {
                 Some(b) => parsed
                     .clone()
@@ -156,20 +215,20 @@ impl TractModel {
                 }
             };
             Ok::<_, TractError>(Plan {
-                runnable: optimized(typed, whole_products)?.into_runnable()?,
+                runnable: optimized(typed, products)?.into_runnable()?,
                 idle: std::sync::Mutex::new(Vec::new()),
             })
         };
-        let plan = |batch, whole_products| {
-            optimize(batch, whole_products)
+        let plan = |batch, products| {
+            optimize(batch, products)
                 .map_err(|e| err(format!("tract cannot load the graph: {e:#}")))
         };
         let plans = Plans {
             exact: (1..=EXACT_BATCHES)
-                .map(|b| plan(Some(b), true))
+                .map(|b| plan(Some(b), Products::Whole))
                 .collect::<Result<_>>()?,
-            whole: plan(None, true)?,
-            cut: plan(None, false)?,
+            whole: plan(None, Products::Whole)?,
+            cut: plan(None, Products::CutWide)?,
         };
         let model = TractModel {
             plans: Arc::new(plans),
@@ -287,13 +346,26 @@ mod tests {
     use super::*;
 
     #[test]
-    fn whole_product_plans_have_fewer_nodes() {
-        // If tract renamed the pass this leaves out, both plans would be alike: say so here
-        // rather than lose the small batches' speed without notice.
+    fn plans_differ_from_tracts_usual_one() {
+        // If tract renamed the pass these plans leave out or wrap, all three would be alike: say
+        // so here rather than lose the speed without notice.
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/default.onnx");
         let model = TractModel::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        let usual = tract_onnx::onnx()
+            .model_for_path(&path)
+            .and_then(|m| m.into_typed())
+            .and_then(|m| {
+                m.symbols.add_assertion("B >= 1")?;
+                m.into_optimized()
+            })
+            .unwrap_or_else(|e| panic!("{e}"));
         let nodes = |p: &Plan| p.runnable.model().nodes().len();
-        let (cut, whole) = (nodes(&model.plans.cut), nodes(&model.plans.whole));
-        assert!(whole > 0 && whole < cut, "whole {whole} nodes, cut {cut}");
+        let (whole, cut) = (nodes(&model.plans.whole), nodes(&model.plans.cut));
+        let usual = usual.nodes().len();
+        // Whole products: no cuts at all; the cut plan: the gates cut, the head whole.
+        assert!(
+            0 < whole && whole < cut && cut < usual,
+            "nodes: whole {whole}, cut {cut}, tract's usual {usual}"
+        );
     }
 }
