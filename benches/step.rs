@@ -3,7 +3,9 @@
 //! `cargo bench --bench step [-- MODEL.onnx…]` prints JSON lines, one per model and batch, and one
 //! with this CPU's fp32 peak; `benches/run.sh` puts them beside onnxruntime's.
 //! `TPOSE_STEP_BATCHES=183,…` times those batch sizes instead, `TPOSE_STEP_SECONDS` for at least
-//! that long each (default 0.5).
+//! that long each (default 0.5). `TPOSE_STEP_PLANS=by-size,whole,cut-wide,tract` times the
+//! server's plans (`by-size`, the default) beside one kind of plan for every batch
+//! (`src/model/tract_step.rs`), taking turns `TPOSE_STEP_ROUNDS` times (default 1) at each batch.
 //!
 //! The peak of one core: FMA pipes × fp32 lanes per pipe × 2 FLOP × clock. Lanes come from
 //! `/proc/cpuinfo` (`avx512f` → 16 lanes, else `avx2`+`fma` → 8); AMD's Zen 4 (family 25) runs
@@ -17,7 +19,7 @@
 use std::time::Instant;
 use tpose::model::kernels::{cpuinfo, is_zen4};
 
-use tpose::model::{StepModel, TractModel};
+use tpose::model::{PlanChoice, Products, StepModel, TractModel};
 
 /// The clock a busy core runs at (MHz), from a chain of dependent integer multiplications.
 fn measured_mhz() -> f64 {
@@ -62,6 +64,28 @@ fn peak_json(tract_cpu_isa: &str) -> String {
     )
 }
 
+/// The median time of `m.step` at batch `b` (µs), over at least 50 calls and `seconds`, and the
+/// number of calls.
+fn time_step(m: &TractModel, b: usize, seconds: f64) -> (f64, usize) {
+    let (f, l, h) = (m.input_dim(), m.layers(), m.hidden());
+    let x: Vec<f32> = (0..b * f).map(|i| ((i % 7) as f32 - 3.0) * 0.3).collect();
+    let st: Vec<f32> = (0..l * b * h)
+        .map(|i| ((i % 11) as f32 - 5.0) * 0.05)
+        .collect();
+    for _ in 0..5 {
+        let _ = m.step(&x, b, &st, &st);
+    }
+    let mut t = Vec::new();
+    let t0 = Instant::now();
+    while t.len() < 50 || t0.elapsed().as_secs_f64() < seconds {
+        let s = Instant::now();
+        let _ = m.step(&x, b, &st, &st);
+        t.push(s.elapsed().as_secs_f64() * 1e6);
+    }
+    let calls = t.len();
+    (tpose::loadgen::quantile(&mut t, 0.5), calls)
+}
+
 fn main() {
     let args: Vec<String> = std::env::args()
         .skip(1)
@@ -98,41 +122,55 @@ fn main() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(0.5);
+    let plans: Vec<(String, PlanChoice)> = std::env::var("TPOSE_STEP_PLANS")
+        .unwrap_or_else(|_| "by-size".into())
+        .split(',')
+        .filter_map(|name| {
+            let name = name.trim();
+            let choice = match name {
+                "by-size" => Some(PlanChoice::BySize),
+                other => Products::parse(other).map(PlanChoice::Only),
+            };
+            if choice.is_none() {
+                eprintln!("TPOSE_STEP_PLANS: {name:?} is not by-size, whole, cut-wide or tract");
+            }
+            Some((name.to_string(), choice?))
+        })
+        .collect();
+    let rounds: usize = std::env::var("TPOSE_STEP_ROUNDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1);
     println!("{}", peak_json(&isa));
     for path in models {
-        let m = match TractModel::load(&path) {
-            Ok(m) => m,
-            Err(e) => {
-                eprintln!("{e}");
-                continue;
-            }
-        };
-        let (f, l, h) = (m.input_dim(), m.layers(), m.hidden());
+        let loaded: Vec<(&str, TractModel)> = plans
+            .iter()
+            .filter_map(
+                |(name, choice)| match TractModel::load_with(&path, *choice) {
+                    Ok(m) => Some((name.as_str(), m)),
+                    Err(e) => {
+                        eprintln!("{e}");
+                        None
+                    }
+                },
+            )
+            .collect();
+        let file = path
+            .file_name()
+            .map(|n| n.to_string_lossy())
+            .unwrap_or_default();
         for &b in &batches {
-            let x: Vec<f32> = (0..b * f).map(|i| ((i % 7) as f32 - 3.0) * 0.3).collect();
-            let st: Vec<f32> = (0..l * b * h)
-                .map(|i| ((i % 11) as f32 - 5.0) * 0.05)
-                .collect();
-            for _ in 0..5 {
-                let _ = m.step(&x, b, &st, &st);
+            for round in 0..rounds {
+                for (name, m) in &loaded {
+                    let (med, calls) = time_step(m, b, seconds);
+                    println!(
+                        "{{\"engine\":\"tract\",\"plans\":{name:?},\"round\":{round},\"model\":{file:?},\"layers\":{},\"hidden\":{},\"batch\":{b},\"median_us\":{med:.1},\"calls\":{calls},\"macs_per_row\":{}}}",
+                        m.layers(),
+                        m.hidden(),
+                        m.macs_per_row()
+                    );
+                }
             }
-            // At least 50 calls and `seconds`.
-            let mut t = Vec::new();
-            let t0 = Instant::now();
-            while t.len() < 50 || t0.elapsed().as_secs_f64() < seconds {
-                let s = Instant::now();
-                let _ = m.step(&x, b, &st, &st);
-                t.push(s.elapsed().as_secs_f64() * 1e6);
-            }
-            let med = tpose::loadgen::quantile(&mut t, 0.5);
-            println!(
-                "{{\"engine\":\"tract\",\"model\":{:?},\"layers\":{l},\"hidden\":{h},\"batch\":{b},\"median_us\":{med:.1},\"calls\":{},\"macs_per_row\":{}}}",
-                path.file_name()
-                    .map(|n| n.to_string_lossy())
-                    .unwrap_or_default(),
-                t.len(),
-                m.macs_per_row()
-            );
         }
     }
 }

@@ -18,7 +18,7 @@ pub use export::{export_onnx, onnx_bytes, rewrite_meta};
 pub use meta::{META_VERSION, ModelMeta, ValidationMetrics};
 pub use split::SplitStep;
 pub use step::{StepModel, StepOutput};
-pub use tract_step::{EXACT_BATCHES, TractModel, WHOLE_PRODUCTS_BELOW};
+pub use tract_step::{EXACT_BATCHES, PlanChoice, Products, TractModel, WHOLE_PRODUCTS_BELOW};
 pub use weights::LstmWeights;
 
 /// Width of the embedding and of the LSTM state.

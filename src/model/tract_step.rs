@@ -44,12 +44,37 @@ const IDLE_STATES: usize = 8;
 const MIN_CUT_WIDTH: usize = 16;
 
 /// How a plan's products meet the slices after them.
-#[derive(Debug, Clone, Copy)]
-enum Products {
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Products {
     /// Never cut: fewer, larger operations (small batches).
     Whole,
     /// Cut into one product per slice where the product is at least [`MIN_CUT_WIDTH`] wide.
     CutWide,
+    /// tract's own optimisation: every product whose consumers are all slices is cut.
+    TractUsual,
+}
+
+impl Products {
+    /// The names `benches/step.rs` takes (`TPOSE_STEP_PLANS`).
+    pub fn parse(name: &str) -> Option<Products> {
+        match name {
+            "whole" => Some(Products::Whole),
+            "cut-wide" => Some(Products::CutWide),
+            "tract" => Some(Products::TractUsual),
+            _ => None,
+        }
+    }
+}
+
+/// Which plans a model runs: the server's choice by batch size, or one kind of products for every
+/// batch (to time the plans against each other: `TPOSE_STEP_PLANS` in `benches/step.rs`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlanChoice {
+    /// [`EXACT_BATCHES`] exact-size plans, whole products below [`WHOLE_PRODUCTS_BELOW`] rows,
+    /// wide products cut from there.
+    BySize,
+    /// One symbolic plan for every batch.
+    Only(Products),
 }
 
 /// tract's full optimisation, with its declutter pass `PushSliceUp` (found by its `Debug` form,
@@ -60,6 +85,7 @@ fn optimized(mut typed: TypedModel, products: Products) -> TractResult<TypedMode
     let passes = Optimizer::declutter().passes.into_iter();
     let is_slice_pass = |pass: &dyn TypedPass| format!("{pass:?}") == "PushSliceUp";
     let passes = match products {
+        Products::TractUsual => return typed.into_optimized(),
         Products::Whole => passes.filter(|p| !is_slice_pass(p.as_ref())).collect(),
         Products::CutWide => passes
             .map(|p| match is_slice_pass(p.as_ref()) {
@@ -123,18 +149,22 @@ struct Plan {
 struct Plans {
     /// `exact[b - 1]` runs batch `b`, for `1 <= b <= EXACT_BATCHES` (whole products).
     exact: Vec<Plan>,
-    /// Symbolic batch, whole products: the batches between.
-    whole: Plan,
-    /// Symbolic batch, wide products cut per slice: from [`WHOLE_PRODUCTS_BELOW`] rows.
+    /// Symbolic batch, whole products: the batches between (none for a [`PlanChoice::Only`]).
+    whole: Option<Plan>,
+    /// Symbolic batch, wide products cut per slice: from [`WHOLE_PRODUCTS_BELOW`] rows (every
+    /// batch for a [`PlanChoice::Only`], with its products).
     cut: Plan,
 }
 
 impl Plans {
     fn for_batch(&self, batch: usize) -> &Plan {
-        match batch.checked_sub(1).and_then(|i| self.exact.get(i)) {
-            Some(p) => p,
-            None if batch < WHOLE_PRODUCTS_BELOW => &self.whole,
-            None => &self.cut,
+        match (
+            batch.checked_sub(1).and_then(|i| self.exact.get(i)),
+            &self.whole,
+        ) {
+            (Some(p), _) => p,
+            (None, Some(whole)) if batch < WHOLE_PRODUCTS_BELOW => whole,
+            (None, _) => &self.cut,
         }
     }
 }
@@ -152,15 +182,24 @@ impl TractModel {
     /// Loads `path`: refuses a file that is not ONNX, is truncated, lacks tpose metadata, or whose
     /// graph does not have the step model's inputs and outputs.
     pub fn load(path: &Path) -> Result<TractModel> {
+        Self::load_with(path, PlanChoice::BySize)
+    }
+
+    /// As [`TractModel::load`], with the given plans.
+    pub fn load_with(path: &Path, plans: PlanChoice) -> Result<TractModel> {
         let bytes = std::fs::read(path).map_err(|source| Error::Io {
             path: path.to_path_buf(),
             source,
         })?;
-        Self::from_bytes(&path.display().to_string(), &bytes)
+        Self::from_bytes_with(&path.display().to_string(), &bytes, plans)
     }
 
     /// As [`TractModel::load`], from the bytes of a file; `source` names it in errors.
     pub fn from_bytes(source: &str, bytes: &[u8]) -> Result<TractModel> {
+        Self::from_bytes_with(source, bytes, PlanChoice::BySize)
+    }
+
+    fn from_bytes_with(source: &str, bytes: &[u8], choice: PlanChoice) -> Result<TractModel> {
         let err = |msg: String| Error::Model {
             path: source.into(),
             msg,
@@ -223,12 +262,19 @@ impl TractModel {
             optimize(batch, products)
                 .map_err(|e| err(format!("tract cannot load the graph: {e:#}")))
         };
-        let plans = Plans {
-            exact: (1..=EXACT_BATCHES)
-                .map(|b| plan(Some(b), Products::Whole))
-                .collect::<Result<_>>()?,
-            whole: plan(None, Products::Whole)?,
-            cut: plan(None, Products::CutWide)?,
+        let plans = match choice {
+            PlanChoice::BySize => Plans {
+                exact: (1..=EXACT_BATCHES)
+                    .map(|b| plan(Some(b), Products::Whole))
+                    .collect::<Result<_>>()?,
+                whole: Some(plan(None, Products::Whole)?),
+                cut: plan(None, Products::CutWide)?,
+            },
+            PlanChoice::Only(products) => Plans {
+                exact: Vec::new(),
+                whole: None,
+                cut: plan(None, products)?,
+            },
         };
         let model = TractModel {
             plans: Arc::new(plans),
@@ -350,18 +396,12 @@ mod tests {
         // If tract renamed the pass these plans leave out or wrap, all three would be alike: say
         // so here rather than lose the speed without notice.
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/default.onnx");
-        let model = TractModel::load(&path).unwrap_or_else(|e| panic!("{e}"));
-        let usual = tract_onnx::onnx()
-            .model_for_path(&path)
-            .and_then(|m| m.into_typed())
-            .and_then(|m| {
-                m.symbols.add_assertion("B >= 1")?;
-                m.into_optimized()
-            })
-            .unwrap_or_else(|e| panic!("{e}"));
+        let load = |choice| TractModel::load_with(&path, choice).unwrap_or_else(|e| panic!("{e}"));
         let nodes = |p: &Plan| p.runnable.model().nodes().len();
-        let (whole, cut) = (nodes(&model.plans.whole), nodes(&model.plans.cut));
-        let usual = usual.nodes().len();
+        let by_size = load(PlanChoice::BySize);
+        let usual = load(PlanChoice::Only(Products::TractUsual));
+        let whole = by_size.plans.whole.as_ref().map_or(0, nodes);
+        let (cut, usual) = (nodes(&by_size.plans.cut), nodes(&usual.plans.cut));
         // Whole products: no cuts at all; the cut plan: the gates cut, the head whole.
         assert!(
             0 < whole && whole < cut && cut < usual,
