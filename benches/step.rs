@@ -5,7 +5,7 @@
 //! `TPOSE_STEP_BATCHES=183,…` times those batch sizes instead, `TPOSE_STEP_SECONDS` for at least
 //! that long each (default 0.5). `TPOSE_STEP_PLANS=by-size,whole,cut-wide,tract` times the
 //! server's plans (`by-size`, the default) beside one kind of plan for every batch
-//! (`src/model/tract_step.rs`), taking turns `TPOSE_STEP_ROUNDS` times (default 1) at each batch.
+//! (`src/model/plans.rs`), taking turns `TPOSE_STEP_ROUNDS` times (default 1) at each batch.
 //!
 //! The peak of one core: FMA pipes × fp32 lanes per pipe × 2 FLOP × clock. Lanes come from
 //! `/proc/cpuinfo` (`avx512f` → 16 lanes, else `avx2`+`fma` → 8); AMD's Zen 4 (family 25) runs
@@ -19,7 +19,7 @@
 use std::time::Instant;
 use tpose::model::kernels::{cpuinfo, is_zen4};
 
-use tpose::model::{PlanChoice, Products, StepModel, TractModel};
+use tpose::model::{PlanChoice, StepModel, TractModel};
 
 /// The clock a busy core runs at (MHz), from a chain of dependent integer multiplications.
 fn measured_mhz() -> f64 {
@@ -127,14 +127,11 @@ fn main() {
         .split(',')
         .filter_map(|name| {
             let name = name.trim();
-            let choice = match name {
-                "by-size" => Some(PlanChoice::BySize),
-                other => Products::parse(other).map(PlanChoice::Only),
-            };
+            let choice = PlanChoice::parse(name);
             if choice.is_none() {
                 eprintln!("TPOSE_STEP_PLANS: {name:?} is not by-size, whole, cut-wide or tract");
             }
-            Some((name.to_string(), choice?))
+            choice.map(|c| (name.to_string(), c))
         })
         .collect();
     let rounds: usize = std::env::var("TPOSE_STEP_ROUNDS")

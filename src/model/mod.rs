@@ -9,6 +9,7 @@
 mod export;
 pub mod kernels;
 mod meta;
+mod plans;
 mod split;
 mod step;
 mod tract_step;
@@ -16,9 +17,10 @@ mod weights;
 
 pub use export::{export_onnx, onnx_bytes, rewrite_meta};
 pub use meta::{META_VERSION, ModelMeta, ValidationMetrics};
+pub use plans::{PlanChoice, Products};
 pub use split::SplitStep;
 pub use step::{StepModel, StepOutput};
-pub use tract_step::{EXACT_BATCHES, PlanChoice, Products, TractModel, WHOLE_PRODUCTS_BELOW};
+pub use tract_step::{EXACT_BATCHES, TractModel, WHOLE_PRODUCTS_BELOW};
 pub use weights::LstmWeights;
 
 /// Width of the embedding and of the LSTM state.

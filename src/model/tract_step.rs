@@ -9,11 +9,10 @@ use std::sync::Arc;
 
 use prost::Message;
 use tract_onnx::prelude::*;
-use tract_onnx::tract_core::ops::array::Slice;
-use tract_onnx::tract_core::optim::{Optimizer, OptimizerSession, TypedPass};
 
 use super::PARAMS;
 use super::meta::ModelMeta;
+use super::plans::{PlanChoice, Products, optimized};
 use super::step::{StepModel, StepOutput};
 use crate::error::{Error, Result};
 
@@ -33,105 +32,6 @@ pub const WHOLE_PRODUCTS_BELOW: usize = 128;
 
 /// Idle states kept per plan (a few per inference thread).
 const IDLE_STATES: usize = 8;
-
-/// In plans for large batches, products whose sliced output is narrower than this stay whole.
-/// tract cuts every product whose consumers are all slices into one product per slice; for the
-/// gates (4 × hidden columns) that saves copying them out of one wide product, but the head's
-/// 7 columns become four products of 1-2 columns, each with its own packing of h. Keeping the
-/// head whole: `default` at 1024 rows 1406 against 1440 µs and, another time, 1133-1148 against
-/// 1178-1211 (medians; 768 rows 1047 against 1088), `default-h128` 4193 against 4287 (AMD EPYC
-/// Zen 3, one process, alternating).
-const MIN_CUT_WIDTH: usize = 16;
-
-/// How a plan's products meet the slices after them.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Products {
-    /// Never cut: fewer, larger operations (small batches).
-    Whole,
-    /// Cut into one product per slice where the product is at least [`MIN_CUT_WIDTH`] wide.
-    CutWide,
-    /// tract's own optimisation: every product whose consumers are all slices is cut.
-    TractUsual,
-}
-
-impl Products {
-    /// The names `benches/step.rs` takes (`TPOSE_STEP_PLANS`).
-    pub fn parse(name: &str) -> Option<Products> {
-        match name {
-            "whole" => Some(Products::Whole),
-            "cut-wide" => Some(Products::CutWide),
-            "tract" => Some(Products::TractUsual),
-            _ => None,
-        }
-    }
-}
-
-/// Which plans a model runs: the server's choice by batch size, or one kind of products for every
-/// batch (to time the plans against each other: `TPOSE_STEP_PLANS` in `benches/step.rs`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PlanChoice {
-    /// [`EXACT_BATCHES`] exact-size plans, whole products below [`WHOLE_PRODUCTS_BELOW`] rows,
-    /// wide products cut from there.
-    BySize,
-    /// One symbolic plan for every batch.
-    Only(Products),
-}
-
-/// tract's full optimisation, with its declutter pass `PushSliceUp` (found by its `Debug` form,
-/// the only handle tract gives) left out or wrapped in [`CutWideOnly`]. If a tract version
-/// renames the pass, the plan is simply tract's usual one, which
-/// `plans_differ_from_tracts_usual_one` then reports.
-fn optimized(mut typed: TypedModel, products: Products) -> TractResult<TypedModel> {
-    let passes = Optimizer::declutter().passes.into_iter();
-    let is_slice_pass = |pass: &dyn TypedPass| format!("{pass:?}") == "PushSliceUp";
-    let passes = match products {
-        Products::TractUsual => return typed.into_optimized(),
-        Products::Whole => passes.filter(|p| !is_slice_pass(p.as_ref())).collect(),
-        Products::CutWide => passes
-            .map(|p| match is_slice_pass(p.as_ref()) {
-                true => Box::new(CutWideOnly(p)) as Box<dyn TypedPass>,
-                false => p,
-            })
-            .collect(),
-    };
-    let mut declutter = Optimizer::declutter();
-    declutter.passes = passes;
-    declutter.session().optimize(&mut typed)?;
-    typed.optimize()?;
-    Ok(typed)
-}
-
-/// tract's `PushSliceUp`, refusing the patches that would cut a product narrower than
-/// [`MIN_CUT_WIDTH`]. A refusal ends the pass: it walks the graph in evaluation order, one patch
-/// at a time, and the head, the one narrow product, comes after every gate.
-#[derive(Debug, Clone)]
-struct CutWideOnly(Box<dyn TypedPass>);
-
-impl TypedPass for CutWideOnly {
-    fn reset(&mut self) -> TractResult<()> {
-        self.0.reset()
-    }
-
-    fn next(
-        &mut self,
-        session: &mut OptimizerSession,
-        model: &TypedModel,
-    ) -> TractResult<Option<TypedModelPatch>> {
-        let Some(patch) = self.0.next(session, model)? else {
-            return Ok(None);
-        };
-        // The patch replaces the outputs of the slices (its shunts) with the cut products'.
-        let mut narrow = false;
-        for outlet in patch.shunts.keys() {
-            let node = model.node(outlet.node);
-            if let (Some(slice), Some(input)) = (node.op_as::<Slice>(), node.inputs.first()) {
-                let width = model.outlet_fact(*input)?.shape.get(slice.axis).cloned();
-                narrow |= width.is_some_and(|w| w.to_i64().is_ok_and(|w| w < MIN_CUT_WIDTH as i64));
-            }
-        }
-        Ok((!narrow).then_some(patch))
-    }
-}
 
 /// One optimized plan and its idle states, reused across calls to save their allocation. Every
 /// call passes the whole recurrent state as inputs, and the graph has no stateful op, so a reused
@@ -158,14 +58,9 @@ struct Plans {
 
 impl Plans {
     fn for_batch(&self, batch: usize) -> &Plan {
-        match (
-            batch.checked_sub(1).and_then(|i| self.exact.get(i)),
-            &self.whole,
-        ) {
-            (Some(p), _) => p,
-            (None, Some(whole)) if batch < WHOLE_PRODUCTS_BELOW => whole,
-            (None, _) => &self.cut,
-        }
+        let exact = batch.checked_sub(1).and_then(|i| self.exact.get(i));
+        let whole = self.whole.as_ref().filter(|_| batch < WHOLE_PRODUCTS_BELOW);
+        exact.or(whole).unwrap_or(&self.cut)
     }
 }
 
