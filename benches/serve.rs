@@ -73,8 +73,8 @@ async fn main() {
         std::thread::available_parallelism().map_or(0, |n| n.get()),
         model_path().display()
     );
-    // 0. The model step alone, as the server calls it (its plans, wrappers and copies; median of
-    // 200 calls).
+    // 0. The model step alone, as the server's rollouts call it after their first step (its
+    // plans and wrappers, the state the previous step wrote; median of 200 calls).
     if let Some(m) = served {
         use tpose::model::StepModel;
         println!("| model step | batch | median (µs) | GFLOP/s |\n|---|---|---|---|");
@@ -82,10 +82,13 @@ async fn main() {
             let (f, l, h) = (m.model.input_dim(), m.model.layers(), m.model.hidden());
             let x = vec![0.1f32; b * f];
             let st = vec![0.0f32; l * b * h];
+            let Ok(written) = m.model.step(&x, b, &st, &st) else {
+                continue;
+            };
             let mut t: Vec<f64> = (0..200)
                 .map(|_| {
                     let t0 = Instant::now();
-                    let _ = m.model.step(&x, b, &st, &st);
+                    let _ = m.model.step_on(&x, b, &written.h, &written.c);
                     t0.elapsed().as_secs_f64() * 1e6
                 })
                 .collect();

@@ -1,5 +1,8 @@
 //! Model-step benchmark (not a test): the exported step model in tract on one thread, at batch 1,
-//! 20, 256 and 1024, as the server calls it (`TractModel::step`: inputs copied in, outputs out).
+//! 20, 256 and 1024, as a rollout of the server calls it after its first step
+//! (`TractModel::step_on`: the features copied in, the recurrent state the tensors a step wrote,
+//! the params copied out). `TPOSE_STEP_STATE=passed,copied` times that beside `step` (the state
+//! copied in from plain values and out again, as the first step and the warm-up do).
 //! `cargo bench --bench step [-- MODEL.onnx…]` prints JSON lines, one per model and batch, and one
 //! with this CPU's fp32 peak; `benches/run.sh` puts them beside onnxruntime's.
 //! `TPOSE_STEP_BATCHES=183,…` times those batch sizes instead, `TPOSE_STEP_SECONDS` for at least
@@ -64,22 +67,32 @@ fn peak_json(tract_cpu_isa: &str) -> String {
     )
 }
 
-/// The median time of `m.step` at batch `b` (µs), over at least 50 calls and `seconds`, and the
-/// number of calls.
-fn time_step(m: &TractModel, b: usize, seconds: f64) -> (f64, usize) {
+/// The median time of a step at batch `b` (µs), over at least 50 calls and `seconds`, and the
+/// number of calls: `m.step_on` from a state a step wrote when `passed`, else `m.step`.
+fn time_step(m: &TractModel, b: usize, seconds: f64, passed: bool) -> (f64, usize) {
     let (f, l, h) = (m.input_dim(), m.layers(), m.hidden());
     let x: Vec<f32> = (0..b * f).map(|i| ((i % 7) as f32 - 3.0) * 0.3).collect();
     let st: Vec<f32> = (0..l * b * h)
         .map(|i| ((i % 11) as f32 - 5.0) * 0.05)
         .collect();
+    let Ok(written) = m.step(&x, b, &st, &st) else {
+        return (f64::NAN, 0);
+    };
+    let call = || {
+        if passed {
+            m.step_on(&x, b, &written.h, &written.c)
+        } else {
+            m.step(&x, b, &st, &st)
+        }
+    };
     for _ in 0..5 {
-        let _ = m.step(&x, b, &st, &st);
+        let _ = call();
     }
     let mut t = Vec::new();
     let t0 = Instant::now();
     while t.len() < 50 || t0.elapsed().as_secs_f64() < seconds {
         let s = Instant::now();
-        let _ = m.step(&x, b, &st, &st);
+        let _ = std::hint::black_box(call());
         t.push(s.elapsed().as_secs_f64() * 1e6);
     }
     let calls = t.len();
@@ -138,6 +151,18 @@ fn main() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(1);
+    let states: Vec<(&str, bool)> = std::env::var("TPOSE_STEP_STATE")
+        .unwrap_or_else(|_| "passed".into())
+        .split(',')
+        .filter_map(|name| match name.trim() {
+            "passed" => Some(("passed", true)),
+            "copied" => Some(("copied", false)),
+            other => {
+                eprintln!("TPOSE_STEP_STATE: {other:?} is not passed or copied");
+                None
+            }
+        })
+        .collect();
     println!("{}", peak_json(&isa));
     for path in models {
         let loaded: Vec<(&str, TractModel)> = plans
@@ -158,10 +183,13 @@ fn main() {
             .unwrap_or_default();
         for &b in &batches {
             for round in 0..rounds {
-                for (name, m) in &loaded {
-                    let (med, calls) = time_step(m, b, seconds);
+                for ((name, m), &(state, passed)) in loaded
+                    .iter()
+                    .flat_map(|m| states.iter().map(move |s| (m, s)))
+                {
+                    let (med, calls) = time_step(m, b, seconds, passed);
                     println!(
-                        "{{\"engine\":\"tract\",\"plans\":{name:?},\"round\":{round},\"model\":{file:?},\"layers\":{},\"hidden\":{},\"batch\":{b},\"median_us\":{med:.1},\"calls\":{calls},\"macs_per_row\":{}}}",
+                        "{{\"engine\":\"tract\",\"plans\":{name:?},\"state\":{state:?},\"round\":{round},\"model\":{file:?},\"layers\":{},\"hidden\":{},\"batch\":{b},\"median_us\":{med:.1},\"calls\":{calls},\"macs_per_row\":{}}}",
                         m.layers(),
                         m.hidden(),
                         m.macs_per_row()

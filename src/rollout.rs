@@ -14,7 +14,7 @@ use rand_distr::{Distribution, StandardNormal};
 use crate::error::{Error, Result};
 use crate::features::base::GATE_POSES;
 use crate::features::{FeatureSpec, MAX_BASE_WINDOW, Variant};
-use crate::model::{PARAMS, StepModel};
+use crate::model::{BatchState, PARAMS, StepModel};
 use crate::pose::{Pose, quat_to_yaw, wrap_angle};
 
 /// How predicted steps are fed back.
@@ -309,8 +309,8 @@ pub fn rollout_full(
     // The batch's recurrent state stays `[L, n, H]` from step to step: rows never change.
     let rows_h: Vec<&[f32]> = (0..n).map(|r| warm[r / k].h.as_slice()).collect();
     let rows_c: Vec<&[f32]> = (0..n).map(|r| warm[r / k].c.as_slice()).collect();
-    let mut h = gather(&rows_h, l, hd);
-    let mut c = gather(&rows_c, l, hd);
+    let mut h = BatchState::from(gather(&rows_h, l, hd));
+    let mut c = BatchState::from(gather(&rows_c, l, hd));
     let mut out: Vec<Vec<Vec<Pose>>> = vec![vec![Vec::with_capacity(o.horizon); k]; warm.len()];
     let mut covs: Vec<Vec<Matrix2<f64>>> = vec![Vec::with_capacity(o.horizon); warm.len()];
     let mut feats = vec![0.0f32; f];
@@ -362,7 +362,8 @@ pub fn rollout_full(
         if step + 1 == o.horizon {
             break;
         }
-        let res = model.step(&x, n, &h, &c)?;
+        // From the second step on, the state is the one the model wrote (read without a copy).
+        let res = model.step_on(&x, n, &h, &c)?;
         for (r, p) in params.iter_mut().enumerate() {
             p.copy_from_slice(&res.params[r * PARAMS..][..PARAMS]);
         }

@@ -7,8 +7,8 @@ use burn::tensor::{Device, Tensor, TensorData};
 use tpose::data::{Dataset, LoadOptions, load};
 use tpose::features::{FeatureSpec, PositionMode, Variant};
 use tpose::model::{
-    EXACT_BATCHES, LstmWeights, META_VERSION, ModelMeta, SplitStep, StepModel, StepOutput,
-    TractModel, ValidationMetrics, WHOLE_PRODUCTS_BELOW, onnx_bytes,
+    BatchState, EXACT_BATCHES, LstmWeights, META_VERSION, ModelMeta, SplitStep, StepModel,
+    StepOutput, TractModel, ValidationMetrics, WHOLE_PRODUCTS_BELOW, onnx_bytes,
 };
 use tpose::train::{TPoseNet, init_weights};
 
@@ -133,6 +133,13 @@ fn trainer_reference_and_tract_agree_on_real_inputs() {
         .unwrap_or_else(|e| panic!("{e}"));
     let (h, c) = (first.h, first.c);
     let t = tract.step(&x, b, &h, &c).unwrap_or_else(|e| panic!("{e}"));
+    // A rollout's steps read the state the last one wrote as it is: the same step, exactly.
+    assert!(
+        matches!(h, BatchState::Tensor(_)),
+        "tract's state came back copied"
+    );
+    let passed = tract.step_on(&x, b, &h, &c);
+    assert_eq!(passed.as_ref().ok(), Some(&t), "step_on differs from step");
     let r = w.step(&x, b, &h, &c).unwrap_or_else(|e| panic!("{e}"));
     let (bp, bh, bc) = burn_step(&w, &x, b, &h, &c);
     assert_steps_agree("tract vs reference", &t, (&r.params, &r.h, &r.c), 1e-4);
@@ -155,6 +162,12 @@ fn trainer_reference_and_tract_agree_on_real_inputs() {
     };
     let s = split.step(&x, b, &h, &c).unwrap_or_else(|e| panic!("{e}"));
     assert_steps_agree("split vs whole", &s, (&t.params, &t.h, &t.c), 1e-6);
+    let s_on = split.step_on(&x, b, &h, &c);
+    assert_eq!(
+        s_on.as_ref().ok(),
+        Some(&s),
+        "split step_on differs from step"
+    );
 }
 
 #[test]
@@ -392,7 +405,7 @@ fn onnxruntime_runs_the_exported_file_like_tract() {
         out
     };
     for (key, ours) in [
-        ("params", &want.params),
+        ("params", &want.params[..]),
         ("h_out", &want.h),
         ("c_out", &want.c),
     ] {

@@ -19,7 +19,7 @@ pub use export::{export_onnx, onnx_bytes, rewrite_meta};
 pub use meta::{META_VERSION, ModelMeta, ValidationMetrics};
 pub use plans::{PlanChoice, Products};
 pub use split::SplitStep;
-pub use step::{StepModel, StepOutput};
+pub use step::{BatchState, StepModel, StepOutput};
 pub use tract_step::{EXACT_BATCHES, TractModel, WHOLE_PRODUCTS_BELOW};
 pub use weights::LstmWeights;
 

@@ -3,7 +3,7 @@
 //! the others, each with its own plan state; the recurrent state stays explicit and per row.
 
 use super::PARAMS;
-use super::step::{StepModel, StepOutput};
+use super::step::{BatchState, StepModel, StepOutput};
 use crate::error::{Error, Result};
 
 /// A [`StepModel`] that splits each call's rows into up to `threads_now()` parts of at least
@@ -50,6 +50,13 @@ pub fn parts(batch: usize, threads: usize, min_rows: usize) -> usize {
     (batch / min_rows.max(1)).clamp(1, threads.max(1))
 }
 
+impl<M: StepModel + ?Sized> SplitStep<'_, M> {
+    fn parts_now(&self, batch: usize) -> usize {
+        let threads = (self.threads_now)().min(self.pool.current_num_threads() + 1);
+        parts(batch, threads, self.min_rows)
+    }
+}
+
 impl<M: StepModel + ?Sized> StepModel for SplitStep<'_, M> {
     fn input_dim(&self) -> usize {
         self.inner.input_dim()
@@ -62,8 +69,7 @@ impl<M: StepModel + ?Sized> StepModel for SplitStep<'_, M> {
     }
 
     fn step(&self, features: &[f32], batch: usize, h: &[f32], c: &[f32]) -> Result<StepOutput> {
-        let threads = (self.threads_now)().min(self.pool.current_num_threads() + 1);
-        let n = parts(batch, threads, self.min_rows);
+        let n = self.parts_now(batch);
         if n <= 1 {
             return self.inner.step(features, batch, h, c);
         }
@@ -101,22 +107,37 @@ impl<M: StepModel + ?Sized> StepModel for SplitStep<'_, M> {
             .into_iter()
             .map(|o| o.unwrap_or_else(|| Err(Error::Inference("a step part did not run".into()))))
             .collect::<Result<Vec<StepOutput>>>()?;
-        let mut out = StepOutput {
-            params: Vec::with_capacity(batch * PARAMS),
-            h: Vec::with_capacity(h.len()),
-            c: Vec::with_capacity(c.len()),
-        };
+        let mut params = Vec::with_capacity(batch * PARAMS);
+        let (mut out_h, mut out_c) = (Vec::with_capacity(h.len()), Vec::with_capacity(c.len()));
         for o in &outs {
-            out.params.extend_from_slice(&o.params);
+            params.extend_from_slice(&o.params);
         }
         for layer in 0..l {
             for (o, &(a, b)) in outs.iter().zip(&bounds) {
                 let rows = (b - a) * hd;
-                out.h.extend_from_slice(&o.h[layer * rows..][..rows]);
-                out.c.extend_from_slice(&o.c[layer * rows..][..rows]);
+                out_h.extend_from_slice(&o.h[layer * rows..][..rows]);
+                out_c.extend_from_slice(&o.c[layer * rows..][..rows]);
             }
         }
-        Ok(out)
+        Ok(StepOutput {
+            params,
+            h: out_h.into(),
+            c: out_c.into(),
+        })
+    }
+
+    fn step_on(
+        &self,
+        features: &[f32],
+        batch: usize,
+        h: &BatchState,
+        c: &BatchState,
+    ) -> Result<StepOutput> {
+        // Unsplit, the inner model may read the state as it is.
+        if self.parts_now(batch) <= 1 {
+            return self.inner.step_on(features, batch, h, c);
+        }
+        self.step(features, batch, h, c)
     }
 }
 

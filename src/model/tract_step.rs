@@ -13,7 +13,7 @@ use tract_onnx::prelude::*;
 use super::PARAMS;
 use super::meta::ModelMeta;
 use super::plans::{PlanChoice, Products, optimized};
-use super::step::{StepModel, StepOutput};
+use super::step::{BatchState, StepModel, StepOutput};
 use crate::error::{Error, Result};
 
 /// Batches up to this size run on plans built for their exact size. With whole products (below)
@@ -229,6 +229,45 @@ impl StepModel for TractModel {
     }
 
     fn step(&self, features: &[f32], batch: usize, h: &[f32], c: &[f32]) -> Result<StepOutput> {
+        self.run(features, batch, StateIn::Values(h), StateIn::Values(c))
+    }
+
+    fn step_on(
+        &self,
+        features: &[f32],
+        batch: usize,
+        h: &BatchState,
+        c: &BatchState,
+    ) -> Result<StepOutput> {
+        self.run(features, batch, StateIn::Batch(h), StateIn::Batch(c))
+    }
+}
+
+/// A state to feed a step: values to copy in, or a state a step returned (read as it is when it
+/// is a tensor of the step's shape).
+enum StateIn<'a> {
+    Values(&'a [f32]),
+    Batch(&'a BatchState),
+}
+
+impl StateIn<'_> {
+    fn len(&self) -> usize {
+        match self {
+            StateIn::Values(v) => v.len(),
+            StateIn::Batch(b) => b.len(),
+        }
+    }
+
+    fn into_tvalue(self, shape: &[usize]) -> Result<TValue> {
+        match self {
+            StateIn::Values(v) => tensor(shape, v),
+            StateIn::Batch(b) => b.as_tensor(shape).map_or_else(|| tensor(shape, b), Ok),
+        }
+    }
+}
+
+impl TractModel {
+    fn run(&self, features: &[f32], batch: usize, h: StateIn, c: StateIn) -> Result<StepOutput> {
         let (f, l, hd) = (self.input_dim(), self.layers(), self.hidden());
         let state = l * batch * hd;
         if batch == 0 || features.len() != batch * f || h.len() != state || c.len() != state {
@@ -242,8 +281,8 @@ impl StepModel for TractModel {
         }
         let inputs = tvec![
             tensor(&[batch, f], features)?,
-            tensor(&[l, batch, hd], h)?,
-            tensor(&[l, batch, hd], c)?,
+            h.into_tvalue(&[l, batch, hd])?,
+            c.into_tvalue(&[l, batch, hd])?,
         ];
         let plan = self.plans.for_batch(batch);
         let me = std::thread::current().id();
@@ -268,17 +307,29 @@ impl StepModel for TractModel {
             }
             v.push((me, plan_state));
         }
-        if out.len() != 3 {
-            return Err(Error::Inference(format!(
-                "{} outputs, expected 3",
-                out.len()
-            )));
-        }
+        let [params, h_out, c_out]: [TValue; 3] = out
+            .into_iter()
+            .collect::<Vec<_>>()
+            .try_into()
+            .map_err(|o: Vec<TValue>| {
+                Error::Inference(format!("{} outputs, expected 3", o.len()))
+            })?;
         Ok(StepOutput {
-            params: values(&out[0], batch * PARAMS, "params")?,
-            h: values(&out[1], state, "h_out")?,
-            c: values(&out[2], state, "c_out")?,
+            params: values(&params, batch * PARAMS, "params")?,
+            h: state_out(h_out, state, "h_out")?,
+            c: state_out(c_out, state, "c_out")?,
         })
+    }
+}
+
+/// A state output kept as the tensor tract wrote, once it is known to hold `want` f32 values.
+fn state_out(v: TValue, want: usize, what: &str) -> Result<BatchState> {
+    let n = v.len();
+    match BatchState::from_tensor(v) {
+        Some(s) if n == want => Ok(s),
+        _ => Err(Error::Inference(format!(
+            "{what} is not {want} f32 values ({n} values)"
+        ))),
     }
 }
 

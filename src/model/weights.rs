@@ -123,8 +123,8 @@ impl StepModel for LstmWeights {
         }
         Ok(StepOutput {
             params,
-            h: h_out,
-            c: c_out,
+            h: h_out.into(),
+            c: c_out.into(),
         })
     }
 }

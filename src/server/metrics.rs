@@ -9,7 +9,7 @@ use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpListener;
 
 use crate::error::Result;
-use crate::model::{StepModel, StepOutput};
+use crate::model::{BatchState, StepModel, StepOutput};
 
 /// The service's metrics.
 #[derive(Debug, Clone)]
@@ -132,8 +132,27 @@ impl StepModel for Timed<'_> {
         self.inner.hidden()
     }
     fn step(&self, x: &[f32], batch: usize, h: &[f32], c: &[f32]) -> Result<StepOutput> {
+        self.observed(batch, || self.inner.step(x, batch, h, c))
+    }
+    fn step_on(
+        &self,
+        x: &[f32],
+        batch: usize,
+        h: &BatchState,
+        c: &BatchState,
+    ) -> Result<StepOutput> {
+        self.observed(batch, || self.inner.step_on(x, batch, h, c))
+    }
+}
+
+impl Timed<'_> {
+    fn observed(
+        &self,
+        batch: usize,
+        step: impl FnOnce() -> Result<StepOutput>,
+    ) -> Result<StepOutput> {
         let t = std::time::Instant::now();
-        let out = self.inner.step(x, batch, h, c);
+        let out = step();
         self.metrics.step_seconds.observe(t.elapsed().as_secs_f64());
         self.metrics.batch_size.observe(batch as f64);
         out
