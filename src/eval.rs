@@ -21,6 +21,8 @@ pub struct EvalOptions {
     /// Samples per window for sampled predictors (best-of-K and calibration); 0: none.
     pub samples: usize,
     pub seed: u64,
+    /// The single prediction: 0 the mean rollout, N the paper's mean of N samples per step.
+    pub paper_samples: usize,
     /// Windows per predictor call.
     pub batch: usize,
 }
@@ -32,6 +34,7 @@ impl Default for EvalOptions {
             pred: 12,
             samples: 20,
             seed: 0,
+            paper_samples: 0,
             batch: 512,
         }
     }
@@ -90,6 +93,7 @@ pub fn evaluate(ds: &Dataset, predictor: &dyn Predictor, o: &EvalOptions) -> Res
         dt: ds.dt,
         samples: o.samples,
         seed: o.seed,
+        paper_samples: o.paper_samples,
     };
     let mut acc = MetricsAccumulator::new(o.pred);
     let mut last_speeds = Vec::with_capacity(all.len());

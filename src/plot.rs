@@ -202,6 +202,7 @@ pub fn plot_examples(
         dt: ds.dt,
         samples: o.samples,
         seed: o.seed,
+        paper_samples: o.paper_samples,
     };
     let forecasts = p.predict(&hist, &popts)?;
     let mut reports = vec![r.clone()];

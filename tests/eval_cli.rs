@@ -256,3 +256,40 @@ fn calibrate_writes_regions_that_hold_their_shares() {
     assert!(v["gaussian_coverage_1sigma"]["all"].as_f64().is_some());
     let _ = std::fs::remove_file(&out);
 }
+
+/// The paper's single prediction (`--paper-samples N`: at each step the mean of N samples fed
+/// back) is noisier than the mean rollout and nears it as N grows (validation windows only).
+#[test]
+fn paper_single_prediction_nears_the_mean_rollout_with_more_samples() {
+    let data = common::data_root().join("eth-ucy/zara1/val/crowds_zara02_val.txt");
+    let model = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/models/eth-ucy/zara1-pose.onnx"
+    );
+    let ade = |n: usize| {
+        json(&[
+            "eval",
+            "--data",
+            &data.to_string_lossy(),
+            "--predictor",
+            model,
+            "--samples",
+            "0",
+            "--paper-samples",
+            &n.to_string(),
+            "--json",
+        ])["ade"]
+            .as_f64()
+            .unwrap_or(f64::NAN)
+    };
+    let (mean, few, many) = (ade(0), ade(5), ade(100));
+    assert!(mean.is_finite() && few.is_finite() && many.is_finite());
+    assert!(
+        many != mean,
+        "100 samples gave exactly the mean rollout: {mean}"
+    );
+    assert!(
+        (many - mean).abs() < (few - mean).abs(),
+        "mean rollout {mean}, paper with 5 samples {few}, with 100 {many}"
+    );
+}

@@ -129,6 +129,7 @@ mod tests {
             dt: 0.4,
             samples: 0,
             seed: 0,
+            paper_samples: 0,
         };
         let f = &ConstantVelocity.predict(&[&h], &opts).unwrap_or_default()[0];
         assert_eq!(f.steps.len(), 3);
@@ -154,6 +155,7 @@ mod tests {
             dt: 0.4,
             samples: 0,
             seed: 0,
+            paper_samples: 0,
         };
         let two = &MeanVelocity {
             window: 2,

@@ -91,13 +91,11 @@ impl Predictor for LstmPredictor {
                     .wrapping_add(i)
             })
             .collect();
-        let mean = rollout(
-            m,
-            spec,
-            &warm,
-            &seeds,
-            &self.options(opts, RolloutMode::Mean),
-        )?;
+        let single = match opts.paper_samples {
+            0 => RolloutMode::Mean,
+            samples => RolloutMode::Paper { samples },
+        };
+        let mean = rollout(m, spec, &warm, &seeds, &self.options(opts, single))?;
         let sampled = if opts.samples > 0 {
             let mode = RolloutMode::Sampled {
                 samples: opts.samples,

@@ -24,6 +24,9 @@ pub struct PredictOptions {
     pub samples: usize,
     /// Seed of the sampling; the same seed gives the same samples.
     pub seed: u64,
+    /// The single prediction of predictors that sample: 0 the mean rollout (this project's),
+    /// N the paper's (at each step the mean of N samples fed back).
+    pub paper_samples: usize,
 }
 
 /// Predicts the future poses of people from their observed histories (oldest first, on the Δt grid).

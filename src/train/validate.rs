@@ -38,6 +38,7 @@ pub fn baseline_on_validation(val: &Dataset, cfg: &TrainConfig) -> Result<f64> {
         samples: 0,
         seed: 0,
         batch: 4096,
+        ..EvalOptions::default()
     };
     Ok(evaluate(&v, &crate::predictor::ConstantVelocity, &opts)?
         .ade
@@ -60,6 +61,7 @@ pub fn validate(
         samples,
         seed: 1,
         batch: 1024,
+        ..EvalOptions::default()
     };
     evaluate(val, &p, &opts)
 }

@@ -173,6 +173,7 @@ pub fn assert_offline_mean(
         dt: 0.4,
         samples: 0,
         seed: 0,
+        paper_samples: 0,
     };
     let mut f = offline
         .predict(&[hist], &po)

@@ -54,6 +54,7 @@ pub fn run_calibrate(a: &CalibrateArgs) -> Result<()> {
         samples: tpose::train::CALIBRATION_SAMPLES,
         seed: 1,
         batch: 1024,
+        ..EvalOptions::default()
     };
     let r = evaluate(&ds, &p, &opts)?;
     let regions = tpose::calibration::RegionCalibration::fit(

@@ -46,6 +46,10 @@ pub struct EvalArgs {
     /// Seed of the sampling.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// The single prediction of a model: 0 its mean rollout, N the paper's (at each step the
+    /// mean of N samples, fed back).
+    #[arg(long, default_value_t = 0)]
+    paper_samples: usize,
     /// Run a standard benchmark instead: eth-ucy (5 folds, each fold's test scene).
     #[arg(long)]
     benchmark: Option<String>,
@@ -77,6 +81,7 @@ pub fn run_eval(a: &EvalArgs) -> Result<()> {
         pred: a.pred,
         samples: a.samples,
         seed: a.seed,
+        paper_samples: a.paper_samples,
         ..EvalOptions::default()
     };
     match a.benchmark.as_deref() {
