@@ -75,11 +75,15 @@ ablation() {
 
 # L-CAS: the laser tracker's positions jitter, so the correction's base is the mean of the last 6
 # displacements (6: the best cvK on the training persons, `eval --part train --predictor cvK`).
+# Since session 12 also the ETH/UCY models' weight average and 64 units (validation ADE over
+# seeds 0-2: pose 0.686 / 0.688 / 0.685 against 0.697 / 0.688 / 0.695, 2d 0.675 / 0.680 / 0.677
+# against 0.685 / 0.694 / 0.673).
 lcas() {
   local v
   for v in pose 2d; do
     run "lcas-$v" --data "$D/lcas" --val-fraction 0.33 --variant "$v" --out "models/lcas-$v.onnx" \
-      --epochs 14 --epochs2 6 --stride 2 --patience 5 --seed 0 --layers 1 "${ROLLOUT[@]}" --base-window 6
+      --epochs 14 --epochs2 6 --stride 2 --patience 5 --seed 0 --layers 1 "${ROLLOUT[@]}" --base-window 6 \
+      "${AVERAGE[@]}" "${SIZE[@]}"
   done
 }
 
