@@ -8,8 +8,8 @@ use tract_onnx::prelude::{TValue, Tensor};
 use crate::error::Result;
 
 /// One of a batch's recurrent states (h or c), `[L, B, H]` row-major: plain values, or the tensor
-/// a tract step wrote, which the next step of a rollout reads as it is instead of copying it in
-/// and out again (at 1024 rows the two copies of h and c were about 3 % of a step).
+/// a tract step wrote, which the next step of a rollout reads as it is instead of copying it out
+/// and in again (at 256-1024 rows those four copies were 1-2 % of a step).
 #[derive(Clone)]
 pub enum BatchState {
     Values(Vec<f32>),
@@ -20,7 +20,7 @@ pub enum BatchState {
 impl BatchState {
     /// The tensor a step wrote, if it holds f32 values (`None`: it would not read as a state).
     pub fn from_tensor(t: TValue) -> Option<BatchState> {
-        t.try_as_plain_ram().ok()?.as_slice::<f32>().ok()?;
+        plain(&t)?;
         Some(BatchState::Tensor(t))
     }
 
