@@ -90,11 +90,14 @@ lcas() {
 # ATC: pose and tpose with rollout training over the 10 predicted seconds (validation ADE 1.31
 # against 1.70 teacher-forced); 2d teacher-forced (1.55 against 1.60 with rollout training).
 # All three with base window 4: cv4 and cv5 tie as the best cvK on the training persons (1.354
-# against constant velocity's 1.629 m).
+# against constant velocity's 1.629 m). Since session 12 also the ETH/UCY models' weight average
+# and 64 units (10 s ADE over seeds 0-2: pose 1.234 / 1.234 / 1.237 against 1.261 / 1.248 /
+# 1.247, tpose 1.250 / 1.253 / 1.244 against 1.254 / 1.269 / 1.274, 2d 1.275 / 1.274 / 1.284
+# against 1.284 / 1.281 / 1.286).
 atc() {
   local v extra
   for v in 2d pose tpose; do
-    extra=(--base-window 4)
+    extra=(--base-window 4 "${AVERAGE[@]}" "${SIZE[@]}")
     [ "$v" = 2d ] || extra+=(--rollout-steps 10 --rollout-weight 30)
     run "atc-$v" --data "$D/atc" --val-fraction 0.2 --variant "$v" --position-mode absolute \
       --utc-offset-hours 9 --layers 1 --val-obs 5 --val-pred 10 --out "models/atc-$v.onnx" \
