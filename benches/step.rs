@@ -99,6 +99,36 @@ fn time_step(m: &TractModel, b: usize, seconds: f64, passed: bool) -> (f64, usiz
     (tpose::loadgen::quantile(&mut t, 0.5), calls)
 }
 
+/// `$name` as a number, or `default` when unset or unreadable.
+fn env_number<T: std::str::FromStr>(name: &str, default: T) -> T {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+/// `$name` (default `default`) as comma-separated names, each with what `parse` makes of it; a
+/// name it does not know is reported (it is not one of `expected`) and skipped.
+fn env_names<T>(
+    name: &str,
+    default: &str,
+    expected: &str,
+    parse: impl Fn(&str) -> Option<T>,
+) -> Vec<(String, T)> {
+    std::env::var(name)
+        .unwrap_or_else(|_| default.into())
+        .split(',')
+        .filter_map(|item| {
+            let item = item.trim();
+            let parsed = parse(item);
+            if parsed.is_none() {
+                eprintln!("{name}: {item:?} is not {expected}");
+            }
+            parsed.map(|p| (item.to_string(), p))
+        })
+        .collect()
+}
+
 fn main() {
     let args: Vec<String> = std::env::args()
         .skip(1)
@@ -131,38 +161,24 @@ fn main() {
             .collect(),
         Err(_) => vec![1, 20, 256, 1024],
     };
-    let seconds: f64 = std::env::var("TPOSE_STEP_SECONDS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(0.5);
-    let plans: Vec<(String, PlanChoice)> = std::env::var("TPOSE_STEP_PLANS")
-        .unwrap_or_else(|_| "by-size".into())
-        .split(',')
-        .filter_map(|name| {
-            let name = name.trim();
-            let choice = PlanChoice::parse(name);
-            if choice.is_none() {
-                eprintln!("TPOSE_STEP_PLANS: {name:?} is not by-size, whole, cut-wide or tract");
-            }
-            choice.map(|c| (name.to_string(), c))
-        })
-        .collect();
-    let rounds: usize = std::env::var("TPOSE_STEP_ROUNDS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(1);
-    let states: Vec<(&str, bool)> = std::env::var("TPOSE_STEP_STATE")
-        .unwrap_or_else(|_| "passed".into())
-        .split(',')
-        .filter_map(|name| match name.trim() {
-            "passed" => Some(("passed", true)),
-            "copied" => Some(("copied", false)),
-            other => {
-                eprintln!("TPOSE_STEP_STATE: {other:?} is not passed or copied");
-                None
-            }
-        })
-        .collect();
+    let seconds: f64 = env_number("TPOSE_STEP_SECONDS", 0.5);
+    let rounds: usize = env_number("TPOSE_STEP_ROUNDS", 1);
+    let plans = env_names(
+        "TPOSE_STEP_PLANS",
+        "by-size",
+        "by-size, whole, cut-wide or tract",
+        PlanChoice::parse,
+    );
+    let states = env_names(
+        "TPOSE_STEP_STATE",
+        "passed",
+        "passed or copied",
+        |name| match name {
+            "passed" => Some(true),
+            "copied" => Some(false),
+            _ => None,
+        },
+    );
     println!("{}", peak_json(&isa));
     for path in models {
         let loaded: Vec<(&str, TractModel)> = plans
@@ -183,11 +199,11 @@ fn main() {
             .unwrap_or_default();
         for &b in &batches {
             for round in 0..rounds {
-                for ((name, m), &(state, passed)) in loaded
+                for ((name, m), (state, passed)) in loaded
                     .iter()
                     .flat_map(|m| states.iter().map(move |s| (m, s)))
                 {
-                    let (med, calls) = time_step(m, b, seconds, passed);
+                    let (med, calls) = time_step(m, b, seconds, *passed);
                     println!(
                         "{{\"engine\":\"tract\",\"plans\":{name:?},\"state\":{state:?},\"round\":{round},\"model\":{file:?},\"layers\":{},\"hidden\":{},\"batch\":{b},\"median_us\":{med:.1},\"calls\":{calls},\"macs_per_row\":{}}}",
                         m.layers(),

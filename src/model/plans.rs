@@ -57,19 +57,21 @@ impl PlanChoice {
 /// renames the pass, the plan is simply tract's usual one, which
 /// `plans_differ_from_tracts_usual_one` then reports.
 pub(super) fn optimized(mut typed: TypedModel, products: Products) -> TractResult<TypedModel> {
-    let mut declutter = Optimizer::declutter();
-    let passes = std::mem::take(&mut declutter.passes).into_iter();
-    let is_slice_pass = |pass: &dyn TypedPass| format!("{pass:?}") == "PushSliceUp";
-    declutter.passes = match products {
+    let cut_wide = match products {
         Products::TractUsual => return typed.into_optimized(),
-        Products::Whole => passes.filter(|p| !is_slice_pass(p.as_ref())).collect(),
-        Products::CutWide => passes
-            .map(|p| match is_slice_pass(p.as_ref()) {
-                true => Box::new(CutWideOnly(p)) as Box<dyn TypedPass>,
-                false => p,
-            })
-            .collect(),
+        Products::Whole => false,
+        Products::CutWide => true,
     };
+    let is_slice_pass = |pass: &dyn TypedPass| format!("{pass:?}") == "PushSliceUp";
+    let mut declutter = Optimizer::declutter();
+    declutter.passes = std::mem::take(&mut declutter.passes)
+        .into_iter()
+        .filter_map(|p| match (is_slice_pass(p.as_ref()), cut_wide) {
+            (false, _) => Some(p),
+            (true, true) => Some(Box::new(CutWideOnly(p)) as Box<dyn TypedPass>),
+            (true, false) => None,
+        })
+        .collect();
     declutter.session().optimize(&mut typed)?;
     typed.optimize()?;
     Ok(typed)

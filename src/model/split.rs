@@ -50,13 +50,6 @@ pub fn parts(batch: usize, threads: usize, min_rows: usize) -> usize {
     (batch / min_rows.max(1)).clamp(1, threads.max(1))
 }
 
-impl<M: StepModel + ?Sized> SplitStep<'_, M> {
-    fn parts_now(&self, batch: usize) -> usize {
-        let threads = (self.threads_now)().min(self.pool.current_num_threads() + 1);
-        parts(batch, threads, self.min_rows)
-    }
-}
-
 impl<M: StepModel + ?Sized> StepModel for SplitStep<'_, M> {
     fn input_dim(&self) -> usize {
         self.inner.input_dim()
@@ -69,10 +62,42 @@ impl<M: StepModel + ?Sized> StepModel for SplitStep<'_, M> {
     }
 
     fn step(&self, features: &[f32], batch: usize, h: &[f32], c: &[f32]) -> Result<StepOutput> {
-        let n = self.parts_now(batch);
-        if n <= 1 {
-            return self.inner.step(features, batch, h, c);
+        match self.parts_now(batch) {
+            n if n > 1 => self.split(n, features, batch, h, c),
+            _ => self.inner.step(features, batch, h, c),
         }
+    }
+
+    fn step_on(
+        &self,
+        features: &[f32],
+        batch: usize,
+        h: &BatchState,
+        c: &BatchState,
+    ) -> Result<StepOutput> {
+        // Unsplit, the inner model may read the state as it is.
+        match self.parts_now(batch) {
+            n if n > 1 => self.split(n, features, batch, h, c),
+            _ => self.inner.step_on(features, batch, h, c),
+        }
+    }
+}
+
+impl<M: StepModel + ?Sized> SplitStep<'_, M> {
+    fn parts_now(&self, batch: usize) -> usize {
+        let threads = (self.threads_now)().min(self.pool.current_num_threads() + 1);
+        parts(batch, threads, self.min_rows)
+    }
+
+    /// The step in `n` parts: the first on this thread, the others on the pool.
+    fn split(
+        &self,
+        n: usize,
+        features: &[f32],
+        batch: usize,
+        h: &[f32],
+        c: &[f32],
+    ) -> Result<StepOutput> {
         let (f, l, hd) = (self.input_dim(), self.layers(), self.hidden());
         if features.len() != batch * f || h.len() != l * batch * hd || c.len() != h.len() {
             return Err(Error::Inference(format!(
@@ -124,20 +149,6 @@ impl<M: StepModel + ?Sized> StepModel for SplitStep<'_, M> {
             h: out_h.into(),
             c: out_c.into(),
         })
-    }
-
-    fn step_on(
-        &self,
-        features: &[f32],
-        batch: usize,
-        h: &BatchState,
-        c: &BatchState,
-    ) -> Result<StepOutput> {
-        // Unsplit, the inner model may read the state as it is.
-        if self.parts_now(batch) <= 1 {
-            return self.inner.step_on(features, batch, h, c);
-        }
-        self.step(features, batch, h, c)
     }
 }
 

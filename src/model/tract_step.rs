@@ -229,7 +229,7 @@ impl StepModel for TractModel {
     }
 
     fn step(&self, features: &[f32], batch: usize, h: &[f32], c: &[f32]) -> Result<StepOutput> {
-        self.run(features, batch, StateIn::Values(h), StateIn::Values(c))
+        self.run(features, batch, [h, c], [None, None])
     }
 
     fn step_on(
@@ -239,35 +239,26 @@ impl StepModel for TractModel {
         h: &BatchState,
         c: &BatchState,
     ) -> Result<StepOutput> {
-        self.run(features, batch, StateIn::Batch(h), StateIn::Batch(c))
-    }
-}
-
-/// A state to feed a step: values to copy in, or a state a step returned (read as it is when it
-/// is a tensor of the step's shape).
-enum StateIn<'a> {
-    Values(&'a [f32]),
-    Batch(&'a BatchState),
-}
-
-impl StateIn<'_> {
-    fn len(&self) -> usize {
-        match self {
-            StateIn::Values(v) => v.len(),
-            StateIn::Batch(b) => b.len(),
-        }
-    }
-
-    fn into_tvalue(self, shape: &[usize]) -> Result<TValue> {
-        match self {
-            StateIn::Values(v) => tensor(shape, v),
-            StateIn::Batch(b) => b.as_tensor(shape).map_or_else(|| tensor(shape, b), Ok),
-        }
+        let shape = [self.layers(), batch, self.hidden()];
+        self.run(
+            features,
+            batch,
+            [h, c],
+            [h.as_tensor(&shape), c.as_tensor(&shape)],
+        )
     }
 }
 
 impl TractModel {
-    fn run(&self, features: &[f32], batch: usize, h: StateIn, c: StateIn) -> Result<StepOutput> {
+    /// One step from the state's values, or from tensors of the step's shape where a state
+    /// already is one (`written`, read as it is).
+    fn run(
+        &self,
+        features: &[f32],
+        batch: usize,
+        [h, c]: [&[f32]; 2],
+        [h_written, c_written]: [Option<TValue>; 2],
+    ) -> Result<StepOutput> {
         let (f, l, hd) = (self.input_dim(), self.layers(), self.hidden());
         let state = l * batch * hd;
         if batch == 0 || features.len() != batch * f || h.len() != state || c.len() != state {
@@ -279,10 +270,13 @@ impl TractModel {
                 c.len()
             )));
         }
+        let state_in = |values: &[f32], written: Option<TValue>| {
+            written.map_or_else(|| tensor(&[l, batch, hd], values), Ok)
+        };
         let inputs = tvec![
             tensor(&[batch, f], features)?,
-            h.into_tvalue(&[l, batch, hd])?,
-            c.into_tvalue(&[l, batch, hd])?,
+            state_in(h, h_written)?,
+            state_in(c, c_written)?,
         ];
         let plan = self.plans.for_batch(batch);
         let me = std::thread::current().id();
