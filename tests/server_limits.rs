@@ -132,6 +132,107 @@ async fn sessions_are_independent_and_bad_input_stays_in_band() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn far_apart_times_are_a_restart_and_out_of_range_values_are_refused() {
+    let server = start(config()).await;
+    let mut c = server.client().await;
+    let tracks = zara1();
+    let tr = long_track(&tracks);
+    let recent = &tr.poses[..12];
+    let o = opts(12, 20, api::RolloutMode::Sampled);
+    let request = |history: Vec<api::TimedPose>| api::PredictRequest {
+        options: o.clone(),
+        track_id: "p".into(),
+        history,
+    };
+    let mut c2 = c.clone();
+    let mut predict = async move |history: Vec<api::TimedPose>| {
+        c2.predict(request(history))
+            .await
+            .map(|r| r.into_inner().prediction.unwrap_or_default())
+    };
+    let alone = predict(timed(recent))
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
+    // The same poses after one seen 1e9 s earlier: a restart, not 2.5e9 grid points to replay
+    // (which once took the server down with them).
+    let mut far = timed(&recent[..1]);
+    far[0].t -= 1e9;
+    far.extend(timed(recent));
+    let after_gap = predict(far).await.unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(after_gap.steps, alone.steps);
+    assert_eq!(after_gap.observed_steps, alone.observed_steps);
+
+    // A re-warm history with the same gap inside, and one that ends 1e9 s before its frame.
+    let (last, before) = recent.split_last().unwrap_or_else(|| panic!("empty"));
+    let rewarm = |id: &str, history: Vec<api::TimedPose>| api::Observation {
+        history,
+        ..obs(id, last)
+    };
+    let mut gap_inside = timed(&recent[..1]);
+    gap_inside[0].t -= 1e9;
+    gap_inside.extend(timed(before));
+    let mut gap_before_frame = timed(before);
+    for h in &mut gap_before_frame {
+        h.t -= 1e9;
+    }
+    let good = |i: usize| obs("good", &recent[i]);
+    let bad_x = api::Observation {
+        x: 1e9,
+        ..obs("far", last)
+    };
+    let r = stream(
+        &mut c,
+        vec![
+            frame(recent[10].t, vec![good(10)], o.clone()),
+            frame(
+                last.t,
+                vec![
+                    good(11),
+                    rewarm("p", gap_inside),
+                    rewarm("before", gap_before_frame),
+                    bad_x,
+                ],
+                None,
+            ),
+            frame(1.7e12, vec![good(11)], None),
+        ],
+    )
+    .await;
+    assert_eq!(prediction(&r[1].results[1]).steps, alone.steps);
+    assert_eq!(error_code(&r[1].results[2]), Code::WarmingUp);
+    assert_eq!(error_code(&r[1].results[3]), Code::InvalidPose);
+    assert!(
+        matches!(&r[1].results[3].result, Some(R::Error(e)) if e.message.contains("x = 1000000000 m is beyond")),
+        "{:?}",
+        r[1].results[3]
+    );
+    let e = r[2].frame_error.clone().unwrap_or_default();
+    assert_eq!(e.code, Code::InvalidPose as i32);
+    assert!(e.message.contains("milliseconds"), "{}", e.message);
+
+    // Predict names the pose whose time is out of range; the server still answers as before.
+    let mut ms = timed(&recent[..2]);
+    ms[1].t = 1.7e12;
+    let status = predict(ms)
+        .await
+        .err()
+        .unwrap_or_else(|| panic!("accepted"));
+    assert_eq!(status.code(), tonic::Code::InvalidArgument);
+    assert!(
+        status
+            .message()
+            .contains("history[1].t = 1700000000000 is beyond"),
+        "{}",
+        status.message()
+    );
+    let again = predict(timed(recent))
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(again.steps, alone.steps);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn limits_answer_with_the_limit_named() {
     let mut cfg = config();
     cfg.limits.max_sessions = 1;

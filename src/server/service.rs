@@ -12,6 +12,7 @@ use tracing::{Instrument, info_span};
 
 use super::session::Session;
 use super::state::AppState;
+use super::validate::bad_time;
 use crate::api;
 
 /// The `tpose.v1.Predictor` service.
@@ -167,6 +168,13 @@ impl api::predictor_server::Predictor for PredictorService {
                 "history is empty: send the track's recent poses",
             ));
         };
+        if let Some(m) = bad_time(last.t) {
+            code("InvalidArgument");
+            return Err(Status::invalid_argument(format!(
+                "history[{}].t {m}",
+                history.len()
+            )));
+        }
         // The same path as a Track stream's first frame with a re-warm history.
         let frame = api::TrackRequest {
             options: req.options,

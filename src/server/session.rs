@@ -10,7 +10,7 @@ use super::answer::prediction;
 use super::options::Options;
 use super::state::AppState;
 use super::track::{TrackState, new_grid_poses};
-use super::validate::{bad_pose, rewarm_history};
+use super::validate::{bad_pose, bad_time, rewarm_history};
 use crate::api;
 use crate::api::error::Code;
 use crate::calibration::last_speed;
@@ -110,8 +110,8 @@ impl Session {
         if first {
             self.defaults = opts.clone();
         }
-        if !req.stamp.is_finite() {
-            resp.frame_error = Some(error(Code::InvalidPose, format!("stamp is {}", req.stamp)));
+        if let Some(m) = bad_time(req.stamp) {
+            resp.frame_error = Some(error(Code::InvalidPose, format!("stamp {m}")));
             return resp;
         }
         let max_poses = cfg.limits.max_frame_poses;
@@ -230,14 +230,18 @@ impl Session {
                         continue;
                     }
                     new_tracks += 1;
-                    let history =
-                        match rewarm_history(&o.history, req.stamp, cfg.limits.max_history) {
-                            Ok(h) => h,
-                            Err(m) => {
-                                fail(results, Code::InvalidPose, m);
-                                continue;
-                            }
-                        };
+                    let history = match rewarm_history(
+                        &o.history,
+                        req.stamp,
+                        cfg.limits.max_history,
+                        cfg.max_gap_s,
+                    ) {
+                        Ok(h) => h,
+                        Err(m) => {
+                            fail(results, Code::InvalidPose, m);
+                            continue;
+                        }
+                    };
                     // Replay the re-warm history (if any) as if it had been streamed, then this pose.
                     let mut feed: Vec<Pose> = Vec::new();
                     let mut last: Option<Observation> = None;

@@ -3,13 +3,22 @@
 use crate::api;
 use crate::track::Observation;
 
-/// What is wrong with a pose, if anything (NaN or infinite values).
+/// The largest |x| or |y| accepted (m): room for UTM northings and Earth-centred frames, while
+/// the sample statistics keep millimetres (an f64 near 1e8 resolves 15 nm).
+pub const MAX_COORDINATE_M: f64 = 1e8;
+/// The largest |t| accepted (s): Unix time in seconds until the year 2286. Milliseconds or
+/// nanoseconds sent as seconds are refused here, rather than every frame restarting its tracks.
+pub const MAX_TIME_S: f64 = 1e10;
+
+/// What is wrong with a pose, if anything (NaN, infinite or out-of-range values).
 pub(crate) fn bad_pose(x: f64, y: f64, yaw: Option<f64>) -> Option<String> {
-    if !x.is_finite() {
-        return Some(format!("x is {x}"));
-    }
-    if !y.is_finite() {
-        return Some(format!("y is {y}"));
+    for (name, v) in [("x", x), ("y", y)] {
+        if !v.is_finite() {
+            return Some(format!("{name} is {v}"));
+        }
+        if v.abs() > MAX_COORDINATE_M {
+            return Some(format!("{name} = {v} m is beyond ±{MAX_COORDINATE_M:e} m"));
+        }
     }
     match yaw {
         Some(v) if !v.is_finite() => Some(format!("yaw is {v}")),
@@ -17,11 +26,25 @@ pub(crate) fn bad_pose(x: f64, y: f64, yaw: Option<f64>) -> Option<String> {
     }
 }
 
-/// Checks a re-warm history: finite, increasing, before the frame, not too long.
+/// What is wrong with a time (s), if anything.
+pub(crate) fn bad_time(t: f64) -> Option<String> {
+    if !t.is_finite() {
+        return Some(format!("is {t}"));
+    }
+    (t.abs() > MAX_TIME_S).then(|| {
+        format!("= {t} is beyond ±{MAX_TIME_S:e} s: times are seconds (milliseconds sent?)")
+    })
+}
+
+/// Checks a re-warm history: finite, increasing, before the frame, not too long. Returns the
+/// poses after its last gap longer than `max_gap_s` (none if the frame itself comes after such a
+/// gap), as a stream with that gap would have restarted the track; so a replay spans at most
+/// `max` gaps of `max_gap_s`, however far apart the times are.
 pub(crate) fn rewarm_history(
     h: &[api::TimedPose],
     stamp: f64,
     max: usize,
+    max_gap_s: f64,
 ) -> Result<Vec<Observation>, String> {
     if h.len() > max {
         return Err(format!(
@@ -31,8 +54,8 @@ pub(crate) fn rewarm_history(
     }
     let mut out: Vec<Observation> = Vec::with_capacity(h.len());
     for (i, p) in h.iter().enumerate() {
-        if !p.t.is_finite() {
-            return Err(format!("history[{i}].t is {}", p.t));
+        if let Some(m) = bad_time(p.t) {
+            return Err(format!("history[{i}].t {m}"));
         }
         if let Some(m) = bad_pose(p.x, p.y, p.yaw) {
             return Err(format!("history[{i}]: {m}"));
@@ -50,5 +73,14 @@ pub(crate) fn rewarm_history(
             yaw: p.yaw,
         });
     }
+    let restart = out
+        .iter()
+        .map(|o| o.t)
+        .chain([stamp])
+        .collect::<Vec<_>>()
+        .windows(2)
+        .rposition(|w| w[1] - w[0] > max_gap_s)
+        .map_or(0, |i| i + 1);
+    out.drain(..restart);
     Ok(out)
 }
