@@ -282,6 +282,52 @@ async fn limits_answer_with_the_limit_named() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_answer_over_max_response_bytes_is_refused_whole() {
+    let mut cfg = config();
+    cfg.limits.max_response_bytes = 64 << 10;
+    let server = start(cfg).await;
+    let mut c = server.client().await;
+    let at = |t: f64| -> Vec<api::Observation> {
+        (0..25)
+            .map(|i| obs(&format!("p{i}"), &Pose::new(t, t, i as f64, 0.0)))
+            .collect()
+    };
+    let with_samples = api::PredictionOptions {
+        return_samples: Some(true),
+        ..opts(12, 20, api::RolloutMode::Sampled).unwrap_or_default()
+    };
+    let r = stream(
+        &mut c,
+        vec![
+            frame(0.0, at(0.0), opts(12, 20, api::RolloutMode::Sampled)),
+            // 25 tracks × 20 samples × 12 steps: about 250 KB.
+            api::TrackRequest {
+                options: Some(with_samples),
+                ..frame(0.4, at(0.4), None)
+            },
+            // The same frame without the samples: the refused one consumed nothing.
+            frame(0.4, at(0.4), None),
+        ],
+    )
+    .await;
+    let e = r[1].frame_error.clone().unwrap_or_default();
+    assert_eq!(e.code, Code::LimitExceeded as i32);
+    assert!(
+        e.message
+            .contains("limit limits.max_response_bytes = 65536"),
+        "{}",
+        e.message
+    );
+    assert!(r[1].results.is_empty());
+    assert_eq!(r[2].results.len(), 25);
+    for res in &r[2].results {
+        let p = prediction(res);
+        assert_eq!((p.steps.len(), p.samples.len()), (12, 0));
+    }
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_message_over_max_message_bytes_names_the_limit() {
     let mut cfg = config();
     cfg.limits.max_message_bytes = 65536;

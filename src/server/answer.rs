@@ -9,6 +9,29 @@ use crate::forecast::summarize;
 use crate::model::ModelMeta;
 use crate::rollout::{RolloutMode, TrackRollout};
 
+/// Encoded bytes of one `PredictedStep` at most: ten doubles (tag + 8 bytes) and its own tag and
+/// length.
+const STEP_BYTES: usize = 10 * 9 + 2;
+/// Encoded bytes of one sampled `TimedPose` at most: four doubles, tag and length.
+const SAMPLE_POSE_BYTES: usize = 4 * 9 + 2;
+/// Encoded bytes of a result besides its id, model name, steps and samples, at most: the
+/// message headers, `dt`, `observed_steps`, or an error's code and message instead.
+const RESULT_BYTES: usize = 384;
+
+/// An upper bound on the encoded size of the answer to `req` under `opts`, known before any of
+/// it is computed, so that a frame whose answer no client could decode is refused whole.
+pub(crate) fn response_bound(req: &api::TrackRequest, opts: &Options) -> usize {
+    let h = opts.horizon;
+    let samples = if opts.return_samples && matches!(opts.mode, RolloutMode::Sampled { .. }) {
+        opts.mode.trajectories() * (4 + h * SAMPLE_POSE_BYTES)
+    } else {
+        0
+    };
+    let per_track = RESULT_BYTES + opts.model.len() + h * STEP_BYTES + samples;
+    let ids: usize = req.poses.iter().map(|o| o.track_id.len()).sum();
+    64 + req.frame_id.len() + ids + req.poses.len() * per_track
+}
+
 /// The API form of one track's rollout; `speed` is the track's last observed speed (m/s) and
 /// `smoothed` whether the jitter gate smoothed its history, which pick the class of its regions.
 pub(crate) fn prediction(
@@ -81,5 +104,86 @@ pub(crate) fn prediction(
         steps,
         samples,
         observed_steps: steps_seen,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use prost::Message;
+
+    #[test]
+    fn the_bound_holds_for_the_largest_answer() {
+        let opts = Options {
+            horizon: 50,
+            samples: 100,
+            return_samples: true,
+            seed: 1,
+            model: "a-model-name".into(),
+            mode: RolloutMode::Sampled { samples: 100 },
+        };
+        // Every field nonzero and of full length, as no real answer is.
+        let v = -1.234_567_890_123e300;
+        let step = api::PredictedStep {
+            t: v,
+            x: v,
+            y: v,
+            yaw: v,
+            cov_xx: v,
+            cov_xy: v,
+            cov_yy: v,
+            yaw_spread: v,
+            region_radius_1sigma: v,
+            region_radius_2sigma: v,
+        };
+        let pose = api::TimedPose {
+            t: v,
+            x: v,
+            y: v,
+            yaw: Some(v),
+        };
+        let id = "x".repeat(128);
+        let result = api::TrackResult {
+            track_id: id.clone(),
+            result: Some(api::track_result::Result::Prediction(api::Prediction {
+                model: opts.model.clone(),
+                dt: v,
+                steps: vec![step; 50],
+                samples: vec![
+                    api::Trajectory {
+                        poses: vec![pose; 50]
+                    };
+                    100
+                ],
+                observed_steps: u32::MAX,
+            })),
+        };
+        let poses: Vec<api::Observation> = (0..3)
+            .map(|_| api::Observation {
+                track_id: id.clone(),
+                ..Default::default()
+            })
+            .collect();
+        let req = api::TrackRequest {
+            poses,
+            frame_id: "f".repeat(300),
+            ..Default::default()
+        };
+        let resp = api::TrackResponse {
+            frame_id: req.frame_id.clone(),
+            stamp: v,
+            results: vec![result; 3],
+            frame_error: None,
+        };
+        let bound = response_bound(&req, &opts);
+        assert!(
+            resp.encoded_len() <= bound,
+            "{} > {bound}",
+            resp.encoded_len()
+        );
+        assert!(
+            resp.encoded_len() * 11 / 10 > bound,
+            "a loose bound: {bound}"
+        );
     }
 }

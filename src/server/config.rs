@@ -28,6 +28,9 @@ pub struct Limits {
     /// Largest request message (bytes): a frame of `max_frame_poses` tracks, each re-warmed with
     /// `max_history` poses, is about 8 MB, over gRPC's usual 4 MiB.
     pub max_message_bytes: usize,
+    /// Largest answer (bytes) a frame may need: gRPC clients decode 4 MiB unless told more, and
+    /// a bigger answer would break the client's stream rather than the frame.
+    pub max_response_bytes: usize,
 }
 
 impl Default for Limits {
@@ -40,6 +43,7 @@ impl Default for Limits {
             max_frame_poses: 1024,
             max_history: 200,
             max_message_bytes: 16 << 20,
+            max_response_bytes: 4 << 20,
         }
     }
 }
@@ -197,6 +201,7 @@ impl ServerConfig {
             ("limits.max_samples", l.max_samples),
             ("limits.max_frame_poses", l.max_frame_poses),
             ("limits.max_message_bytes", l.max_message_bytes),
+            ("limits.max_response_bytes", l.max_response_bytes),
             ("inference_threads", self.inference_threads),
             ("ring_len", self.ring_len),
         ] {

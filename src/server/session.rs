@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use tokio::time::Instant;
 
-use super::answer::prediction;
+use super::answer::{prediction, response_bound};
 use super::options::Options;
 use super::state::AppState;
 use super::track::{TrackState, new_grid_poses};
@@ -120,6 +120,20 @@ impl Session {
                 Code::LimitExceeded,
                 format!(
                     "{} poses in one frame: limit max_frame_poses = {max_poses}",
+                    req.poses.len()
+                ),
+            ));
+            return resp;
+        }
+        let max_bytes = cfg.limits.max_response_bytes;
+        let bound = response_bound(&req, &opts);
+        if bound > max_bytes {
+            resp.frame_error = Some(error(
+                Code::LimitExceeded,
+                format!(
+                    "the answer to {} poses could take {bound} bytes: limit \
+                     limits.max_response_bytes = {max_bytes}; ask fewer steps or samples, leave \
+                     return_samples off or split the frame",
                     req.poses.len()
                 ),
             ));
