@@ -347,3 +347,55 @@ async fn a_base_window_model_streamed_pose_by_pose_is_the_offline_one() {
     }
     server.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn gzip_frames_and_answers_equal_plain_ones() {
+    use tonic::codec::CompressionEncoding::Gzip;
+    let tracks = zara1();
+    let hist = &long_track(&tracks).poses[..12];
+    let o = opts(12, 20, api::RolloutMode::Sampled);
+    let request = || api::PredictRequest {
+        options: o.clone(),
+        track_id: "g".into(),
+        history: timed(hist),
+    };
+    let plain_server = start(config()).await;
+    let mut plain = plain_server.client().await;
+    let expected = plain
+        .predict(request())
+        .await
+        .unwrap_or_else(|e| panic!("{e}"))
+        .into_inner();
+    let streamed = stream(&mut plain, track_frames("g", hist, o.clone())).await;
+    // A client that compresses its requests, against the default server: understood, and
+    // answered plainly although the client accepts gzip.
+    let mut zipping = plain.clone().send_compressed(Gzip).accept_compressed(Gzip);
+    let r = zipping
+        .predict(request())
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(r.metadata().get("grpc-encoding"), None);
+    assert_eq!(r.into_inner(), expected);
+    assert_eq!(
+        stream(&mut zipping, track_frames("g", hist, o.clone())).await,
+        streamed
+    );
+    plain_server.stop().await;
+
+    // With compress_answers the answers go out in gzip, to clients that accept it.
+    let mut cfg = config();
+    cfg.compress_answers = true;
+    let server = start(cfg).await;
+    let mut c = server.client().await.accept_compressed(Gzip);
+    let r = c.predict(request()).await.unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(
+        r.metadata().get("grpc-encoding").map(|v| v.as_bytes()),
+        Some(&b"gzip"[..])
+    );
+    assert_eq!(r.into_inner(), expected);
+    assert_eq!(
+        stream(&mut c, track_frames("g", hist, o.clone())).await,
+        streamed
+    );
+    server.stop().await;
+}

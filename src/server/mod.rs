@@ -19,6 +19,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use tokio::net::TcpListener;
+use tonic::codec::CompressionEncoding;
 
 use crate::api;
 use crate::error::{Error, Result};
@@ -31,6 +32,18 @@ pub const SERVICE_NAME: &str = "tpose.v1.Predictor";
 async fn set_health(h: &tonic_health::server::HealthReporter, status: tonic_health::ServingStatus) {
     h.set_service_status("", status).await;
     h.set_service_status(SERVICE_NAME, status).await;
+}
+
+/// The predictor service, answering in gzip clients that accept it when `on`.
+fn compression<T: api::predictor_server::Predictor>(
+    svc: api::predictor_server::PredictorServer<T>,
+    on: bool,
+) -> api::predictor_server::PredictorServer<T> {
+    if on {
+        svc.send_compressed(CompressionEncoding::Gzip)
+    } else {
+        svc
+    }
 }
 
 /// Serves until `shutdown` resolves; see the module documentation.
@@ -94,7 +107,16 @@ pub async fn serve(
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)
         .add_service(
-            api::predictor_server::PredictorServer::new(svc).max_decoding_message_size(max_message),
+            // Clients that compress their frames (grpcio's `compression=Gzip`, grpc-go's
+            // `UseCompressor(gzip)`) are understood; answers go out compressed only where the
+            // configuration asks for it, since the client's offer alone would cost every stream
+            // the server's CPU.
+            compression(
+                api::predictor_server::PredictorServer::new(svc)
+                    .max_decoding_message_size(max_message)
+                    .accept_compressed(CompressionEncoding::Gzip),
+                state.cfg.compress_answers,
+            ),
         )
         // Without TCP_NODELAY a small answer waits for the client's delayed ACK: 40 ms tails.
         .serve_with_incoming_shutdown(

@@ -67,6 +67,9 @@ def main():
     pr = stub.Predict(pb.PredictRequest(track_id="walker", history=hist))
     last = pr.prediction.steps[-1]
     assert last.x > 3.5, f"a walker along +x keeps walking: {last.x}"
+    # A client that compresses its calls gets the same answer.
+    zipped = rpc.PredictorStub(grpc.insecure_channel(addr, compression=grpc.Compression.Gzip))
+    assert zipped.Predict(pb.PredictRequest(track_id="walker", history=hist)) == pr
     try:
         stub.Predict(pb.PredictRequest(track_id="x", history=[]))
         raise AssertionError("empty history accepted")
