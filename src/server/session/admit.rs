@@ -1,0 +1,159 @@
+//! Admitting a frame's poses: each checked (id, duplicates, values, time, the session's track
+//! limit, a re-warm history) and turned into a job with the grid poses the model must see, or an
+//! in-band error for that track alone.
+
+use std::collections::HashSet;
+
+use tokio::time::Instant;
+
+use super::{Job, MAX_TRACK_ID_BYTES, Session, error};
+use crate::api;
+use crate::api::error::Code;
+use crate::pose::Pose;
+use crate::server::options::Options;
+use crate::server::track::{TrackState, new_grid_poses};
+use crate::server::validate::{bad_pose, rewarm_history};
+use crate::track::Observation;
+
+impl Session {
+    /// Checks every pose; returns the jobs of the valid ones and writes errors for the others.
+    pub(super) fn admit(
+        &mut self,
+        req: &api::TrackRequest,
+        opts: &Options,
+        now: Instant,
+        results: &mut [api::TrackResult],
+    ) -> Vec<Job> {
+        let cfg = &self.state.cfg;
+        let Some(model) = self.state.registry.get(Some(&opts.model)) else {
+            return Vec::new();
+        };
+        let dt = model.meta().dt;
+        let min_step = 0.2 * dt;
+        let mut seen = HashSet::new();
+        let mut jobs = Vec::new();
+        let mut new_tracks = 0usize;
+        for (i, o) in req.poses.iter().enumerate() {
+            let fail = |results: &mut [api::TrackResult], code: Code, m: String| {
+                results[i].result = Some(api::track_result::Result::Error(error(code, m)));
+            };
+            if o.track_id.is_empty() || o.track_id.len() > MAX_TRACK_ID_BYTES {
+                fail(
+                    results,
+                    Code::InvalidPose,
+                    format!("track_id must be 1..={MAX_TRACK_ID_BYTES} bytes"),
+                );
+                continue;
+            }
+            if !seen.insert(o.track_id.as_str()) {
+                fail(
+                    results,
+                    Code::DuplicateTrack,
+                    format!("track `{}` appears twice in the frame", o.track_id),
+                );
+                continue;
+            }
+            if let Some(bad) = bad_pose(o.x, o.y, o.yaw) {
+                fail(results, Code::InvalidPose, bad);
+                continue;
+            }
+            let obs = Observation {
+                t: req.stamp,
+                x: o.x,
+                y: o.y,
+                yaw: o.yaw,
+            };
+            let existing = self
+                .tracks
+                .get(&o.track_id)
+                .filter(|t| req.stamp - t.last_obs.t <= cfg.max_gap_s);
+            let mut track = match existing {
+                Some(t) if req.stamp <= t.last_obs.t => {
+                    fail(
+                        results,
+                        Code::TimeNotIncreasing,
+                        format!(
+                            "stamp {} is not after this track's last {}",
+                            req.stamp, t.last_obs.t
+                        ),
+                    );
+                    continue;
+                }
+                Some(t) => t.clone(),
+                None => {
+                    let limit = cfg.limits.max_tracks_per_session;
+                    if !self.tracks.contains_key(&o.track_id)
+                        && self.tracks.len() + new_tracks >= limit
+                    {
+                        fail(
+                            results,
+                            Code::LimitExceeded,
+                            format!("limit max_tracks_per_session = {limit} reached"),
+                        );
+                        continue;
+                    }
+                    new_tracks += 1;
+                    let history = match rewarm_history(
+                        &o.history,
+                        req.stamp,
+                        cfg.limits.max_history,
+                        cfg.max_gap_s,
+                    ) {
+                        Ok(h) => h,
+                        Err(m) => {
+                            fail(results, Code::InvalidPose, m);
+                            continue;
+                        }
+                    };
+                    // Replay the re-warm history (if any) as if it had been streamed, then this pose.
+                    let mut feed: Vec<Pose> = Vec::new();
+                    let mut last: Option<Observation> = None;
+                    for h in history.iter().chain([&obs]) {
+                        let g = new_grid_poses(last.as_ref(), feed.last(), h, dt, min_step);
+                        feed.extend(g);
+                        last = Some(*h);
+                    }
+                    let track = TrackState::new(&opts.model, obs, now);
+                    jobs.push(Job {
+                        index: i,
+                        id: o.track_id.clone(),
+                        start: None,
+                        feed,
+                        track,
+                    });
+                    continue;
+                }
+            };
+            let last_grid = track.last_grid().copied();
+            let feed_new = new_grid_poses(
+                Some(&track.last_obs),
+                last_grid.as_ref(),
+                &obs,
+                dt,
+                min_step,
+            );
+            track.last_obs = obs;
+            track.seen = now;
+            // A state of another model is rebuilt from the ring of grid poses.
+            let (start, feed) = if track.model != opts.model || track.warm.is_none() {
+                track.model = opts.model.clone();
+                track.warm = None;
+                let mut all: Vec<Pose> = track.ring.iter().copied().collect();
+                track.ring.clear();
+                track.grid_steps = 0;
+                all.extend(feed_new);
+                (None, all)
+            } else {
+                (track.warm.clone(), feed_new)
+            };
+            jobs.push(Job {
+                index: i,
+                id: o.track_id.clone(),
+                start,
+                feed,
+                track,
+            });
+        }
+        jobs
+    }
+}

@@ -1,0 +1,181 @@
+//! A session: one client's stream of frames and its tracks. `process` answers one frame
+//! (`admit` turns its poses into jobs, `run` puts them through the model) on an inference
+//! thread, never on tokio's workers.
+
+mod admit;
+mod run;
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use tokio::time::Instant;
+
+use super::answer::response_bound;
+use super::options::Options;
+use super::state::AppState;
+use super::track::TrackState;
+use super::validate::bad_time;
+use crate::api;
+use crate::api::error::Code;
+use crate::data::split::fnv1a;
+use crate::pose::Pose;
+use crate::rollout::WarmState;
+
+/// A step is split over idle inference threads only in parts of at least this many rows of a
+/// one-layer model (a model of L layers: a L-th of it, its rows cost L times as much). A
+/// hand-over costs about what 10-15 one-layer rows of compute do, so one track's 20 samples stay
+/// whole (split in the one-layer model, its p50 was 2.6 ms against 2.0, on an Intel Xeon with two
+/// cores); the three-layer model splits from 22 rows, two tracks' samples.
+pub const MIN_ROWS_PER_THREAD: usize = 32;
+
+/// Longest track id accepted.
+pub const MAX_TRACK_ID_BYTES: usize = 128;
+
+fn error(code: Code, message: impl Into<String>) -> api::Error {
+    api::Error {
+        code: code as i32,
+        message: message.into(),
+    }
+}
+
+/// One client's session.
+#[derive(Debug)]
+pub struct Session {
+    state: Arc<AppState>,
+    tracks: HashMap<String, TrackState>,
+    defaults: Options,
+    frames: u64,
+}
+
+/// A pose of the frame that passed validation, with what the model must see.
+struct Job {
+    index: usize,
+    id: String,
+    /// The grid poses to feed, and the state to feed them from.
+    start: Option<WarmState>,
+    feed: Vec<Pose>,
+    track: TrackState,
+}
+
+impl Session {
+    pub fn new(state: Arc<AppState>) -> Self {
+        let defaults = Options::defaults(&state.cfg, &state.registry);
+        Session {
+            state,
+            tracks: HashMap::new(),
+            defaults,
+            frames: 0,
+        }
+    }
+
+    pub fn track_count(&self) -> usize {
+        self.tracks.len()
+    }
+
+    fn set_tracks_gauge(&self, before: usize) {
+        self.state
+            .metrics
+            .tracks
+            .add(self.tracks.len() as i64 - before as i64);
+    }
+
+    /// Answers one frame. Nothing a client sends makes it panic; errors are in-band.
+    pub fn process(&mut self, req: api::TrackRequest, now: Instant) -> api::TrackResponse {
+        let before = self.tracks.len();
+        let resp = self.process_inner(req, now);
+        self.set_tracks_gauge(before);
+        resp
+    }
+
+    fn process_inner(&mut self, req: api::TrackRequest, now: Instant) -> api::TrackResponse {
+        let cfg = &self.state.cfg;
+        let first = self.frames == 0;
+        self.frames += 1;
+        let mut resp = api::TrackResponse {
+            frame_id: req.frame_id.clone(),
+            stamp: req.stamp,
+            results: Vec::new(),
+            frame_error: None,
+        };
+        let opts = match self
+            .defaults
+            .overlay(req.options.as_ref(), cfg, &self.state.registry)
+        {
+            Ok(o) => o,
+            Err(m) => {
+                resp.frame_error = Some(error(Code::InvalidOptions, m));
+                return resp;
+            }
+        };
+        if first {
+            self.defaults = opts.clone();
+        }
+        if let Some(m) = bad_time(req.stamp) {
+            resp.frame_error = Some(error(Code::InvalidPose, format!("stamp {m}")));
+            return resp;
+        }
+        let max_poses = cfg.limits.max_frame_poses;
+        if req.poses.len() > max_poses {
+            resp.frame_error = Some(error(
+                Code::LimitExceeded,
+                format!(
+                    "{} poses in one frame: limit max_frame_poses = {max_poses}",
+                    req.poses.len()
+                ),
+            ));
+            return resp;
+        }
+        let max_bytes = cfg.limits.max_response_bytes;
+        let bound = response_bound(&req, &opts);
+        if bound > max_bytes {
+            resp.frame_error = Some(error(
+                Code::LimitExceeded,
+                format!(
+                    "the answer to {} poses could take {bound} bytes: limit \
+                     limits.max_response_bytes = {max_bytes}; ask fewer steps or samples, leave \
+                     return_samples off or split the frame",
+                    req.poses.len()
+                ),
+            ));
+            return resp;
+        }
+        for id in &req.ended_track_ids {
+            self.tracks.remove(id);
+        }
+        let ttl = std::time::Duration::from_secs_f64(cfg.track_ttl_s);
+        self.tracks.retain(|_, t| now.duration_since(t.seen) <= ttl);
+        resp.results = req
+            .poses
+            .iter()
+            .map(|o| api::TrackResult {
+                track_id: o.track_id.clone(),
+                result: None,
+            })
+            .collect();
+        let jobs = self.admit(&req, &opts, now, &mut resp.results);
+        self.run(jobs, &opts, &mut resp.results);
+        for r in &resp.results {
+            if let Some(api::track_result::Result::Error(e)) = &r.result {
+                let code = Code::try_from(e.code).map_or("unknown", |c| c.as_str_name());
+                self.state
+                    .metrics
+                    .track_errors
+                    .with_label_values(&[code])
+                    .inc();
+            }
+        }
+        resp
+    }
+}
+
+impl Drop for Session {
+    fn drop(&mut self) {
+        self.state.metrics.tracks.sub(self.tracks.len() as i64);
+    }
+}
+
+/// The seed of one track's sampling: the request's seed and the track id, so that a track's
+/// prediction does not depend on which other tracks share its frame.
+pub fn track_seed(seed: u64, track_id: &str) -> u64 {
+    seed ^ fnv1a(track_id)
+}

@@ -1,0 +1,136 @@
+//! Running a frame's jobs through the model: new grid poses fed in one batched call per step,
+//! every warm track's rollout in one batched call per step, and the states committed.
+
+use super::{Job, MIN_ROWS_PER_THREAD, Session, error, track_seed};
+use crate::api;
+use crate::api::error::Code;
+use crate::calibration::last_speed;
+use crate::model::SplitStep;
+use crate::pose::Pose;
+use crate::rollout::{RolloutOptions, WarmState, advance, rollout_full};
+use crate::server::answer::prediction;
+use crate::server::metrics::Timed;
+use crate::server::options::Options;
+
+impl Session {
+    /// Feeds the new grid poses of every job through the model (one batched call per step),
+    /// predicts every warm track (one batched call per step), and commits the states.
+    pub(super) fn run(
+        &mut self,
+        mut jobs: Vec<Job>,
+        opts: &Options,
+        results: &mut [api::TrackResult],
+    ) {
+        let Some(model) = self.state.registry.get(Some(&opts.model)).cloned() else {
+            return;
+        };
+        let meta = model.meta();
+        // This frame holds one inference permit; each one free is an idle core.
+        let inference = &self.state.inference;
+        let threads_now = || inference.available_permits() + 1;
+        let split = SplitStep {
+            inner: &model.model,
+            pool: &self.state.pool,
+            min_rows: if self.state.cfg.split_steps {
+                MIN_ROWS_PER_THREAD.div_ceil(meta.layers.max(1))
+            } else {
+                usize::MAX
+            },
+            threads_now: &threads_now,
+        };
+        let timed = Timed {
+            inner: &split,
+            metrics: &self.state.metrics,
+        };
+        let ring_len = self.state.cfg.ring_len;
+        // Which jobs have something for the model: a state and new poses, or from scratch the
+        // poses its first prediction needs (two, or three for `heading` features).
+        let needs = meta.features.min_history();
+        let feeding: Vec<usize> = (0..jobs.len())
+            .filter(|&j| match &jobs[j].start {
+                Some(_) => !jobs[j].feed.is_empty(),
+                None => jobs[j].feed.len() >= needs,
+            })
+            .collect();
+        if !feeding.is_empty() {
+            let starts: Vec<Option<WarmState>> =
+                feeding.iter().map(|&j| jobs[j].start.clone()).collect();
+            let seqs: Vec<&[Pose]> = feeding.iter().map(|&j| jobs[j].feed.as_slice()).collect();
+            match advance(&timed, &meta.features, starts, &seqs) {
+                Ok(states) => {
+                    for (&j, w) in feeding.iter().zip(states) {
+                        jobs[j].track.warm = Some(w);
+                    }
+                }
+                Err(e) => {
+                    for &j in &feeding {
+                        let r = &mut results[jobs[j].index];
+                        r.result = Some(api::track_result::Result::Error(error(
+                            Code::Internal,
+                            e.to_string(),
+                        )));
+                    }
+                    return;
+                }
+            }
+        }
+        for job in &mut jobs {
+            let feed = std::mem::take(&mut job.feed);
+            job.track.push_grid(&feed, ring_len);
+        }
+        let ready: Vec<usize> = (0..jobs.len())
+            .filter(|&j| jobs[j].track.warm.is_some())
+            .collect();
+        let warm: Vec<WarmState> = ready
+            .iter()
+            .filter_map(|&j| jobs[j].track.warm.clone())
+            .collect();
+        let seeds: Vec<u64> = ready
+            .iter()
+            .map(|&j| track_seed(opts.seed, &jobs[j].id))
+            .collect();
+        let ro = RolloutOptions {
+            horizon: opts.horizon,
+            dt: meta.dt,
+            mode: opts.mode,
+            sigma_scale: meta.sigma_scale,
+            standstill_step: 0.2 * meta.dt,
+        };
+        let rolled = if warm.is_empty() {
+            Ok(Vec::new())
+        } else {
+            rollout_full(&timed, &meta.features, &warm, &seeds, &ro)
+        };
+        match rolled {
+            Ok(rolled) => {
+                for ((&j, r), w) in ready.iter().zip(rolled).zip(&warm) {
+                    let speed = last_speed(w.recent.as_slice());
+                    let class = (speed, w.smooth);
+                    let p = prediction(&model.name, meta, jobs[j].track.grid_steps, class, r, opts);
+                    results[jobs[j].index].result = Some(api::track_result::Result::Prediction(p));
+                }
+            }
+            Err(e) => {
+                for &j in &ready {
+                    results[jobs[j].index].result = Some(api::track_result::Result::Error(error(
+                        Code::Internal,
+                        e.to_string(),
+                    )));
+                }
+            }
+        }
+        for job in jobs {
+            let r = &mut results[job.index];
+            if r.result.is_none() {
+                r.result = Some(api::track_result::Result::Error(error(
+                    Code::WarmingUp,
+                    format!(
+                        "{} grid step(s) of {} s seen; the model needs {needs}",
+                        job.track.grid_steps, meta.dt
+                    ),
+                )));
+            }
+            self.tracks.insert(job.id, job.track);
+        }
+    }
+}
