@@ -195,9 +195,14 @@ async fn far_apart_times_are_a_restart_and_out_of_range_values_are_refused() {
                 None,
             ),
             frame(1.7e12, vec![good(11)], None),
+            // The clock set back 100 s (a replayed log): a restart, not a stale track.
+            frame(last.t - 100.0, vec![good(11)], None),
+            frame(last.t - 99.6, vec![good(11)], None),
         ],
     )
     .await;
+    assert_eq!(error_code(&r[3].results[0]), Code::WarmingUp);
+    assert_eq!(prediction(&r[4].results[0]).observed_steps, 2);
     assert_eq!(prediction(&r[1].results[1]).steps, alone.steps);
     assert_eq!(error_code(&r[1].results[2]), Code::WarmingUp);
     assert_eq!(error_code(&r[1].results[3]), Code::InvalidPose);

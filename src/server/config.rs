@@ -67,7 +67,8 @@ pub struct ServerConfig {
     pub samples: usize,
     /// A track not seen for this long (s of wall time) is freed.
     pub track_ttl_s: f64,
-    /// A track whose observations are further apart than this (s of stream time) restarts.
+    /// A track whose observations are further apart than this (s of stream time, either way)
+    /// restarts.
     pub max_gap_s: f64,
     /// Grid poses kept per track to rebuild its state (e.g. for another model).
     pub ring_len: usize,

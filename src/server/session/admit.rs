@@ -63,10 +63,13 @@ impl Session {
                 y: o.y,
                 yaw: o.yaw,
             };
+            // A gap longer than max_gap_s either way restarts the track: forwards, the person
+            // was lost; backwards, the client's clock was reset or its log replayed, and waiting
+            // for the idle TTL would answer TIME_NOT_INCREASING until then.
             let existing = self
                 .tracks
                 .get(&o.track_id)
-                .filter(|t| req.stamp - t.last_obs.t <= cfg.max_gap_s);
+                .filter(|t| (req.stamp - t.last_obs.t).abs() <= cfg.max_gap_s);
             let mut track = match existing {
                 Some(t) if req.stamp <= t.last_obs.t => {
                     fail(
