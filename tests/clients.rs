@@ -10,23 +10,10 @@ use std::process::{Command, Stdio};
 use common::{Killer, free_port};
 use std::time::{Duration, Instant};
 
-fn python() -> String {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let out = Command::new(root.join("tests/py/venv.sh"))
-        .output()
-        .unwrap_or_else(|e| panic!("{e}"));
-    assert!(
-        out.status.success(),
-        "venv: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).trim().to_string()
-}
-
 #[test]
 fn python_grpcurl_metrics_and_sigterm() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let py = python();
+    let py = common::python_venv();
     let (port, mport) = (free_port(), free_port());
     let addr = format!("127.0.0.1:{port}");
     let server = Command::new(env!("CARGO_BIN_EXE_tpose-server"))

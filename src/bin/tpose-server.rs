@@ -42,7 +42,47 @@ enum Command {
     Healthcheck {
         #[arg(default_value = "127.0.0.1:50051")]
         addr: String,
+        #[command(flatten)]
+        tls: ClientTls,
     },
+}
+
+/// TLS for the health check of a server with `[tls]`.
+#[derive(clap::Args, Debug)]
+struct ClientTls {
+    /// CA certificate (PEM) that signed the server's: connect with TLS.
+    #[arg(long)]
+    ca: Option<PathBuf>,
+    /// The name the server's certificate carries (default: ADDR's host).
+    #[arg(long, requires = "ca")]
+    domain: Option<String>,
+    /// A client certificate (PEM), for a server that asks for one (`tls.client_ca`).
+    #[arg(long, requires_all = ["ca", "key"])]
+    cert: Option<PathBuf>,
+    /// Its private key (PEM).
+    #[arg(long, requires = "cert")]
+    key: Option<PathBuf>,
+}
+
+impl ClientTls {
+    /// The endpoint for `addr`, with TLS when a CA was given.
+    fn endpoint(&self, addr: &str) -> Result<tonic::transport::Endpoint, String> {
+        use tonic::transport::{Certificate, ClientTlsConfig, Endpoint, Identity};
+        let read = |p: &PathBuf| std::fs::read(p).map_err(|e| format!("{}: {e}", p.display()));
+        let Some(ca) = &self.ca else {
+            return Endpoint::from_shared(format!("http://{addr}")).map_err(|e| e.to_string());
+        };
+        let host = addr.rsplit_once(':').map_or(addr, |(h, _)| h);
+        let mut tls = ClientTlsConfig::new()
+            .ca_certificate(Certificate::from_pem(read(ca)?))
+            .domain_name(self.domain.clone().unwrap_or_else(|| host.to_string()));
+        if let (Some(c), Some(k)) = (&self.cert, &self.key) {
+            tls = tls.identity(Identity::from_pem(read(c)?, read(k)?));
+        }
+        Endpoint::from_shared(format!("https://{addr}"))
+            .and_then(|e| e.tls_config(tls))
+            .map_err(|e| e.to_string())
+    }
 }
 
 fn overrides(cli: &Cli) -> Result<Vec<(String, String)>, String> {
@@ -69,18 +109,27 @@ fn overrides(cli: &Cli) -> Result<Vec<(String, String)>, String> {
     Ok(o)
 }
 
-async fn healthcheck(addr: &str) -> ExitCode {
-    let url = format!("http://{addr}");
-    let Ok(ch) = tonic::transport::Endpoint::from_shared(url) else {
-        return ExitCode::FAILURE;
+async fn healthcheck(addr: &str, tls: &ClientTls) -> ExitCode {
+    let ch = match tls.endpoint(addr) {
+        Ok(e) => e,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::FAILURE;
+        }
     };
-    let Ok(ch) = ch
+    // Bounded throughout: a port that takes the connection and never answers (a TLS port asked
+    // in plaintext waits for a handshake) fails the check instead of hanging it.
+    let ch = match ch
         .connect_timeout(std::time::Duration::from_secs(2))
+        .timeout(std::time::Duration::from_secs(3))
         .connect()
         .await
-    else {
-        eprintln!("cannot connect to {addr}");
-        return ExitCode::FAILURE;
+    {
+        Ok(ch) => ch,
+        Err(e) => {
+            eprintln!("cannot connect to {addr}: {e}");
+            return ExitCode::FAILURE;
+        }
     };
     let mut c = tonic_health::pb::health_client::HealthClient::new(ch);
     match c
@@ -127,8 +176,8 @@ async fn shutdown_signal() {
 #[tokio::main]
 async fn main() -> ExitCode {
     let cli = Cli::parse();
-    if let Some(Command::Healthcheck { addr }) = &cli.command {
-        return healthcheck(addr).await;
+    if let Some(Command::Healthcheck { addr, tls }) = &cli.command {
+        return healthcheck(addr, tls).await;
     }
     let cfg = match overrides(&cli)
         .map_err(tpose::Error::InvalidArgument)

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+use super::tls::Tls;
 use crate::error::{Error, Result};
 
 /// One model to load.
@@ -62,6 +63,8 @@ pub struct ServerConfig {
     /// This replica's name in GetModelInfo and the `x-tpose-replica` response header.
     pub replica_id: String,
     pub limits: Limits,
+    /// TLS on the gRPC port (`[tls]`: cert, key, client_ca); none by default.
+    pub tls: Tls,
     /// Default prediction options.
     pub horizon_steps: usize,
     pub samples: usize,
@@ -107,6 +110,7 @@ impl Default for ServerConfig {
             default_model: String::new(),
             replica_id: String::new(),
             limits: Limits::default(),
+            tls: Tls::default(),
             horizon_steps: 12,
             samples: 20,
             track_ttl_s: 10.0,
@@ -234,6 +238,8 @@ impl ServerConfig {
                 return bad(format!("{k} must be a positive number of seconds, got {v}"));
             }
         }
+        // Reads and parses the files, so a bad certificate is named before anything binds.
+        self.tls.apply(tonic::transport::Server::builder())?;
         if let Err(e) = crate::model::kernels::Kernels::parse(&self.kernels) {
             return bad(e.to_string());
         }

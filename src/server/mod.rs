@@ -11,6 +11,7 @@ pub mod registry;
 pub mod service;
 pub mod session;
 pub mod state;
+pub mod tls;
 pub mod track;
 mod validate;
 
@@ -101,7 +102,10 @@ pub async fn serve(
         token.cancel();
     };
     let max_message = state.cfg.limits.max_message_bytes;
-    let server = tonic::transport::Server::builder()
+    let server = state
+        .cfg
+        .tls
+        .apply(tonic::transport::Server::builder())?
         .http2_keepalive_interval(Some(Duration::from_secs(30)))
         .add_service(health_service)
         .add_service(reflection_v1)

@@ -63,6 +63,21 @@ impl Drop for Killer {
     }
 }
 
+/// The Python of the test virtual environment (grpcio, onnxruntime, grpcurl beside it), made by
+/// `tests/py/venv.sh` when missing.
+pub fn python_venv() -> String {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = std::process::Command::new(root.join("tests/py/venv.sh"))
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        out.status.success(),
+        "venv: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).trim().to_string()
+}
+
 /// Waits until the `tpose-server` at `addr` reports SERVING (its own `healthcheck` subcommand).
 pub fn wait_serving(addr: &str) {
     let t0 = std::time::Instant::now();

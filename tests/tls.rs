@@ -1,0 +1,234 @@
+//! TLS on the gRPC port, with certificates made for the test (rcgen): a real server, the tonic
+//! client, the server binary's health check and grpcurl; mutual TLS; a bad key refused before
+//! anything binds.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+use rcgen::{BasicConstraints, CertificateParams, IsCa, Issuer, KeyPair};
+use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint, Identity};
+use tpose::api::{self, predictor_client::PredictorClient};
+
+use common::server::{config, start};
+use common::{Killer, free_port};
+
+/// A CA, a server certificate for localhost and 127.0.0.1, and a client certificate, as PEM
+/// files in `dir`.
+fn make_certificates(dir: &Path) -> PathBuf {
+    let ca_key = KeyPair::generate().unwrap_or_else(|e| panic!("{e}"));
+    let mut ca_params =
+        CertificateParams::new(Vec::<String>::new()).unwrap_or_else(|e| panic!("{e}"));
+    ca_params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+    let ca_cert = ca_params
+        .self_signed(&ca_key)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let ca = Issuer::new(ca_params, ca_key);
+    let write = |name: &str, text: String| {
+        std::fs::write(dir.join(name), text).unwrap_or_else(|e| panic!("{e}"));
+    };
+    write("ca.pem", ca_cert.pem());
+    for (name, sans) in [
+        (
+            "server",
+            vec!["localhost".to_string(), "127.0.0.1".to_string()],
+        ),
+        ("client", vec!["planner".to_string()]),
+    ] {
+        let key = KeyPair::generate().unwrap_or_else(|e| panic!("{e}"));
+        let cert = CertificateParams::new(sans)
+            .and_then(|p| p.signed_by(&key, &ca))
+            .unwrap_or_else(|e| panic!("{e}"));
+        write(&format!("{name}.pem"), cert.pem());
+        write(&format!("{name}-key.pem"), key.serialize_pem());
+    }
+    dir.to_path_buf()
+}
+
+fn read(dir: &Path, name: &str) -> Vec<u8> {
+    std::fs::read(dir.join(name)).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// A client of `addr` (`127.0.0.1:PORT`) trusting the test CA, with the client certificate if
+/// `identity`.
+async fn client(
+    addr: &str,
+    dir: &Path,
+    identity: bool,
+) -> Result<PredictorClient<Channel>, tonic::transport::Error> {
+    let mut tls = ClientTlsConfig::new()
+        .ca_certificate(Certificate::from_pem(read(dir, "ca.pem")))
+        .domain_name("localhost");
+    if identity {
+        tls = tls.identity(Identity::from_pem(
+            read(dir, "client.pem"),
+            read(dir, "client-key.pem"),
+        ));
+    }
+    let ch = Endpoint::from_shared(format!("https://{addr}"))?
+        .tls_config(tls)?
+        .connect()
+        .await?;
+    Ok(PredictorClient::new(ch))
+}
+
+fn walker() -> api::PredictRequest {
+    api::PredictRequest {
+        track_id: "w".into(),
+        history: (0..8)
+            .map(|i| api::TimedPose {
+                t: 0.4 * i as f64,
+                x: 0.5 * i as f64,
+                y: 0.0,
+                yaw: None,
+            })
+            .collect(),
+        ..Default::default()
+    }
+}
+
+fn tls_config(dir: &Path, mutual: bool) -> tpose::server::config::ServerConfig {
+    let mut cfg = config();
+    let path = |n: &str| dir.join(n).to_string_lossy().to_string();
+    cfg.tls.cert = path("server.pem");
+    cfg.tls.key = path("server-key.pem");
+    if mutual {
+        cfg.tls.client_ca = path("ca.pem");
+    }
+    cfg
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn tls_and_mutual_tls_serve_the_same_predictions() {
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = make_certificates(tmp.path());
+    let plain_server = start(config()).await;
+    let mut plain = plain_server.client().await;
+    let expected = plain.predict(walker()).await.map(|r| r.into_inner());
+    plain_server.stop().await;
+    let expected = expected.unwrap_or_else(|e| panic!("{e}"));
+
+    let server = start(tls_config(&dir, false)).await;
+    let addr = server.addr.trim_start_matches("http://").to_string();
+    let mut c = client(&addr, &dir, false)
+        .await
+        .unwrap_or_else(|e| panic!("{e:?}"));
+    let got = c.predict(walker()).await.map(|r| r.into_inner());
+    assert_eq!(got.unwrap_or_else(|e| panic!("{e}")), expected);
+    // A plaintext client gets no answer from a TLS port.
+    let plaintext = match PredictorClient::connect(format!("http://{addr}")).await {
+        Ok(mut p) => p.predict(walker()).await.is_ok(),
+        Err(_) => false,
+    };
+    assert!(!plaintext, "a plaintext call was answered on the TLS port");
+    server.stop().await;
+
+    let server = start(tls_config(&dir, true)).await;
+    let addr = server.addr.trim_start_matches("http://").to_string();
+    let anonymous = match client(&addr, &dir, false).await {
+        Ok(mut c) => c.predict(walker()).await.is_ok(),
+        Err(_) => false,
+    };
+    assert!(
+        !anonymous,
+        "mutual TLS let a client without a certificate in"
+    );
+    let mut c = client(&addr, &dir, true)
+        .await
+        .unwrap_or_else(|e| panic!("{e:?}"));
+    let got = c.predict(walker()).await.map(|r| r.into_inner());
+    assert_eq!(got.unwrap_or_else(|e| panic!("{e}")), expected);
+    server.stop().await;
+}
+
+#[test]
+fn the_binary_with_tls_answers_its_health_check_and_grpcurl() {
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = make_certificates(tmp.path());
+    let p = |n: &str| dir.join(n).to_string_lossy().to_string();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let run = |extra: &[String]| {
+        let mut args = vec!["--metrics-listen".to_string(), String::new()];
+        args.extend_from_slice(extra);
+        let mut c = Command::new(env!("CARGO_BIN_EXE_tpose-server"));
+        c.current_dir(root).args(args);
+        c
+    };
+    // A key that is not one: refused, named, before anything binds.
+    std::fs::write(dir.join("bad-key.pem"), "not a key").unwrap_or_else(|e| panic!("{e}"));
+    let port = free_port();
+    let mut bad = run(&[
+        "--listen".into(),
+        format!("127.0.0.1:{port}"),
+        "--set".into(),
+        format!("tls.cert={}", p("server.pem")),
+        "--set".into(),
+        format!("tls.key={}", p("bad-key.pem")),
+    ]);
+    let out = bad.output().unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad-key.pem") && err.contains("tls"), "{err}");
+    assert!(std::net::TcpListener::bind(("127.0.0.1", port)).is_ok());
+
+    let addr = format!("127.0.0.1:{port}");
+    let mut server = run(&[
+        "--listen".into(),
+        addr.clone(),
+        "--set".into(),
+        format!("tls.cert={}", p("server.pem")),
+        "--set".into(),
+        format!("tls.key={}", p("server-key.pem")),
+    ]);
+    let server = server
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let _server = Killer(server);
+    let health = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_tpose-server"))
+            .arg("healthcheck")
+            .args(args)
+            .arg(&addr)
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success())
+    };
+    let ca = p("ca.pem");
+    let t0 = std::time::Instant::now();
+    while !health(&["--ca", &ca]) {
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(30),
+            "the TLS server never became SERVING"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    assert!(
+        !health(&[]),
+        "the plaintext health check passed on a TLS port"
+    );
+
+    // grpcurl, the real one, trusting the test CA.
+    let py = common::python_venv();
+    let grpcurl = Path::new(&py).with_file_name("grpcurl");
+    let out = Command::new(&grpcurl)
+        .args(["-cacert", &ca, &addr, "list"])
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && text.contains("tpose.v1.Predictor"),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = Command::new(&grpcurl)
+        .args(["-plaintext", &addr, "list"])
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        !out.status.success(),
+        "grpcurl -plaintext listed a TLS port"
+    );
+}
