@@ -24,6 +24,14 @@ def fastest(rows):
     return list(out.values())
 
 
+def by_round(rows):
+    """Per (model, batch), the medians of every round in the order they ran."""
+    out = {}
+    for r in rows:
+        out.setdefault((r["model"], r["batch"]), []).append(r["median_us"])
+    return out
+
+
 def sustained(rows, max_p99=100.0):
     """Largest level with p99 < max_p99, no errors and every offered frame sent."""
     best = None
@@ -46,6 +54,10 @@ def main():
     peak = max(peaks, key=lambda r: r["gflops_per_core"]) if peaks else None
     tract = fastest(r for r in lines(raw, "step-tract.jsonl") if not r.get("peak"))
     ort = fastest(lines(raw, "step-ort.jsonl"))
+    # The rounds alternate, so round i of tract and round i of onnxruntime ran minutes apart at
+    # most: their ratio is less exposed to this machine's drifts than the ratio of the bests.
+    tract_rounds = by_round(r for r in lines(raw, "step-tract.jsonl") if not r.get("peak"))
+    ort_rounds = by_round(lines(raw, "step-ort.jsonl"))
     rounds = max(1, len(peaks))
     p(f"## Model step, one thread (median per call; the best of {rounds} alternating rounds)\n")
     if peak:
@@ -61,16 +73,19 @@ def main():
               f"(`benches/peer/gemm_check.py`).\n")
         p(f"tract kernels: `kernels = auto` → TRACT_CPU_ISA `{peak.get('tract_cpu_isa') or '(native)'}` "
           "(`src/model/kernels.rs`).\n")
-    p("| model | batch | tract (µs) | onnxruntime (µs) | tract / onnxruntime | tract GFLOP/s | of peak |")
-    p("|---|---|---|---|---|---|---|")
+    p("| model | batch | tract (µs) | onnxruntime (µs) | tract / onnxruntime | round by round | tract GFLOP/s | of peak |")
+    p("|---|---|---|---|---|---|---|---|")
     for t in tract:
         o = next((r for r in ort if r["model"] == t["model"] and r["batch"] == t["batch"]), None)
         gf = 2 * t["macs_per_row"] * t["batch"] / t["median_us"] / 1e3
         frac = gf / peak["gflops_per_core"] if peak and peak["gflops_per_core"] else float("nan")
         ratio = t["median_us"] / o["median_us"] if o else float("nan")
+        k = (t["model"], t["batch"])
+        pairs = zip(tract_rounds.get(k, []), ort_rounds.get(k, []))
+        each = ", ".join(f"{a / b:.2f}" for a, b in pairs)
         size = f"{t['layers']} layer{'s' if t['layers'] > 1 else ''}" + (f" × {t['hidden']}" if "hidden" in t else "")
         p(f"| {t['model']} ({size}) | {t['batch']} | "
-          f"{t['median_us']:.0f} | {o['median_us'] if o else float('nan'):.0f} | {ratio:.2f}× | "
+          f"{t['median_us']:.0f} | {o['median_us'] if o else float('nan'):.0f} | {ratio:.2f}× | {each} | "
           f"{gf:.1f} | {100 * frac:.0f} % |")
     if ort:
         p(f"\nonnxruntime: `{ort[0]['engine']}`, CPU provider, intra- and inter-op threads 1.\n")
