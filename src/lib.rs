@@ -16,7 +16,7 @@
 //! - [`train`] (feature `train`): the burn trainer (teacher forcing as in the paper, or rollout
 //!   training: the rollout inside the graph), validation through the exported file.
 //! - [`api`]: the generated `tpose.v1` gRPC types; [`server`]: the prediction service
-//!   (`serve(listener, state, shutdown)`), sessions, configuration, metrics.
+//!   (`serve(listener, state, shutdown)`), sessions, configuration, metrics and their HTTP port.
 //! - [`loadgen`]: the load generator of the benchmarks (N streams × M tracks at R Hz).
 //! - Binaries in `src/bin/` are thin: `tpose-train` (eval, train, info), `tpose-server`,
 //!   `tpose-load`.

@@ -65,6 +65,13 @@ fn python_grpcurl_metrics_and_sigterm() {
         "{body}"
     );
     assert!(body.contains("tpose_model_step_seconds_count"), "{body}");
+    assert!(body.contains("tpose_serving 1"), "{body}");
+    // The same port answers HTTP health probes, and nothing else.
+    assert_eq!(
+        common::http_status(mport, "/healthz"),
+        (200, "SERVING\n".into())
+    );
+    assert_eq!(common::http_status(mport, "/").0, 404);
     // SIGTERM: drain and exit 0.
     let pid = server.0.id().to_string();
     let _ = Command::new("kill").args(["-TERM", &pid]).status();

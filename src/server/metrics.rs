@@ -1,15 +1,10 @@
-//! Prometheus metrics of the service, served as text on their own port (`/metrics`).
-
-use std::sync::Arc;
-
-use prometheus::{
-    Encoder, Histogram, HistogramOpts, IntCounterVec, IntGauge, Opts, Registry, TextEncoder,
-};
-use tokio::io::{AsyncReadExt, AsyncWriteExt};
-use tokio::net::TcpListener;
+//! Prometheus metrics of the service (served as text by `http.rs`, on their own port).
 
 use crate::error::Result;
 use crate::model::{BatchState, StepModel, StepOutput};
+use prometheus::{
+    Encoder, Histogram, HistogramOpts, IntCounterVec, IntGauge, Opts, Registry, TextEncoder,
+};
 
 /// The service's metrics.
 #[derive(Debug, Clone)]
@@ -21,6 +16,8 @@ pub struct Metrics {
     pub track_errors: IntCounterVec,
     pub sessions: IntGauge,
     pub tracks: IntGauge,
+    /// 1 while the health service says SERVING (after the warm-up, until the drain begins).
+    pub serving: IntGauge,
     pub frame_seconds: Histogram,
     pub step_seconds: Histogram,
     pub batch_size: Histogram,
@@ -57,6 +54,10 @@ impl Metrics {
             "tpose_active_tracks",
             "tracks held across all sessions",
         ));
+        let serving = must(IntGauge::new(
+            "tpose_serving",
+            "1 while the server reports SERVING, 0 while warming up or draining",
+        ));
         let lat = vec![
             0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0,
         ];
@@ -77,6 +78,7 @@ impl Metrics {
             Box::new(track_errors.clone()),
             Box::new(sessions.clone()),
             Box::new(tracks.clone()),
+            Box::new(serving.clone()),
             Box::new(frame_seconds.clone()),
             Box::new(step_seconds.clone()),
             Box::new(batch_size.clone()),
@@ -89,6 +91,7 @@ impl Metrics {
             track_errors,
             sessions,
             tracks,
+            serving,
             frame_seconds,
             step_seconds,
             batch_size,
@@ -156,27 +159,5 @@ impl Timed<'_> {
         self.metrics.step_seconds.observe(t.elapsed().as_secs_f64());
         self.metrics.batch_size.observe(batch as f64);
         out
-    }
-}
-
-/// Answers every HTTP request on `listener` with the metrics (a scrape needs nothing more).
-pub async fn serve_metrics(listener: TcpListener, metrics: Arc<Metrics>) {
-    loop {
-        let Ok((mut sock, _)) = listener.accept().await else {
-            continue;
-        };
-        let metrics = metrics.clone();
-        tokio::spawn(async move {
-            let mut buf = [0u8; 2048];
-            let _ = sock.read(&mut buf).await;
-            let body = metrics.render();
-            let head = format!(
-                "HTTP/1.1 200 OK\r\nContent-Type: text/plain; version=0.0.4\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
-                body.len()
-            );
-            let _ = sock.write_all(head.as_bytes()).await;
-            let _ = sock.write_all(body.as_bytes()).await;
-            let _ = sock.shutdown().await;
-        });
     }
 }

@@ -5,6 +5,7 @@
 
 mod answer;
 pub mod config;
+mod http;
 pub mod metrics;
 pub mod options;
 pub mod registry;
@@ -29,10 +30,18 @@ use state::AppState;
 /// The service name health reports on (besides the overall "").
 pub const SERVICE_NAME: &str = "tpose.v1.Predictor";
 
-/// Sets the overall status and the Predictor service's status together.
-async fn set_health(h: &tonic_health::server::HealthReporter, status: tonic_health::ServingStatus) {
+/// Sets the overall status and the Predictor service's status together, and the HTTP port's
+/// `/healthz` and `tpose_serving` with them.
+async fn set_health(
+    h: &tonic_health::server::HealthReporter,
+    metrics: &metrics::Metrics,
+    status: tonic_health::ServingStatus,
+) {
     h.set_service_status("", status).await;
     h.set_service_status(SERVICE_NAME, status).await;
+    metrics
+        .serving
+        .set(i64::from(status == tonic_health::ServingStatus::Serving));
 }
 
 /// The predictor service, answering in gzip clients that accept it when `on`.
@@ -54,7 +63,12 @@ pub async fn serve(
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<()> {
     let (health, health_service) = tonic_health::server::health_reporter();
-    set_health(&health, tonic_health::ServingStatus::NotServing).await;
+    set_health(
+        &health,
+        &state.metrics,
+        tonic_health::ServingStatus::NotServing,
+    )
+    .await;
     let refl =
         |e: tonic_reflection::server::Error| Error::InvalidArgument(format!("reflection: {e}"));
     let reflection_v1 = tonic_reflection::server::Builder::configure()
@@ -76,17 +90,24 @@ pub async fn serve(
             .collect();
         crate::rollout::advance(&m.model, spec, vec![None], &[&walk])?;
     }
+    // Tests bind the gRPC port themselves; the HTTP port comes from the configuration. It is
+    // aborted when `serve` returns, so that a server that stopped answers no probe as alive.
+    let mut http_port = tokio::task::JoinSet::new();
     if !state.cfg.metrics_listen.is_empty() {
-        // Tests bind the gRPC port themselves; the metrics port comes from the configuration.
         let l = TcpListener::bind(&state.cfg.metrics_listen)
             .await
             .map_err(|source| Error::Io {
                 path: state.cfg.metrics_listen.clone().into(),
                 source,
             })?;
-        tokio::spawn(metrics::serve_metrics(l, state.metrics.clone()));
+        http_port.spawn(http::serve_http(l, state.metrics.clone()));
     }
-    set_health(&health, tonic_health::ServingStatus::Serving).await;
+    set_health(
+        &health,
+        &state.metrics,
+        tonic_health::ServingStatus::Serving,
+    )
+    .await;
     tracing::info!(addr = ?listener.local_addr().ok(), replica = %state.replica, "serving");
 
     let svc = service::PredictorService {
@@ -95,10 +116,16 @@ pub async fn serve(
     let token = state.shutdown.clone();
     let grace = Duration::from_secs_f64(state.cfg.shutdown_grace_s);
     let drain_health = health.clone();
+    let drain_metrics = state.metrics.clone();
     let signal = async move {
         shutdown.await;
         tracing::info!("shutting down: draining");
-        set_health(&drain_health, tonic_health::ServingStatus::NotServing).await;
+        set_health(
+            &drain_health,
+            &drain_metrics,
+            tonic_health::ServingStatus::NotServing,
+        )
+        .await;
         token.cancel();
     };
     let max_message = state.cfg.limits.max_message_bytes;

@@ -32,16 +32,26 @@ pub const REWARM_TOLERANCE_M: f64 = 0.05;
 
 /// The body of an HTTP/1.0 GET of `path` on 127.0.0.1:`port`; empty when nothing answers.
 pub fn http_get(port: u16, path: &str) -> String {
+    http_status(port, path).1
+}
+
+/// The status code and body of an HTTP/1.0 GET of `path` on 127.0.0.1:`port` (0 and empty when
+/// nothing answers).
+pub fn http_status(port: u16, path: &str) -> (u16, String) {
     use std::io::{Read, Write};
     let Ok(mut sock) = std::net::TcpStream::connect(("127.0.0.1", port)) else {
-        return String::new();
+        return (0, String::new());
     };
     let _ = write!(sock, "GET {path} HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n");
     let mut text = String::new();
     let _ = sock.read_to_string(&mut text);
-    text.split_once("\r\n\r\n")
-        .map(|(_, body)| body.to_string())
-        .unwrap_or_default()
+    let status = text
+        .split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or(0);
+    let body = text.split_once("\r\n\r\n").map(|(_, b)| b.to_string());
+    (status, body.unwrap_or_default())
 }
 
 /// A port that was free a moment ago (for processes that need a fixed port on their command line).
