@@ -203,7 +203,10 @@ async fn far_apart_times_are_a_restart_and_out_of_range_values_are_refused() {
     .await;
     assert_eq!(error_code(&r[3].results[0]), Code::WarmingUp);
     assert_eq!(prediction(&r[4].results[0]).observed_steps, 2);
-    assert_eq!(prediction(&r[1].results[1]).steps, alone.steps);
+    // Batched with another track, the re-warmed one runs on another plan than Predict's one row
+    // (its floating-point sums in another order: 1e-9 apart on AVX-512, identical on AVX2).
+    let apart = steps_apart(&prediction(&r[1].results[1]).steps, &alone.steps);
+    assert!(apart < 1e-6, "{apart}");
     assert_eq!(error_code(&r[1].results[2]), Code::WarmingUp);
     assert_eq!(error_code(&r[1].results[3]), Code::InvalidPose);
     assert!(
