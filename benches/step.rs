@@ -9,6 +9,9 @@
 //! that long each (default 0.5). `TPOSE_STEP_PLANS=by-size,whole,cut-wide,tract` times the
 //! server's plans (`by-size`, the default) beside one kind of plan for every batch
 //! (`src/model/plans.rs`), taking turns `TPOSE_STEP_ROUNDS` times (default 1) at each batch.
+//! `TPOSE_STEP_PROFILE=1` prints instead each node's median time over 200 steps of the server's
+//! plan (`TractModel::profile`), one JSON line per node, for `benches/peer/ort_profile.py` to be
+//! set beside.
 //!
 //! The peak of one core: FMA pipes × fp32 lanes per pipe × 2 FLOP × clock. Lanes come from
 //! `/proc/cpuinfo` (`avx512f` → 16 lanes, else `avx2`+`fma` → 8); AMD's Zen 4 (family 25) runs
@@ -180,6 +183,10 @@ fn main() {
         },
     );
     println!("{}", peak_json(&isa));
+    if std::env::var("TPOSE_STEP_PROFILE").is_ok_and(|v| v == "1") {
+        profile(&models, &batches);
+        return;
+    }
     for path in models {
         let loaded: Vec<(&str, TractModel)> = plans
             .iter()
@@ -211,6 +218,36 @@ fn main() {
                         m.macs_per_row()
                     );
                 }
+            }
+        }
+    }
+}
+
+/// Each node's median time at each batch (`TPOSE_STEP_PROFILE=1`).
+fn profile(models: &[std::path::PathBuf], batches: &[usize]) {
+    for path in models {
+        let m = match TractModel::load(path) {
+            Ok(m) => m,
+            Err(e) => {
+                eprintln!("{e}");
+                continue;
+            }
+        };
+        let file = path
+            .file_name()
+            .map(|n| n.to_string_lossy())
+            .unwrap_or_default();
+        for &b in batches {
+            match m.profile(b, 200) {
+                Ok(nodes) => {
+                    for n in nodes {
+                        println!(
+                            "{{\"profile\":\"tract\",\"model\":{file:?},\"batch\":{b},\"node\":{:?},\"op\":{:?},\"info\":{:?},\"median_us\":{:.2}}}",
+                            n.name, n.op, n.info, n.median_us
+                        );
+                    }
+                }
+                Err(e) => eprintln!("{file} batch {b}: {e}"),
             }
         }
     }

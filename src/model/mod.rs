@@ -20,7 +20,7 @@ pub use meta::{META_VERSION, ModelMeta, ValidationMetrics};
 pub use plans::{PlanChoice, Products};
 pub use split::SplitStep;
 pub use step::{BatchState, StepModel, StepOutput};
-pub use tract_step::{EXACT_BATCHES, TractModel, WHOLE_PRODUCTS_BELOW};
+pub use tract_step::{EXACT_BATCHES, NodeTime, TractModel, WHOLE_PRODUCTS_BELOW};
 pub use weights::LstmWeights;
 
 /// Width of the embedding and of the LSTM state.

@@ -3,6 +3,10 @@
 //! [`EXACT_BATCHES`]); each call runs a plan state with the recurrent state passed in explicitly,
 //! so no state is ever shared between tracks (tract issue #2157 bites reused states).
 
+mod profile;
+
+pub use profile::NodeTime;
+
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
