@@ -370,15 +370,7 @@ fn onnxruntime_runs_the_exported_file_like_tract() {
     let out = dir.path().join("out.json");
     std::fs::write(&inp, input.to_string()).unwrap_or_else(|e| panic!("{e}"));
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let venv = Command::new(root.join("tests/py/venv.sh"))
-        .output()
-        .unwrap_or_else(|e| panic!("{e}"));
-    assert!(
-        venv.status.success(),
-        "venv: {}",
-        String::from_utf8_lossy(&venv.stderr)
-    );
-    let python = String::from_utf8_lossy(&venv.stdout).trim().to_string();
+    let python = common::python_venv();
     let run = Command::new(&python)
         .arg(root.join("tests/py/ort_step.py"))
         .args([&model, &inp, &out])

@@ -29,11 +29,6 @@ fn read(key: &str, path: &str) -> Result<Vec<u8>> {
 }
 
 impl Tls {
-    /// Whether the port speaks TLS.
-    pub fn enabled(&self) -> bool {
-        !self.cert.is_empty()
-    }
-
     /// The server's TLS configuration, read from the files (`None` for plaintext).
     pub fn server_config(&self) -> Result<Option<ServerTlsConfig>> {
         match (self.cert.is_empty(), self.key.is_empty()) {

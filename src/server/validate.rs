@@ -73,13 +73,10 @@ pub(crate) fn rewarm_history(
             yaw: p.yaw,
         });
     }
-    let restart = out
-        .iter()
-        .map(|o| o.t)
-        .chain([stamp])
-        .collect::<Vec<_>>()
-        .windows(2)
-        .rposition(|w| w[1] - w[0] > max_gap_s)
+    let next_t = |i: usize| out.get(i + 1).map_or(stamp, |o| o.t);
+    let restart = (0..out.len())
+        .rev()
+        .find(|&i| next_t(i) - out[i].t > max_gap_s)
         .map_or(0, |i| i + 1);
     out.drain(..restart);
     Ok(out)
