@@ -36,14 +36,23 @@ pub fn windows(tracks: &[Track], obs: usize, pred: usize) -> Vec<Window<'_>> {
 /// Sequence-to-sequence training examples: slices of `len + 1` consecutive poses, stride
 /// `stride`; the model reads poses `0..len` and is scored on poses `1..=len` (o_{t+1} for o_t).
 pub fn seq2seq(tracks: &[Track], len: usize, stride: usize) -> Vec<&[Pose]> {
+    seq2seq_by_track(tracks, len, stride)
+        .into_iter()
+        .map(|(_, s)| s)
+        .collect()
+}
+
+/// [`seq2seq`] with the index in `tracks` of the track each slice comes from.
+pub fn seq2seq_by_track(tracks: &[Track], len: usize, stride: usize) -> Vec<(usize, &[Pose])> {
     let stride = stride.max(1);
     tracks
         .iter()
-        .flat_map(|tr| {
+        .enumerate()
+        .flat_map(|(i, tr)| {
             let n = (tr.len()).saturating_sub(len);
             (0..n)
                 .step_by(stride)
-                .map(move |s| &tr.poses[s..s + len + 1])
+                .map(move |s| (i, &tr.poses[s..s + len + 1]))
         })
         .collect()
 }

@@ -77,6 +77,14 @@ pub struct TrainConfig {
     /// this decay per batch ([`super::WeightAverage`]); 0: the weights as trained.
     #[serde(default)]
     pub weight_average: f64,
+    /// Each training scene's share of an epoch ∝ its slice count to this power
+    /// ([`super::SceneBalance`]); 1: every slice once.
+    #[serde(default = "default_scene_balance")]
+    pub scene_balance: f64,
+}
+
+fn default_scene_balance() -> f64 {
+    1.0
 }
 
 impl TrainConfig {
@@ -112,6 +120,7 @@ impl TrainConfig {
         for (flag, v, unit) in [
             ("--position-noise", self.position_noise, " m"),
             ("--speed-jitter", self.speed_jitter, ""),
+            ("--scene-balance", self.scene_balance, ""),
         ] {
             if !(0.0..=1.0).contains(&v) {
                 return Err(Error::InvalidArgument(format!(
@@ -187,6 +196,7 @@ impl Default for TrainConfig {
             rollout_steps: 0,
             rollout_weight: 0.0,
             weight_average: 0.0,
+            scene_balance: 1.0,
         }
     }
 }

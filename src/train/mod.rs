@@ -5,6 +5,7 @@
 
 mod augment;
 mod average;
+mod balance;
 mod batch;
 mod checkpoint;
 mod config;
@@ -15,6 +16,7 @@ mod validate;
 
 pub use augment::Augment;
 pub use average::WeightAverage;
+pub use balance::{SceneBalance, scene_of};
 pub use batch::batch_inputs;
 pub use checkpoint::Checkpoint;
 pub use config::TrainConfig;
@@ -43,7 +45,7 @@ use crate::error::{Error, Result};
 
 use crate::features::{FeatureSpec, Variant};
 use crate::model::{LstmWeights, ModelMeta, ValidationMetrics};
-use crate::windows::seq2seq;
+use crate::windows::seq2seq_by_track;
 
 /// What a training run records per epoch.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -137,7 +139,14 @@ pub fn train(
         spec = spec.isotropic();
     }
     let m = spec.min_history();
-    let seqs = seq2seq(&job.train.tracks, cfg.seq_len + m - 1, cfg.stride);
+    let slices = seq2seq_by_track(&job.train.tracks, cfg.seq_len + m - 1, cfg.stride);
+    let balance = SceneBalance::new(
+        slices
+            .iter()
+            .map(|&(t, _)| scene_of(&job.train.tracks[t].id)),
+        cfg.scene_balance,
+    );
+    let seqs: Vec<&[crate::pose::Pose]> = slices.into_iter().map(|(_, s)| s).collect();
     if seqs.is_empty() {
         return Err(Error::InvalidArgument(format!(
             "no training track has {} steps",
@@ -207,7 +216,11 @@ pub fn train(
             cfg.lr * cfg.lr_decay.powi(epoch as i32)
         };
         let mut rng = StdRng::seed_from_u64(cfg.seed.wrapping_add(1 + epoch as u64));
-        order.shuffle(&mut rng);
+        if balance.is_active() {
+            order = balance.epoch(&mut rng);
+        } else {
+            order.shuffle(&mut rng);
+        }
         let batches = order.len().div_ceil(cfg.batch);
         let (mut loss_sum, mut loss_n) = (0.0, 0usize);
         for (bi, idx) in order.chunks(cfg.batch).enumerate() {

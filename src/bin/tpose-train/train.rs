@@ -103,6 +103,10 @@ pub struct TrainArgs {
     /// Add Gaussian position noise, σ uniform in [0, S] m per slice (headings re-derived).
     #[arg(long, default_value_t = 0.0)]
     position_noise: f64,
+    /// Each training scene's (file's) share of an epoch ∝ its slice count to this power:
+    /// 1 every slice once, 0 every scene alike.
+    #[arg(long, default_value_t = 1.0)]
+    scene_balance: f64,
     /// Base of the model's correction: the mean of the last K displacements (1: constant
     /// velocity; more for data whose positions jitter, e.g. 6 for L-CAS).
     #[arg(long, default_value_t = 1)]
@@ -207,6 +211,7 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
         reverse: a.reverse,
         speed_jitter: a.speed_jitter,
         position_noise: a.position_noise,
+        scene_balance: a.scene_balance,
         base_window: a.base_window,
         base_gate: a.base_gate,
         isotropic_norm: a.isotropic_norm,
