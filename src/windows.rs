@@ -38,16 +38,12 @@ pub fn windows(tracks: &[Track], obs: usize, pred: usize) -> Vec<Window<'_>> {
 pub fn seq2seq(tracks: &[Track], len: usize, stride: usize) -> Vec<&[Pose]> {
     seq2seq_by_track(tracks, len, stride)
         .into_iter()
-        .map(|(_, _, s)| s)
+        .map(|(_, s)| s)
         .collect()
 }
 
 /// [`seq2seq`] with the index in `tracks` of the track each slice comes from.
-pub fn seq2seq_by_track(
-    tracks: &[Track],
-    len: usize,
-    stride: usize,
-) -> Vec<(usize, usize, &[Pose])> {
+pub fn seq2seq_by_track(tracks: &[Track], len: usize, stride: usize) -> Vec<(usize, &[Pose])> {
     let stride = stride.max(1);
     tracks
         .iter()
@@ -56,7 +52,7 @@ pub fn seq2seq_by_track(
             let n = (tr.len()).saturating_sub(len);
             (0..n)
                 .step_by(stride)
-                .map(move |s| (i, s, &tr.poses[s..s + len + 1]))
+                .map(move |s| (i, &tr.poses[s..s + len + 1]))
         })
         .collect()
 }

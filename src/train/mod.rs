@@ -12,7 +12,6 @@ mod config;
 mod loss;
 mod net;
 mod rollout_loss;
-mod social;
 mod validate;
 
 pub use augment::Augment;
@@ -144,17 +143,10 @@ pub fn train(
     let balance = SceneBalance::new(
         slices
             .iter()
-            .map(|&(t, _, _)| scene_of(&job.train.tracks[t].id)),
+            .map(|&(t, _)| scene_of(&job.train.tracks[t].id)),
         cfg.scene_balance,
     );
-    let slice_at: Vec<(usize, usize)> = slices.iter().map(|&(t, st, _)| (t, st)).collect();
-    let seqs: Vec<&[crate::pose::Pose]> = slices.into_iter().map(|(_, _, s)| s).collect();
-    // PROBE: TPOSE_SOCIAL=1 adds the social features, =0 the same code with them zeroed.
-    let probe: Option<f32> = std::env::var("TPOSE_SOCIAL")
-        .ok()
-        .and_then(|v| v.parse().ok());
-    let train_index = social::SocialIndex::new(&job.train.tracks, job.train.dt);
-    let val_index = social::SocialIndex::new(&job.val.tracks, job.val.dt);
+    let seqs: Vec<&[crate::pose::Pose]> = slices.into_iter().map(|(_, s)| s).collect();
     if seqs.is_empty() {
         return Err(Error::InvalidArgument(format!(
             "no training track has {} steps",
@@ -187,8 +179,7 @@ pub fn train(
                 .unwrap_or_else(|| WeightAverage::new(cfg.weight_average)),
         ),
         None => {
-            let extra = if probe.is_some() { social::SOCIAL_DIMS } else { 0 };
-            let w = init_weights(spec.dim() + extra, cfg.hidden, cfg.layers, cfg.seed);
+            let w = init_weights(spec.dim(), cfg.hidden, cfg.layers, cfg.seed);
             let average = WeightAverage::new(cfg.weight_average);
             (w.clone(), w, 0, f64::INFINITY, Vec::new(), average)
         }
@@ -233,16 +224,7 @@ pub fn train(
         let batches = order.len().div_ceil(cfg.batch);
         let (mut loss_sum, mut loss_n) = (0.0, 0usize);
         for (bi, idx) in order.chunks(cfg.batch).enumerate() {
-            let mut angles: Vec<f64> = vec![0.0; idx.len()];
-            let augmented: Vec<Vec<crate::pose::Pose>> = if probe.is_some() && cfg.rotate {
-                idx.iter()
-                    .enumerate()
-                    .map(|(q, &i)| {
-                        angles[q] = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
-                        augment::rotated(seqs[i], angles[q])
-                    })
-                    .collect()
-            } else if augment.is_active() {
+            let augmented: Vec<Vec<crate::pose::Pose>> = if augment.is_active() {
                 idx.iter()
                     .map(|&i| augment.apply(seqs[i], &mut rng))
                     .collect()
@@ -266,7 +248,7 @@ pub fn train(
                 .collect();
             let t = *lens.iter().max().unwrap_or(&cfg.seq_len);
             let loss = if cfg.rollout_steps > 0 {
-                let mut b = rollout_loss::make_rollout_batch(
+                let b = rollout_loss::make_rollout_batch(
                     &spec,
                     &batch_seqs,
                     &lens,
@@ -274,24 +256,6 @@ pub fn train(
                     cfg.rollout_steps,
                     &device,
                 );
-                if let Some(on) = probe {
-                    let info: Vec<(usize, usize, f64)> = idx
-                        .iter()
-                        .zip(&angles)
-                        .map(|(&i, &a)| (slice_at[i].0, slice_at[i].1, a))
-                        .collect();
-                    b.social = Some(social::social_batch(
-                        &train_index,
-                        &job.train.tracks,
-                        &info,
-                        &lens,
-                        t,
-                        cfg.rollout_steps,
-                        m,
-                        on,
-                        &device,
-                    ));
-                }
                 let out = rollout_loss::forward_rollout(&net, &b, &spec);
                 let n = b.scored.clone().sum().clamp_min(1.0);
                 let scored = (out.dist + out.yaw_err.mul_scalar(yaw_weight)) * b.scored;
@@ -326,25 +290,11 @@ pub fn train(
         }
         weights = net.to_weights();
         let scored = average.weights(&weights);
-        let (ade, fde) = if let Some(on) = probe {
-            social::probe_validate(
-                scored,
-                &spec,
-                &job.val.tracks,
-                &val_index,
-                cfg.seq_len,
-                cfg.rollout_steps,
-                on,
-                &device,
-            )
-        } else {
-            let r = validate(scored, &meta, &val, cfg.val_obs, cfg.val_pred, 0)?;
-            (
-                r.ade.unwrap_or(f64::INFINITY),
-                r.fde.unwrap_or(f64::INFINITY),
-            )
-        };
-        eprintln!("PROBE epoch {} ade {ade:.4} fde {fde:.4}", epoch + 1);
+        let r = validate(scored, &meta, &val, cfg.val_obs, cfg.val_pred, 0)?;
+        let (ade, fde) = (
+            r.ade.unwrap_or(f64::INFINITY),
+            r.fde.unwrap_or(f64::INFINITY),
+        );
         if ade < best_ade {
             best_ade = ade;
             best = scored.clone();
@@ -382,14 +332,6 @@ pub fn train(
             }
             .save(p)?;
         }
-    }
-    if probe.is_some() {
-        let best_fde = log
-            .iter()
-            .find(|e| e.epoch == best_epoch)
-            .map_or(f64::NAN, |e| e.val_fde);
-        eprintln!("PROBE best epoch {best_epoch} ade {best_ade:.4} fde {best_fde:.4}");
-        std::process::exit(0);
     }
     let (scale, report) = calibrate(&best, &meta, &val, cfg.val_obs, cfg.val_pred)?;
     meta.sigma_scale = scale;

@@ -51,8 +51,6 @@ pub struct RolloutBatch {
     next_quat: Tensor<3>,
     /// `[B, 2]`: each slice's first position (what `pos` is relative to), for absolute features.
     origin: Tensor<2>,
-    /// PROBE: the neighbours of every step.
-    pub social: Option<super::social::SocialBatch>,
 }
 
 /// Builds a [`RolloutBatch`]; slices and lengths as for [`make_batch`].
@@ -129,7 +127,6 @@ pub fn make_rollout_batch(
         next: t3(next, 2),
         next_quat: t3(next_quat, 2),
         origin: Tensor::<2>::from_data(TensorData::new(origin, [b, 2]), device),
-        social: None,
     }
 }
 
@@ -200,10 +197,6 @@ pub fn forward_rollout(net: &TPoseNet, b: &RolloutBatch, spec: &FeatureSpec) -> 
             parts.push(x_obs.clone().narrow(1, fed_dims, f - fed_dims));
         }
         let x = blend(x_obs, Tensor::cat(parts, 1), f);
-        let x = match &b.social {
-            Some(sb) => Tensor::cat(vec![x, super::social::features(sb, s, &pos, &disp)], 1),
-            None => x,
-        };
         let raw = net.raw_step(x, &mut h, &mut c);
         let base = if k == 1 {
             disp.clone()
