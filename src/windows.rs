@@ -34,16 +34,9 @@ pub fn windows(tracks: &[Track], obs: usize, pred: usize) -> Vec<Window<'_>> {
 }
 
 /// Sequence-to-sequence training examples: slices of `len + 1` consecutive poses, stride
-/// `stride`; the model reads poses `0..len` and is scored on poses `1..=len` (o_{t+1} for o_t).
-pub fn seq2seq(tracks: &[Track], len: usize, stride: usize) -> Vec<&[Pose]> {
-    seq2seq_by_track(tracks, len, stride)
-        .into_iter()
-        .map(|(_, s)| s)
-        .collect()
-}
-
-/// [`seq2seq`] with the index in `tracks` of the track each slice comes from.
-pub fn seq2seq_by_track(tracks: &[Track], len: usize, stride: usize) -> Vec<(usize, &[Pose])> {
+/// `stride`, each with the index in `tracks` of its track; the model reads poses `0..len` and
+/// is scored on poses `1..=len` (o_{t+1} for o_t).
+pub fn seq2seq(tracks: &[Track], len: usize, stride: usize) -> Vec<(usize, &[Pose])> {
     let stride = stride.max(1);
     tracks
         .iter()
@@ -85,7 +78,7 @@ mod tests {
         let t = [track(5)];
         let s = seq2seq(&t, 3, 1);
         assert_eq!(s.len(), 2);
-        assert_eq!(s[1].len(), 4);
-        assert_eq!(s[1][0].x, 1.0);
+        assert_eq!(s[1].1.len(), 4);
+        assert_eq!(s[1].1[0].x, 1.0);
     }
 }

@@ -22,6 +22,11 @@ pub fn person_of(track_id: &str) -> &str {
     track_id.split('~').next().unwrap_or(track_id)
 }
 
+/// The scene a track id belongs to: its file stem (ids are `<file stem>#<person>[~n]`).
+pub fn scene_of(track_id: &str) -> &str {
+    track_id.split('#').next().unwrap_or(track_id)
+}
+
 /// The tracks on `part` of a split that puts a `val_fraction` of persons on the validation side.
 pub fn split_by_person(tracks: Vec<Track>, val_fraction: f64, part: Part) -> Vec<Track> {
     let cut = (val_fraction.clamp(0.0, 1.0) * 10_000.0) as u64;
@@ -38,6 +43,12 @@ pub fn split_by_person(tracks: Vec<Track>, val_fraction: f64, part: Part) -> Vec
 mod tests {
     use super::*;
     use crate::pose::Pose;
+
+    #[test]
+    fn the_scene_is_the_file_stem() {
+        assert_eq!(scene_of("students001_train#12~1"), "students001_train");
+        assert_eq!(scene_of("plain"), "plain");
+    }
 
     #[test]
     fn pieces_of_one_person_stay_together_and_sides_partition() {

@@ -9,11 +9,6 @@ use std::collections::BTreeMap;
 use rand::Rng;
 use rand::seq::SliceRandom;
 
-/// The scene of a track: its file stem (track ids are `<file stem>#<person>…`).
-pub fn scene_of(track_id: &str) -> &str {
-    track_id.split('#').next().unwrap_or(track_id)
-}
-
 /// The slices of each scene and the number of them an epoch visits.
 #[derive(Debug, Clone)]
 pub struct SceneBalance {
@@ -55,7 +50,7 @@ impl SceneBalance {
     /// One epoch's slice indices in random order: each scene's quota drawn without repeats
     /// until its slices are used up, then again from a fresh shuffle.
     pub fn epoch(&self, rng: &mut impl Rng) -> Vec<usize> {
-        let mut order = Vec::with_capacity(self.quotas().iter().sum());
+        let mut order = Vec::with_capacity(self.scenes.iter().map(|(_, q)| q).sum());
         for (slices, quota) in &self.scenes {
             let mut pool = slices.clone();
             let mut left = *quota;
@@ -82,12 +77,6 @@ mod tests {
             .iter()
             .flat_map(|&(s, n)| std::iter::repeat_n(s, n))
             .collect()
-    }
-
-    #[test]
-    fn the_scene_is_the_file_stem() {
-        assert_eq!(scene_of("students001_train#12~1"), "students001_train");
-        assert_eq!(scene_of("plain"), "plain");
     }
 
     #[test]

@@ -16,7 +16,7 @@ mod validate;
 
 pub use augment::Augment;
 pub use average::WeightAverage;
-pub use balance::{SceneBalance, scene_of};
+pub use balance::SceneBalance;
 pub use batch::batch_inputs;
 pub use checkpoint::Checkpoint;
 pub use config::TrainConfig;
@@ -43,9 +43,10 @@ use crate::data::{Dataset, LoadOptions};
 
 use crate::error::{Error, Result};
 
+use crate::data::split::scene_of;
 use crate::features::{FeatureSpec, Variant};
 use crate::model::{LstmWeights, ModelMeta, ValidationMetrics};
-use crate::windows::seq2seq_by_track;
+use crate::windows::seq2seq;
 
 /// What a training run records per epoch.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -139,7 +140,7 @@ pub fn train(
         spec = spec.isotropic();
     }
     let m = spec.min_history();
-    let slices = seq2seq_by_track(&job.train.tracks, cfg.seq_len + m - 1, cfg.stride);
+    let slices = seq2seq(&job.train.tracks, cfg.seq_len + m - 1, cfg.stride);
     let balance = SceneBalance::new(
         slices
             .iter()
