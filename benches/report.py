@@ -32,6 +32,38 @@ def by_round(rows):
     return out
 
 
+def quantile(xs, q):
+    """The q-quantile of xs, linearly interpolated (numpy's default)."""
+    xs = sorted(xs)
+    if not xs:
+        return float("nan")
+    i = q * (len(xs) - 1)
+    lo = int(i)
+    hi = min(lo + 1, len(xs) - 1)
+    return xs[lo] + (xs[hi] - xs[lo]) * (i - lo)
+
+
+def paired_table(p, rows, peak):
+    """The paired step rounds (benches/step.rs, TPOSE_STEP_PAIRED): per model and batch, each
+    engine's median over its blocks and the ratio within each pair, its median and quartiles."""
+    groups = {}
+    for r in rows:
+        groups.setdefault((r["model"], r["batch"]), []).append(r)
+    p("| model | batch | pairs | tract (µs) | onnxruntime (µs) | tract / onnxruntime: median of the pairs | quartiles | pairs tract faster | tract GFLOP/s | of peak |")
+    p("|---|---|---|---|---|---|---|---|---|---|")
+    for (model, batch), g in groups.items():
+        t = quantile([r["tract_us"] for r in g], 0.5)
+        o = quantile([r["ort_us"] for r in g], 0.5)
+        ratios = [r["tract_us"] / r["ort_us"] for r in g]
+        faster = sum(x < 1 for x in ratios)
+        gf = 2 * g[0]["macs_per_row"] * batch / t / 1e3
+        frac = gf / peak["gflops_per_core"] if peak and peak["gflops_per_core"] else float("nan")
+        size = f"{g[0]['layers']} layer{'s' if g[0]['layers'] > 1 else ''} × {g[0]['hidden']}"
+        p(f"| {model} ({size}) | {batch} | {len(g)} | {t:.0f} | {o:.0f} | **{quantile(ratios, 0.5):.2f}×** | "
+          f"{quantile(ratios, 0.25):.2f}-{quantile(ratios, 0.75):.2f}× | {faster} of {len(g)} | "
+          f"{gf:.1f} | {100 * frac:.0f} % |")
+
+
 def sustained(rows, max_p99=100.0):
     """Largest level with p99 < max_p99, no errors and every offered frame sent."""
     best = None
@@ -59,7 +91,7 @@ def main():
     tract_rounds = by_round(r for r in lines(raw, "step-tract.jsonl") if not r.get("peak"))
     ort_rounds = by_round(lines(raw, "step-ort.jsonl"))
     rounds = max(1, len(peaks))
-    p(f"## Model step, one thread (median per call; the best of {rounds} alternating rounds)\n")
+    p("## Model step, one thread (median per call)\n")
     if peak:
         p(f"fp32 peak of one core: {peak['fma_pipes']} FMA pipes × {peak['lanes']} lanes × 2 FLOP × "
           f"{peak['mhz']:.0f} MHz = **{peak['gflops_per_core']:.1f} GFLOP/s** ({peak['cpu']}, "
@@ -73,6 +105,17 @@ def main():
               f"(`benches/peer/gemm_check.py`).\n")
         p(f"tract kernels: `kernels = auto` → TRACT_CPU_ISA `{peak.get('tract_cpu_isa') or '(native)'}` "
           "(`src/model/kernels.rs`).\n")
+    paired = [r for r in lines(raw, "step-paired.jsonl") if r.get("paired")]
+    if paired:
+        blocks = paired[0].get("block_seconds", 0.05)
+        p(f"### Paired blocks: the ratio within each pair (the target's measure)\n")
+        p(f"tract and onnxruntime take turns on one core (`taskset`), in blocks of {1e3 * blocks:.0f} ms "
+          "(at least 20 calls, the median of each block), tract first in every other pair: the two blocks "
+          "of a pair see the same mood of this machine, whose speed swings by up to 1.5× within "
+          "seconds. `TPOSE_STEP_PAIRED=\"python benches/peer/ort_bench.py --serve\" taskset -c 1 "
+          "cargo bench --bench step -- MODELS`.\n")
+        paired_table(p, paired, peak)
+        p(f"\n### Each engine alone, the best of {rounds} alternating rounds (as runs 1-10 reported)\n")
     p("| model | batch | tract (µs) | onnxruntime (µs) | tract / onnxruntime | round by round | tract GFLOP/s | of peak |")
     p("|---|---|---|---|---|---|---|---|")
     for t in tract:

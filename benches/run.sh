@@ -2,7 +2,8 @@
 # Every benchmark in one run, side by side, then the results table:
 #   benches/run.sh            → benches/results/README.md (+ raw JSON lines in benches/results/raw/)
 # 1. the model step: tract (benches/step.rs) and onnxruntime (benches/peer/ort_bench.py), one
-#    thread each, batch 1/20/256/1024, both shipped models; FLOP/s against this CPU's fp32 peak;
+#    thread each, batch 1/20/256/1024, three models; FLOP/s against this CPU's fp32 peak; three
+#    alternating rounds of each engine alone, then pairs of short blocks taking turns on one core;
 # 2. tpose-server and the Python peer (benches/peer/server.py) on the default model, checked to
 #    predict alike; one track back to back; tracks at 2.5 Hz (10 per stream) until p99 ≥ 100 ms,
 #    the two servers taking turns at each level;
@@ -39,6 +40,13 @@ for _ in 1 2 3; do
   "$py" benches/peer/ort_bench.py "${models[@]}" >> "$raw/step-ort.jsonl"
   OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 "$py" benches/peer/gemm_check.py >> "$raw/gemm.jsonl"
 done
+
+step "model step, paired: tract and onnxruntime taking turns in 50 ms blocks on one core"
+# The ratio within each pair is what the table reports first: the rounds above are minutes
+# apart, and this machine's speed can swing by 1.5x within seconds.
+pin=(); command -v taskset > /dev/null && pin=(taskset -c "$(( $(nproc) - 1 ))")
+TPOSE_STEP_PAIRED="$py benches/peer/ort_bench.py --serve" "${pin[@]}" \
+  cargo bench --locked --bench step -- "${models[@]}" > "$raw/step-paired.jsonl"
 
 step "servers: tpose-server and the Python peer on models/default.onnx"
 pt=$(port); pp=$(port); pm=$(port)

@@ -11,7 +11,10 @@
 //! (`src/model/plans.rs`), taking turns `TPOSE_STEP_ROUNDS` times (default 1) at each batch.
 //! `TPOSE_STEP_PROFILE=1` prints instead each node's median time over 200 steps of the server's
 //! plan (`TractModel::profile`), one JSON line per node, for `benches/peer/ort_profile.py` to be
-//! set beside.
+//! set beside. `TPOSE_STEP_PAIRED="python benches/peer/ort_bench.py --serve"` times tract and
+//! onnxruntime (that command, a child process) taking turns in blocks of
+//! `TPOSE_STEP_BLOCK_SECONDS` (default 0.05), `TPOSE_STEP_PAIRS` pairs (default 30) per model
+//! and batch, one JSON line per pair ([`paired`]).
 //!
 //! The peak of one core: FMA pipes × fp32 lanes per pipe × 2 FLOP × clock. Lanes come from
 //! `/proc/cpuinfo` (`avx512f` → 16 lanes, else `avx2`+`fma` → 8); AMD's Zen 4 (family 25) runs
@@ -70,9 +73,15 @@ fn peak_json(tract_cpu_isa: &str) -> String {
     )
 }
 
-/// The median time of a step at batch `b` (µs), over at least 50 calls and `seconds`, and the
-/// number of calls: `m.step_on` from a state a step wrote when `passed`, else `m.step`.
-fn time_step(m: &TractModel, b: usize, seconds: f64, passed: bool) -> (f64, usize) {
+/// The median time of a step at batch `b` (µs), over at least `min_calls` calls and `seconds`,
+/// and the number of calls: `m.step_on` from a state a step wrote when `passed`, else `m.step`.
+fn time_step(
+    m: &TractModel,
+    b: usize,
+    seconds: f64,
+    min_calls: usize,
+    passed: bool,
+) -> (f64, usize) {
     let (f, l, h) = (m.input_dim(), m.layers(), m.hidden());
     let x: Vec<f32> = (0..b * f).map(|i| ((i % 7) as f32 - 3.0) * 0.3).collect();
     let st: Vec<f32> = (0..l * b * h)
@@ -93,7 +102,7 @@ fn time_step(m: &TractModel, b: usize, seconds: f64, passed: bool) -> (f64, usiz
     }
     let mut t = Vec::new();
     let t0 = Instant::now();
-    while t.len() < 50 || t0.elapsed().as_secs_f64() < seconds {
+    while t.len() < min_calls || t0.elapsed().as_secs_f64() < seconds {
         let s = Instant::now();
         let _ = std::hint::black_box(call());
         t.push(s.elapsed().as_secs_f64() * 1e6);
@@ -187,6 +196,14 @@ fn main() {
         profile(&models, &batches);
         return;
     }
+    if let Ok(peer) = std::env::var("TPOSE_STEP_PAIRED") {
+        let pairs = env_number("TPOSE_STEP_PAIRS", 30);
+        let block = env_number("TPOSE_STEP_BLOCK_SECONDS", 0.05);
+        if let Err(e) = paired(&peer, &models, &batches, pairs, block) {
+            eprintln!("paired: {e}");
+        }
+        return;
+    }
     for path in models {
         let loaded: Vec<(&str, TractModel)> = plans
             .iter()
@@ -210,7 +227,7 @@ fn main() {
                     .iter()
                     .flat_map(|m| states.iter().map(move |s| (m, s)))
                 {
-                    let (med, calls) = time_step(m, b, seconds, *passed);
+                    let (med, calls) = time_step(m, b, seconds, 50, *passed);
                     println!(
                         "{{\"engine\":\"tract\",\"plans\":{name:?},\"state\":{state:?},\"round\":{round},\"model\":{file:?},\"layers\":{},\"hidden\":{},\"batch\":{b},\"median_us\":{med:.1},\"calls\":{calls},\"macs_per_row\":{}}}",
                         m.layers(),
@@ -251,4 +268,83 @@ fn profile(models: &[std::path::PathBuf], batches: &[usize]) {
             }
         }
     }
+}
+
+/// `TPOSE_STEP_PAIRED="python benches/peer/ort_bench.py --serve"`: tract and onnxruntime (the
+/// command, a child process) take turns in short blocks, `pairs` pairs per model and batch, in
+/// the order tract, onnxruntime, then onnxruntime, tract (so that a drift within a pair favours
+/// neither). This machine's speed swings by 1.5× within seconds; a pair's two blocks, a tenth of
+/// a second apart, see the same mood, so the ratio within each pair is what the table reports.
+/// One JSON line per pair; run under `taskset` both engines share one core.
+fn paired(
+    peer: &str,
+    models: &[std::path::PathBuf],
+    batches: &[usize],
+    pairs: usize,
+    block: f64,
+) -> std::io::Result<()> {
+    use std::io::{BufRead, Write};
+    let mut words = peer.split_whitespace();
+    let program = words.next().unwrap_or("python3");
+    let mut child = std::process::Command::new(program)
+        .args(words)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()?;
+    let (Some(mut to_peer), Some(from_peer)) = (child.stdin.take(), child.stdout.take()) else {
+        return Err(std::io::Error::other("the peer's pipes"));
+    };
+    let mut from_peer = std::io::BufReader::new(from_peer).lines();
+    let mut ort_block = move |path: &std::path::Path, b: usize| -> std::io::Result<(f64, String)> {
+        writeln!(
+            to_peer,
+            "{{\"model\":{:?},\"batch\":{b},\"seconds\":{block},\"min_calls\":20}}",
+            path.to_string_lossy()
+        )?;
+        let line = from_peer
+            .next()
+            .ok_or_else(|| std::io::Error::other("the peer closed its output"))??;
+        let said: serde_json::Value = serde_json::from_str(&line)?;
+        let med = said["median_us"].as_f64();
+        let engine = said["engine"].as_str().unwrap_or_default().to_string();
+        med.map(|m| (m, engine))
+            .ok_or_else(|| std::io::Error::other(format!("the peer said {line:?}")))
+    };
+    for path in models {
+        let m = match TractModel::load(path) {
+            Ok(m) => m,
+            Err(e) => {
+                eprintln!("{e}");
+                continue;
+            }
+        };
+        let file = path
+            .file_name()
+            .map(|n| n.to_string_lossy())
+            .unwrap_or_default();
+        for &b in batches {
+            for pair in 0..pairs {
+                let tract_first = pair % 2 == 0;
+                let mut tract = (0.0, 0);
+                if tract_first {
+                    tract = time_step(&m, b, block, 20, true);
+                }
+                let (ort, engine) = ort_block(path, b)?;
+                if !tract_first {
+                    tract = time_step(&m, b, block, 20, true);
+                }
+                println!(
+                    "{{\"paired\":true,\"model\":{file:?},\"layers\":{},\"hidden\":{},\"batch\":{b},\"block_seconds\":{block},\"pair\":{pair},\"tract_first\":{tract_first},\"tract_us\":{:.2},\"tract_calls\":{},\"ort_us\":{ort:.2},\"ort_engine\":{engine:?},\"macs_per_row\":{}}}",
+                    m.layers(),
+                    m.hidden(),
+                    tract.0,
+                    tract.1,
+                    m.macs_per_row()
+                );
+            }
+        }
+    }
+    drop(ort_block); // closes the peer's input, so that it ends
+    let _ = child.wait();
+    Ok(())
 }
