@@ -49,8 +49,8 @@ def paired_table(p, rows, peak):
     groups = {}
     for r in rows:
         groups.setdefault((r["model"], r["batch"]), []).append(r)
-    p("| model | batch | pairs | tract (µs) | onnxruntime (µs) | tract / onnxruntime: median of the pairs | quartiles | pairs tract faster | tract GFLOP/s | of peak |")
-    p("|---|---|---|---|---|---|---|---|---|---|")
+    p("| model | batch | pairs | tract (µs) | onnxruntime (µs) | tract / onnxruntime: median of the pairs | quartiles | pairs tract faster | tract GFLOP/s | of peak | fastest blocks: tract; onnxruntime (µs) | tract's fastest, of peak |")
+    p("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for (model, batch), g in groups.items():
         t = quantile([r["tract_us"] for r in g], 0.5)
         o = quantile([r["ort_us"] for r in g], 0.5)
@@ -58,10 +58,14 @@ def paired_table(p, rows, peak):
         faster = sum(x < 1 for x in ratios)
         gf = 2 * g[0]["macs_per_row"] * batch / t / 1e3
         frac = gf / peak["gflops_per_core"] if peak and peak["gflops_per_core"] else float("nan")
+        # The peak is the core at full speed: the fastest block is the fairer measure against it.
+        tmin = min(r["tract_us"] for r in g)
+        omin = min(r["ort_us"] for r in g)
+        fmin = 2 * g[0]["macs_per_row"] * batch / tmin / 1e3 / peak["gflops_per_core"] if peak else float("nan")
         size = f"{g[0]['layers']} layer{'s' if g[0]['layers'] > 1 else ''} × {g[0]['hidden']}"
         p(f"| {model} ({size}) | {batch} | {len(g)} | {t:.0f} | {o:.0f} | **{quantile(ratios, 0.5):.2f}×** | "
           f"{quantile(ratios, 0.25):.2f}-{quantile(ratios, 0.75):.2f}× | {faster} of {len(g)} | "
-          f"{gf:.1f} | {100 * frac:.0f} % |")
+          f"{gf:.1f} | {100 * frac:.0f} % | {tmin:.0f}; {omin:.0f} | {100 * fmin:.0f} % |")
 
 
 def sustained(rows, max_p99=100.0):
