@@ -44,7 +44,7 @@ def quantile(xs, q):
 
 
 def paired_table(p, rows, peak):
-    """The paired step rounds (benches/step.rs, TPOSE_STEP_PAIRED): per model and batch, each
+    """The paired step rounds (benches/step/main.rs, TPOSE_STEP_PAIRED): per model and batch, each
     engine's median over its blocks and the ratio within each pair, its median and quartiles."""
     groups = {}
     for r in rows:
@@ -99,7 +99,7 @@ def main():
     if peak:
         p(f"fp32 peak of one core: {peak['fma_pipes']} FMA pipes × {peak['lanes']} lanes × 2 FLOP × "
           f"{peak['mhz']:.0f} MHz = **{peak['gflops_per_core']:.1f} GFLOP/s** ({peak['cpu']}, "
-          f"family {peak['family']} model {peak['model']}; the derivation is in `benches/step.rs`).\n")
+          f"family {peak['family']} model {peak['model']}; the derivation is in `benches/step/main.rs`).\n")
         gemm = lines(raw, "gemm.jsonl")
         if gemm:
             g = max(gemm, key=lambda r: r["gflops"])

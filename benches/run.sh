@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Every benchmark in one run, side by side, then the results table:
 #   benches/run.sh            → benches/results/README.md (+ raw JSON lines in benches/results/raw/)
-# 1. the model step: tract (benches/step.rs) and onnxruntime (benches/peer/ort_bench.py), one
+# 1. the model step: tract (benches/step/main.rs) and onnxruntime (benches/peer/ort_bench.py), one
 #    thread each, batch 1/20/256/1024, three models; FLOP/s against this CPU's fp32 peak; three
 #    alternating rounds of each engine alone, then pairs of short blocks taking turns on one core;
 # 2. tpose-server and the Python peer (benches/peer/server.py) on the default model, checked to

@@ -1,8 +1,8 @@
 """The exported step model in onnxruntime with one intra-op thread, at batch 1, 20, 256 and 1024
 (inputs as numpy arrays, outputs back as numpy arrays: what a Python server pays per call).
 
-Usage: ort_bench.py MODEL.onnx...  Prints JSON lines like benches/step.rs's.
-       ort_bench.py --serve        Times blocks on request, for benches/step.rs's paired mode
+Usage: ort_bench.py MODEL.onnx...  Prints JSON lines like benches/step/main.rs's.
+       ort_bench.py --serve        Times blocks on request, for benches/step/main.rs's paired mode
                                    (TPOSE_STEP_PAIRED): each stdin line {"model", "batch",
                                    "seconds"} is answered by one line {"median_us", "calls"}.
 """
@@ -27,7 +27,7 @@ def session(path):
 
 
 def feeds(layers, hidden, f, b):
-    """The inputs benches/step.rs gives tract: the same values, the same shapes."""
+    """The inputs benches/step/main.rs gives tract: the same values, the same shapes."""
     x = ((np.arange(b * f) % 7 - 3.0) * 0.3).astype(np.float32).reshape(b, f)
     st = ((np.arange(layers * b * hidden) % 11 - 5.0) * 0.05).astype(np.float32)
     st = st.reshape(layers, b, hidden)
@@ -36,7 +36,7 @@ def feeds(layers, hidden, f, b):
 
 def block(sess, inputs, seconds, min_calls=50):
     """The median time of one call (µs) over at least `min_calls` calls and `seconds`, after
-    5 untimed ones (as benches/step.rs's time_step)."""
+    5 untimed ones (as benches/step/main.rs's time_step)."""
     for _ in range(5):
         sess.run(None, inputs)
     t, t0 = [], time.perf_counter()

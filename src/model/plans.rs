@@ -29,7 +29,7 @@ pub enum Products {
 }
 
 /// Which plans a model runs: the server's choice by batch size, or one kind of products for every
-/// batch (to time the plans against each other: `TPOSE_STEP_PLANS` in `benches/step.rs`).
+/// batch (to time the plans against each other: `TPOSE_STEP_PLANS` in `benches/step/main.rs`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PlanChoice {
     /// [`EXACT_BATCHES`] exact-size plans, whole products below [`WHOLE_PRODUCTS_BELOW`] rows,
@@ -40,7 +40,7 @@ pub enum PlanChoice {
 }
 
 impl PlanChoice {
-    /// The names `benches/step.rs` takes (`TPOSE_STEP_PLANS`): by-size, whole, cut-wide, tract.
+    /// The names `benches/step/main.rs` takes (`TPOSE_STEP_PLANS`): by-size, whole, cut-wide, tract.
     pub fn parse(name: &str) -> Option<PlanChoice> {
         match name {
             "by-size" => Some(PlanChoice::BySize),

@@ -1,5 +1,5 @@
 //! Where a step's time goes in tract: every node of the plan a batch runs, timed over many steps
-//! (`TPOSE_STEP_PROFILE` in `benches/step.rs`), to set beside onnxruntime's own profiler
+//! (`TPOSE_STEP_PROFILE` in `benches/step/main.rs`), to set beside onnxruntime's own profiler
 //! (`benches/peer/ort_profile.py`).
 
 use std::collections::BTreeMap;

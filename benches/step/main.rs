@@ -30,6 +30,9 @@ use tpose::model::kernels::{cpuinfo, is_zen4};
 
 use tpose::model::{PlanChoice, StepModel, TractModel};
 
+mod paired;
+use paired::paired;
+
 /// The clock a busy core runs at (MHz), from a chain of dependent integer multiplications.
 fn measured_mhz() -> f64 {
     let n = 300_000_000u64;
@@ -75,7 +78,7 @@ fn peak_json(tract_cpu_isa: &str) -> String {
 
 /// The median time of a step at batch `b` (µs), over at least `min_calls` calls and `seconds`,
 /// and the number of calls: `m.step_on` from a state a step wrote when `passed`, else `m.step`.
-fn time_step(
+pub(crate) fn time_step(
     m: &TractModel,
     b: usize,
     seconds: f64,
@@ -268,83 +271,4 @@ fn profile(models: &[std::path::PathBuf], batches: &[usize]) {
             }
         }
     }
-}
-
-/// `TPOSE_STEP_PAIRED="python benches/peer/ort_bench.py --serve"`: tract and onnxruntime (the
-/// command, a child process) take turns in short blocks, `pairs` pairs per model and batch, in
-/// the order tract, onnxruntime, then onnxruntime, tract (so that a drift within a pair favours
-/// neither). This machine's speed swings by 1.5× within seconds; a pair's two blocks, a tenth of
-/// a second apart, see the same mood, so the ratio within each pair is what the table reports.
-/// One JSON line per pair; run under `taskset` both engines share one core.
-fn paired(
-    peer: &str,
-    models: &[std::path::PathBuf],
-    batches: &[usize],
-    pairs: usize,
-    block: f64,
-) -> std::io::Result<()> {
-    use std::io::{BufRead, Write};
-    let mut words = peer.split_whitespace();
-    let program = words.next().unwrap_or("python3");
-    let mut child = std::process::Command::new(program)
-        .args(words)
-        .stdin(std::process::Stdio::piped())
-        .stdout(std::process::Stdio::piped())
-        .spawn()?;
-    let (Some(mut to_peer), Some(from_peer)) = (child.stdin.take(), child.stdout.take()) else {
-        return Err(std::io::Error::other("the peer's pipes"));
-    };
-    let mut from_peer = std::io::BufReader::new(from_peer).lines();
-    let mut ort_block = move |path: &std::path::Path, b: usize| -> std::io::Result<(f64, String)> {
-        writeln!(
-            to_peer,
-            "{{\"model\":{:?},\"batch\":{b},\"seconds\":{block},\"min_calls\":20}}",
-            path.to_string_lossy()
-        )?;
-        let line = from_peer
-            .next()
-            .ok_or_else(|| std::io::Error::other("the peer closed its output"))??;
-        let said: serde_json::Value = serde_json::from_str(&line)?;
-        let med = said["median_us"].as_f64();
-        let engine = said["engine"].as_str().unwrap_or_default().to_string();
-        med.map(|m| (m, engine))
-            .ok_or_else(|| std::io::Error::other(format!("the peer said {line:?}")))
-    };
-    for path in models {
-        let m = match TractModel::load(path) {
-            Ok(m) => m,
-            Err(e) => {
-                eprintln!("{e}");
-                continue;
-            }
-        };
-        let file = path
-            .file_name()
-            .map(|n| n.to_string_lossy())
-            .unwrap_or_default();
-        for &b in batches {
-            for pair in 0..pairs {
-                let tract_first = pair % 2 == 0;
-                let mut tract = (0.0, 0);
-                if tract_first {
-                    tract = time_step(&m, b, block, 20, true);
-                }
-                let (ort, engine) = ort_block(path, b)?;
-                if !tract_first {
-                    tract = time_step(&m, b, block, 20, true);
-                }
-                println!(
-                    "{{\"paired\":true,\"model\":{file:?},\"layers\":{},\"hidden\":{},\"batch\":{b},\"block_seconds\":{block},\"pair\":{pair},\"tract_first\":{tract_first},\"tract_us\":{:.2},\"tract_calls\":{},\"ort_us\":{ort:.2},\"ort_engine\":{engine:?},\"macs_per_row\":{}}}",
-                    m.layers(),
-                    m.hidden(),
-                    tract.0,
-                    tract.1,
-                    m.macs_per_row()
-                );
-            }
-        }
-    }
-    drop(ort_block); // closes the peer's input, so that it ends
-    let _ = child.wait();
-    Ok(())
 }
