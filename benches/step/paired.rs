@@ -8,6 +8,9 @@ use tpose::model::{StepModel, TractModel};
 
 use crate::time_step;
 
+/// The fewest calls a block times, for either engine (a 3-layer step at 1024 rows takes 13 ms).
+const BLOCK_MIN_CALLS: usize = 20;
+
 /// `TPOSE_STEP_PAIRED="python benches/peer/ort_bench.py --serve"`: tract and onnxruntime (the
 /// command, a child process) take turns in short blocks, `pairs` pairs per model and batch, in
 /// the order tract, onnxruntime, then onnxruntime, tract (so that a drift within a pair favours
@@ -33,11 +36,13 @@ pub(crate) fn paired(
     };
     let mut from_peer = std::io::BufReader::new(from_peer).lines();
     let mut ort_block = move |path: &Path, b: usize| -> std::io::Result<(f64, String)> {
-        writeln!(
-            to_peer,
-            "{{\"model\":{:?},\"batch\":{b},\"seconds\":{block},\"min_calls\":20}}",
-            path.to_string_lossy()
-        )?;
+        let ask = serde_json::json!({
+            "model": path.to_string_lossy(),
+            "batch": b,
+            "seconds": block,
+            "min_calls": BLOCK_MIN_CALLS,
+        });
+        writeln!(to_peer, "{ask}")?;
         let line = from_peer
             .next()
             .ok_or_else(|| std::io::Error::other("the peer closed its output"))??;
@@ -64,11 +69,11 @@ pub(crate) fn paired(
                 let tract_first = pair % 2 == 0;
                 let mut tract = (0.0, 0);
                 if tract_first {
-                    tract = time_step(&m, b, block, 20, true);
+                    tract = time_step(&m, b, block, BLOCK_MIN_CALLS, true);
                 }
                 let (ort, engine) = ort_block(path, b)?;
                 if !tract_first {
-                    tract = time_step(&m, b, block, 20, true);
+                    tract = time_step(&m, b, block, BLOCK_MIN_CALLS, true);
                 }
                 println!(
                     "{{\"paired\":true,\"model\":{file:?},\"layers\":{},\"hidden\":{},\"batch\":{b},\"block_seconds\":{block},\"pair\":{pair},\"tract_first\":{tract_first},\"tract_us\":{:.2},\"tract_calls\":{},\"ort_us\":{ort:.2},\"ort_engine\":{engine:?},\"macs_per_row\":{}}}",
