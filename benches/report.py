@@ -4,6 +4,7 @@ Usage: report.py RAW_DIR > benches/results/README.md
 """
 import json
 import os
+import statistics
 import sys
 
 
@@ -32,15 +33,9 @@ def by_round(rows):
     return out
 
 
-def quantile(xs, q):
-    """The q-quantile of xs, linearly interpolated (numpy's default)."""
-    xs = sorted(xs)
-    if not xs:
-        return float("nan")
-    i = q * (len(xs) - 1)
-    lo = int(i)
-    hi = min(lo + 1, len(xs) - 1)
-    return xs[lo] + (xs[hi] - xs[lo]) * (i - lo)
+def gflops(row, us):
+    """GFLOP/s of one step of `row`'s model and batch taking `us` µs (2 FLOP per MAC)."""
+    return 2 * row["macs_per_row"] * row["batch"] / us / 1e3
 
 
 def paired_table(p, rows, peak):
@@ -51,21 +46,22 @@ def paired_table(p, rows, peak):
         groups.setdefault((r["model"], r["batch"]), []).append(r)
     p("| model | batch | pairs | tract (µs) | onnxruntime (µs) | tract / onnxruntime: median of the pairs | quartiles | pairs tract faster | tract GFLOP/s | of peak | fastest blocks: tract; onnxruntime (µs) | tract's fastest, of peak |")
     p("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    full = peak["gflops_per_core"] if peak and peak["gflops_per_core"] else float("nan")
     for (model, batch), g in groups.items():
-        t = quantile([r["tract_us"] for r in g], 0.5)
-        o = quantile([r["ort_us"] for r in g], 0.5)
+        t = statistics.median(r["tract_us"] for r in g)
+        o = statistics.median(r["ort_us"] for r in g)
         ratios = [r["tract_us"] / r["ort_us"] for r in g]
+        # Linear interpolation between order statistics, as numpy's default.
+        q1, med, q3 = statistics.quantiles(ratios, n=4, method="inclusive")
         faster = sum(x < 1 for x in ratios)
-        gf = 2 * g[0]["macs_per_row"] * batch / t / 1e3
-        frac = gf / peak["gflops_per_core"] if peak and peak["gflops_per_core"] else float("nan")
         # The peak is the core at full speed: the fastest block is the fairer measure against it.
         tmin = min(r["tract_us"] for r in g)
         omin = min(r["ort_us"] for r in g)
-        fmin = 2 * g[0]["macs_per_row"] * batch / tmin / 1e3 / peak["gflops_per_core"] if peak else float("nan")
         size = f"{g[0]['layers']} layer{'s' if g[0]['layers'] > 1 else ''} × {g[0]['hidden']}"
-        p(f"| {model} ({size}) | {batch} | {len(g)} | {t:.0f} | {o:.0f} | **{quantile(ratios, 0.5):.2f}×** | "
-          f"{quantile(ratios, 0.25):.2f}-{quantile(ratios, 0.75):.2f}× | {faster} of {len(g)} | "
-          f"{gf:.1f} | {100 * frac:.0f} % | {tmin:.0f}; {omin:.0f} | {100 * fmin:.0f} % |")
+        p(f"| {model} ({size}) | {batch} | {len(g)} | {t:.0f} | {o:.0f} | **{med:.2f}×** | "
+          f"{q1:.2f}-{q3:.2f}× | {faster} of {len(g)} | {gflops(g[0], t):.1f} | "
+          f"{100 * gflops(g[0], t) / full:.0f} % | {tmin:.0f}; {omin:.0f} | "
+          f"{100 * gflops(g[0], tmin) / full:.0f} % |")
 
 
 def sustained(rows, max_p99=100.0):
@@ -112,7 +108,7 @@ def main():
     paired = [r for r in lines(raw, "step-paired.jsonl") if r.get("paired")]
     if paired:
         blocks = paired[0].get("block_seconds", 0.05)
-        p(f"### Paired blocks: the ratio within each pair (the target's measure)\n")
+        p("### Paired blocks: the ratio within each pair (the target's measure)\n")
         p(f"tract and onnxruntime take turns on one core (`taskset`), in blocks of {1e3 * blocks:.0f} ms "
           "(at least 20 calls, the median of each block), tract first in every other pair: the two blocks "
           "of a pair see the same mood of this machine, whose speed swings by up to 1.5× within "
@@ -124,7 +120,7 @@ def main():
     p("|---|---|---|---|---|---|---|---|")
     for t in tract:
         o = next((r for r in ort if r["model"] == t["model"] and r["batch"] == t["batch"]), None)
-        gf = 2 * t["macs_per_row"] * t["batch"] / t["median_us"] / 1e3
+        gf = gflops(t, t["median_us"])
         frac = gf / peak["gflops_per_core"] if peak and peak["gflops_per_core"] else float("nan")
         ratio = t["median_us"] / o["median_us"] if o else float("nan")
         k = (t["model"], t["batch"])

@@ -220,10 +220,7 @@ fn main() {
                 },
             )
             .collect();
-        let file = path
-            .file_name()
-            .map(|n| n.to_string_lossy())
-            .unwrap_or_default();
+        let file = file_name(&path);
         for &b in &batches {
             for round in 0..rounds {
                 for ((name, m), (state, passed)) in loaded
@@ -243,20 +240,32 @@ fn main() {
     }
 }
 
-/// Each node's median time at each batch (`TPOSE_STEP_PROFILE=1`).
-fn profile(models: &[std::path::PathBuf], batches: &[usize]) {
-    for path in models {
-        let m = match TractModel::load(path) {
-            Ok(m) => m,
+/// Each model with its path and file name, loaded with the server's plans; a model that does
+/// not load is reported and skipped.
+pub(crate) fn load_each(
+    models: &[std::path::PathBuf],
+) -> impl Iterator<Item = (&std::path::Path, String, TractModel)> {
+    models
+        .iter()
+        .filter_map(|path| match TractModel::load(path) {
+            Ok(m) => Some((path.as_path(), file_name(path), m)),
             Err(e) => {
                 eprintln!("{e}");
-                continue;
+                None
             }
-        };
-        let file = path
-            .file_name()
-            .map(|n| n.to_string_lossy())
-            .unwrap_or_default();
+        })
+}
+
+/// The file name of a model's path, for the JSON lines.
+fn file_name(path: &std::path::Path) -> String {
+    path.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
+/// Each node's median time at each batch (`TPOSE_STEP_PROFILE=1`).
+fn profile(models: &[std::path::PathBuf], batches: &[usize]) {
+    for (_, file, m) in load_each(models) {
         for &b in batches {
             match m.profile(b, 200) {
                 Ok(nodes) => {

@@ -4,9 +4,9 @@
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 
-use tpose::model::{StepModel, TractModel};
+use tpose::model::StepModel;
 
-use crate::time_step;
+use crate::{load_each, time_step};
 
 /// The fewest calls a block times, for either engine (a 3-layer step at 1024 rows takes 13 ms).
 const BLOCK_MIN_CALLS: usize = 20;
@@ -52,29 +52,18 @@ pub(crate) fn paired(
         med.map(|m| (m, engine))
             .ok_or_else(|| std::io::Error::other(format!("the peer said {line:?}")))
     };
-    for path in models {
-        let m = match TractModel::load(path) {
-            Ok(m) => m,
-            Err(e) => {
-                eprintln!("{e}");
-                continue;
-            }
-        };
-        let file = path
-            .file_name()
-            .map(|n| n.to_string_lossy())
-            .unwrap_or_default();
+    for (path, file, m) in load_each(models) {
         for &b in batches {
             for pair in 0..pairs {
                 let tract_first = pair % 2 == 0;
-                let mut tract = (0.0, 0);
-                if tract_first {
-                    tract = time_step(&m, b, block, BLOCK_MIN_CALLS, true);
-                }
-                let (ort, engine) = ort_block(path, b)?;
-                if !tract_first {
-                    tract = time_step(&m, b, block, BLOCK_MIN_CALLS, true);
-                }
+                let tract = || time_step(&m, b, block, BLOCK_MIN_CALLS, true);
+                let (tract, (ort, engine)) = if tract_first {
+                    let t = tract();
+                    (t, ort_block(path, b)?)
+                } else {
+                    let o = ort_block(path, b)?;
+                    (tract(), o)
+                };
                 println!(
                     "{{\"paired\":true,\"model\":{file:?},\"layers\":{},\"hidden\":{},\"batch\":{b},\"block_seconds\":{block},\"pair\":{pair},\"tract_first\":{tract_first},\"tract_us\":{:.2},\"tract_calls\":{},\"ort_us\":{ort:.2},\"ort_engine\":{engine:?},\"macs_per_row\":{}}}",
                     m.layers(),
