@@ -104,7 +104,7 @@ def main():
               f"{100 * g['gflops'] / peak['gflops_per_core']:.0f} % of it "
               f"(`benches/peer/gemm_check.py`).\n")
         p(f"tract kernels: `kernels = auto` → TRACT_CPU_ISA `{peak.get('tract_cpu_isa') or '(native)'}` "
-          "(`src/model/kernels.rs`).\n")
+          "(`core/src/model/kernels.rs`).\n")
     paired = [r for r in lines(raw, "step-paired.jsonl") if r.get("paired")]
     if paired:
         blocks = paired[0].get("block_seconds", 0.05)
@@ -115,7 +115,7 @@ def main():
           "seconds. `TPOSE_STEP_PAIRED=\"python benches/peer/ort_bench.py --serve\" taskset -c 1 "
           "cargo bench --bench step -- MODELS`.\n")
         paired_table(p, paired, peak)
-        p(f"\n### Each engine alone, the best of {rounds} alternating rounds (as runs 1-10 reported)\n")
+        p(f"\n### Each engine alone, the best of {rounds} alternating rounds\n")
     p("| model | batch | tract (µs) | onnxruntime (µs) | tract / onnxruntime | round by round | tract GFLOP/s | of peak |")
     p("|---|---|---|---|---|---|---|---|")
     for t in tract:

@@ -4,7 +4,7 @@
 //! 1. One track, 20 samples × 12 steps, one frame per 0.4 s grid step sent as soon as the last
 //!    answer came: latency from send to reply, p50 / p99.
 //! 2. N tracks at 2.5 Hz (streams of 10 tracks, each stream sending a frame every 400 ms, at
-//!    spread phases) replaying real ETH/UCY tracks, for 10 s per level ([`tpose::loadgen`]):
+//!    spread phases) replaying real ETH/UCY tracks, for 10 s per level ([`tpose_load`]):
 //!    p50 / p95 / p99 latency per frame; the largest N with p99 < 100 ms, no errors and every
 //!    offered frame sent is what this machine sustains.
 //!
@@ -13,10 +13,10 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use tpose::loadgen::{LoadSpec, quantile, replay_tracks, run};
 use tpose::server::config::ServerConfig;
 use tpose::server::registry::Registry;
 use tpose::server::state::AppState;
+use tpose_load::{LoadSpec, quantile, replay_tracks, run};
 
 /// The model to serve: `$TPOSE_BENCH_MODEL`, or the shipped default.
 fn model_path() -> std::path::PathBuf {
@@ -26,11 +26,15 @@ fn model_path() -> std::path::PathBuf {
     )
 }
 
+/// The allocator the server runs with (see `src/bin/tpose-server.rs`), so that timings match.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() {
     let mut cfg = ServerConfig::default();
     cfg.models.truncate(1);
-    cfg.models[0].path = model_path();
+    cfg.models[0].path = Some(model_path());
     cfg.metrics_listen = String::new();
     let registry = match Registry::load(&cfg) {
         Ok(r) => r,
@@ -54,7 +58,7 @@ async fn main() {
         std::future::pending(),
     ));
     tokio::time::sleep(Duration::from_millis(300)).await;
-    let eth = tpose::data_root().join("eth-ucy");
+    let eth = tpose_core::data_root().join("eth-ucy");
     let tracks = match replay_tracks(&[eth.join("zara1/test"), eth.join("univ/test")], 20) {
         Ok(t) if !t.is_empty() => t,
         _ => return eprintln!("no data at {}", eth.display()),
@@ -76,7 +80,7 @@ async fn main() {
     // 0. The model step alone, as the server's rollouts call it after their first step (its
     // plans and wrappers, the state the previous step wrote; median of 200 calls).
     if let Some(m) = served {
-        use tpose::model::StepModel;
+        use tpose_core::model::StepModel;
         println!("| model step | batch | median (µs) | GFLOP/s |\n|---|---|---|---|");
         for b in [1usize, 20, 200, 1000] {
             let (f, l, h) = (m.model.input_dim(), m.model.layers(), m.model.hidden());

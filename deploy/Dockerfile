@@ -5,17 +5,16 @@
 FROM rust:1.95-slim-bookworm AS build
 WORKDIR /src
 COPY . .
-# The trainer (burn) is not built: --no-default-features leaves only the server's dependencies;
-# `install -s` strips the symbols and line tables (the binary shrinks about tenfold).
+# Only the server's package is built (the trainer's crate and burn are not); the default models
+# are compiled into the binary. `install -s` strips the symbols (the binary shrinks about tenfold).
 RUN --mount=type=cache,target=/src/target \
-    cargo build --release --locked --no-default-features --bin tpose-server \
+    cargo build --release --locked -p tpose --bin tpose-server \
     && install -s -m 0755 target/release/tpose-server /usr/local/bin/tpose-server
 
 FROM debian:bookworm-slim
 RUN groupadd --gid 10001 tpose \
     && useradd --uid 10001 --gid tpose --no-create-home --home-dir /nonexistent --shell /usr/sbin/nologin tpose
 COPY --from=build /usr/local/bin/tpose-server /usr/local/bin/tpose-server
-COPY --chown=root:root models/default.onnx models/default-l3.onnx /opt/tpose/models/
 WORKDIR /opt/tpose
 ENV TPOSE_LISTEN=0.0.0.0:50051 \
     TPOSE_METRICS_LISTEN=0.0.0.0:9090 \

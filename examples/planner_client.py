@@ -1,14 +1,35 @@
 """A planner's client in Python, to copy: stream frames, read predictions, reconnect with re-warm.
 
-    python -m grpc_tools.protoc -I proto --python_out=. --grpc_python_out=. tpose/v1/tpose.proto
+    pip install grpcio grpcio-tools
     python examples/planner_client.py 127.0.0.1:50051
+
+The stubs are generated from the repository's proto/ into a temporary folder at start (in your
+own project, generate them once with `python -m grpc_tools.protoc` and import them instead).
 """
 import collections
+import os
+import subprocess
 import sys
+import tempfile
 
 import grpc
 
-from tpose.v1 import tpose_pb2 as pb, tpose_pb2_grpc as rpc
+
+def _stubs():
+    """The tpose.v1 message and service modules, generated from proto/ beside this script."""
+    proto = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "proto")
+    out = tempfile.mkdtemp()
+    subprocess.run(
+        [sys.executable, "-m", "grpc_tools.protoc", "-I", proto, f"--python_out={out}",
+         f"--grpc_python_out={out}", "tpose/v1/tpose.proto"],
+        check=True,
+    )
+    sys.path.insert(0, out)
+    from tpose.v1 import tpose_pb2, tpose_pb2_grpc  # noqa: E402
+    return tpose_pb2, tpose_pb2_grpc
+
+
+pb, rpc = _stubs()
 
 HISTORY_S = 16.0  # seconds of history to re-warm a track: the server's ring, 40 steps of 0.4 s
 

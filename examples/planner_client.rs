@@ -11,7 +11,7 @@ use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::Request;
-use tpose::api::{self, predictor_client::PredictorClient, track_result::Result as R};
+use tpose_api::{self as api, predictor_client::PredictorClient, track_result::Result as R};
 
 /// Seconds of recent poses kept per track and sent as re-warm history after a reconnect: the
 /// server's ring (40 grid steps of 0.4 s).

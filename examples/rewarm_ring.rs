@@ -2,11 +2,11 @@
 //! poses, the mean prediction after the whole track against the one after only its last R poses
 //! (what a re-warmed track has seen). `cargo run --release --example rewarm_ring [MODEL.onnx]`.
 
-use tpose::data::{LoadOptions, load};
-use tpose::model::TractModel;
-use tpose::rollout::{RolloutMode, RolloutOptions, advance, rollout};
+use tpose_core::data::{LoadOptions, load};
+use tpose_core::model::TractModel;
+use tpose_core::rollout::{RolloutMode, RolloutOptions, advance, rollout};
 
-fn main() -> tpose::Result<()> {
+fn main() -> tpose_core::Result<()> {
     let path = std::env::args()
         .nth(1)
         .unwrap_or("models/default.onnx".into());
@@ -14,7 +14,7 @@ fn main() -> tpose::Result<()> {
     let spec = m.meta.features.clone();
     let mut tracks = Vec::new();
     for scene in ["eth", "hotel", "univ", "zara1", "zara2"] {
-        let dir = tpose::data_root().join(format!("eth-ucy/{scene}/test"));
+        let dir = tpose_core::data_root().join(format!("eth-ucy/{scene}/test"));
         tracks.extend(load(&dir, None, &LoadOptions::default())?.tracks);
     }
     let o = RolloutOptions {

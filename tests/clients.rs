@@ -114,3 +114,59 @@ fn bad_configuration_fails_before_binding() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent.onnx"));
 }
+
+/// The examples run exactly as their docs say, against a server started from a folder with no
+/// model files in it (the default models are built into the binary): the Python client as
+/// `python examples/planner_client.py ADDR` in the repository root (with the tests' venv's
+/// python, which has grpcio and grpcio-tools as the docstring's `pip install` gives), the Rust
+/// one as the binary `cargo run --release --example planner_client -- URL` runs.
+#[test]
+fn examples_run_as_documented_against_a_server_started_anywhere() {
+    let root = common::repo_root();
+    let elsewhere = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let port = free_port();
+    let addr = format!("127.0.0.1:{port}");
+    let server = Command::new(env!("CARGO_BIN_EXE_tpose-server"))
+        .current_dir(elsewhere.path())
+        .args(["--listen", &addr, "--metrics-listen", ""])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let _server = Killer(server);
+    common::wait_serving(&addr);
+    let predictions = |out: &std::process::Output, who: &str| {
+        let text = String::from_utf8_lossy(&out.stdout).to_string();
+        assert!(
+            out.status.success(),
+            "{who}: {text}{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        // Two people, a frame every 0.1 s for 8 s: every frame answers both once they have two
+        // poses (the first frame only starts them).
+        let lines = text.lines().filter(|l| l.contains(" at (")).count();
+        assert!(lines >= 2 * 70, "{who}: {lines} predictions:\n{text}");
+        for who in ["alice", "bob"] {
+            assert!(text.contains(&format!("{who} t=")), "{text}");
+        }
+    };
+    let py = common::python_venv();
+    let out = Command::new(&py)
+        .current_dir(root)
+        .args(["examples/planner_client.py", &addr])
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    predictions(&out, "python example");
+    // target/<profile>/deps/<this test> → target/<profile>/examples/planner_client
+    let exe = std::env::current_exe().unwrap_or_else(|e| panic!("{e}"));
+    let example = exe
+        .parent()
+        .and_then(|deps| deps.parent())
+        .map(|profile| profile.join("examples/planner_client"))
+        .unwrap_or_else(|| panic!("no profile folder above {}", exe.display()));
+    let out = Command::new(&example)
+        .arg(format!("http://{addr}"))
+        .output()
+        .unwrap_or_else(|e| panic!("{}: {e}", example.display()));
+    predictions(&out, "rust example");
+}

@@ -14,9 +14,9 @@ use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::transport::Channel;
 use tonic::{Code, Request, Streaming};
-use tpose::api::{self, predictor_client::PredictorClient, track_result::Result as R};
-use tpose::loadgen::replay_tracks;
-use tpose::pose::Pose;
+use tpose_api::{self as api, predictor_client::PredictorClient, track_result::Result as R};
+use tpose_core::pose::Pose;
+use tpose_load::replay_tracks;
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -4,7 +4,7 @@
 
 mod common;
 
-use tpose::api::{self, error::Code, track_result::Result as R};
+use tpose_api::{self as api, error::Code, track_result::Result as R};
 
 use common::server::*;
 
@@ -45,7 +45,7 @@ async fn real_tracks_stream_frame_by_frame() {
         frames.push(f);
     }
     let responses = stream(&mut c, frames.clone()).await;
-    let regions = tpose::model::TractModel::load(
+    let regions = tpose_core::model::TractModel::load(
         &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/default.onnx"),
     )
     .unwrap_or_else(|e| panic!("{e}"))
@@ -127,7 +127,7 @@ async fn real_tracks_stream_frame_by_frame() {
 /// evaluator's for the same window (features from the shared module on both sides).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn mean_mode_equals_the_offline_evaluator() {
-    use tpose::predictor::LstmPredictor;
+    use tpose_core::predictor::LstmPredictor;
     let server = start(config()).await;
     let mut c = server.client().await;
     let tracks = zara1();
@@ -246,9 +246,9 @@ async fn predict_equals_track_and_rewarm_equals_a_fresh_stream() {
 /// and the mean prediction equals the offline evaluator's.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_heading_model_warms_up_on_three_poses() {
-    use tpose::features::{FeatureSpec, PositionMode, Variant};
-    use tpose::model::{TractModel, export_onnx};
-    use tpose::predictor::LstmPredictor;
+    use tpose_core::features::{FeatureSpec, PositionMode, Variant};
+    use tpose_core::model::{TractModel, export_onnx};
+    use tpose_core::predictor::LstmPredictor;
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut meta = TractModel::load(&root.join("models/default.onnx"))
         .unwrap_or_else(|e| panic!("{e}"))
@@ -256,7 +256,7 @@ async fn a_heading_model_warms_up_on_three_poses() {
     let tracks = zara1();
     meta.features = FeatureSpec::new(Variant::Pose, PositionMode::Heading, 0).fit(&tracks[..20]);
     meta.layers = 1;
-    let mut w = tpose::train::init_weights(4, meta.hidden, 1, 9);
+    let mut w = tpose_core::model::init_weights(4, meta.hidden, 1, 9);
     // A head that turns and slows: the heading frame changes the answer.
     let mut k = 0.41f32;
     for v in w.head_w.iter_mut() {
@@ -268,10 +268,8 @@ async fn a_heading_model_warms_up_on_three_poses() {
     let path = dir.join("heading.onnx");
     export_onnx(&path, &w, &meta).unwrap_or_else(|e| panic!("{e}"));
     let mut cfg = config();
-    cfg.models.push(tpose::server::config::ModelEntry {
-        name: "heading".into(),
-        path: path.clone(),
-    });
+    cfg.models
+        .push(tpose::server::config::ModelEntry::file("heading", &path));
     let server = start(cfg).await;
     let mut c = server.client().await;
     let hist = &long_track(&tracks).poses[..8];
@@ -309,15 +307,13 @@ async fn a_heading_model_warms_up_on_three_poses() {
 /// poses, then answers what the offline evaluator predicts from the same history.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_base_window_model_streamed_pose_by_pose_is_the_offline_one() {
-    use tpose::predictor::LstmPredictor;
+    use tpose_core::predictor::LstmPredictor;
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/lcas-pose.onnx");
     let offline = LstmPredictor::load(&path).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(offline.meta().features.base_window, 6);
     let mut cfg = config();
-    cfg.models.push(tpose::server::config::ModelEntry {
-        name: "lcas".into(),
-        path,
-    });
+    cfg.models
+        .push(tpose::server::config::ModelEntry::file("lcas", path));
     let server = start(cfg).await;
     let mut c = server.client().await;
     let tracks = zara1();

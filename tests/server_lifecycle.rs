@@ -5,7 +5,7 @@ mod common;
 
 use tokio_stream::StreamExt;
 use tonic::transport::Channel;
-use tpose::api::{self, error::Code};
+use tpose_api::{self as api, error::Code};
 
 use common::server::*;
 

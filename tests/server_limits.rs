@@ -5,8 +5,8 @@
 mod common;
 
 use tokio_stream::StreamExt;
-use tpose::api::{self, error::Code, track_result::Result as R};
-use tpose::pose::Pose;
+use tpose_api::{self as api, error::Code, track_result::Result as R};
+use tpose_core::pose::Pose;
 
 use common::server::*;
 

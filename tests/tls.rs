@@ -9,7 +9,7 @@ use std::process::{Command, Stdio};
 
 use rcgen::{BasicConstraints, CertificateParams, IsCa, Issuer, KeyPair};
 use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint, Identity};
-use tpose::api::{self, predictor_client::PredictorClient};
+use tpose_api::{self as api, predictor_client::PredictorClient};
 
 use common::server::{config, start};
 use common::{Killer, free_port};

@@ -39,7 +39,7 @@ class Model:
         feats = json.loads(meta["tpose.features"])
         if feats["position_mode"] != "relative" or feats["variant"] not in ("pose", "2d"):
             raise SystemExit("the peer serves relative pose / 2d models")
-        # The base of the predicted displacement (src/features/base.rs): the mean of the last K
+        # The base of the predicted displacement (core/src/features/base.rs): the mean of the last K
         # displacements, behind the jitter gate when the model has one.
         self.base_window = int(feats.get("base_window", 1))
         self.base_gate = feats.get("base_gate")
@@ -58,7 +58,7 @@ class Model:
 
     def radii(self, h, sampled, speed, smoothed):
         """The step's 1-sigma / 2-sigma region radii for a person last seen at `speed` m/s, whose
-        history the jitter gate smoothed or not (src/calibration.rs)."""
+        history the jitter gate smoothed or not (core/src/region.rs, core/src/calibration.rs)."""
         if not (sampled and self.regions):
             return 1.0, 2.0
         classes = self.regions.get("smoothed") if smoothed else None

@@ -26,9 +26,9 @@
 //! earlier chain of additions read its clock twice too high); the peak uses the larger clock.
 
 use std::time::Instant;
-use tpose::model::kernels::{cpuinfo, is_zen4};
+use tpose_core::model::kernels::{cpuinfo, is_zen4};
 
-use tpose::model::{PlanChoice, StepModel, TractModel};
+use tpose_core::model::{PlanChoice, StepModel, TractModel};
 
 mod paired;
 use paired::paired;
@@ -111,7 +111,7 @@ pub(crate) fn time_step(
         t.push(s.elapsed().as_secs_f64() * 1e6);
     }
     let calls = t.len();
-    (tpose::loadgen::quantile(&mut t, 0.5), calls)
+    (tpose_load::quantile(&mut t, 0.5), calls)
 }
 
 /// `$name` as a number, or `default` when unset or unreadable.
@@ -144,6 +144,10 @@ fn env_names<T>(
         .collect()
 }
 
+/// The allocator the server runs with (see `src/bin/tpose-server.rs`), so that timings match.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() {
     let args: Vec<String> = std::env::args()
         .skip(1)
@@ -160,8 +164,8 @@ fn main() {
     };
     // The server's kernel choice (`kernels` = auto unless TPOSE_KERNELS says otherwise).
     let kernels = std::env::var("TPOSE_KERNELS").unwrap_or_else(|_| "auto".into());
-    let isa = match tpose::model::kernels::Kernels::parse(&kernels) {
-        Ok(k) => tpose::model::kernels::choose(k).unwrap_or_default(),
+    let isa = match tpose_core::model::kernels::Kernels::parse(&kernels) {
+        Ok(k) => tpose_core::model::kernels::choose(k).unwrap_or_default(),
         Err(e) => {
             eprintln!("{e}");
             return;

@@ -4,7 +4,7 @@
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 
-use tpose::model::StepModel;
+use tpose_core::model::StepModel;
 
 use crate::{load_each, time_step};
 

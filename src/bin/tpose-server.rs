@@ -28,7 +28,8 @@ struct Cli {
     /// Metrics address, "" for none (key `metrics_listen`).
     #[arg(long)]
     metrics_listen: Option<String>,
-    /// A model to serve, NAME=PATH.onnx (repeatable; replaces the configured list).
+    /// A model to serve: NAME=PATH.onnx, or NAME of a built-in model (default, default-l3);
+    /// repeatable, replaces the configured list.
     #[arg(long = "model")]
     models: Vec<String>,
     /// Any other key: KEY=VALUE with dotted keys, e.g. limits.max_samples=50 (repeatable).
@@ -94,11 +95,14 @@ fn overrides(cli: &Cli) -> Result<Vec<(String, String)>, String> {
         o.push(("metrics_listen".to_string(), l.clone()));
     }
     for (i, m) in cli.models.iter().enumerate() {
-        let (name, path) = m
-            .split_once('=')
-            .ok_or_else(|| format!("--model `{m}`: expected NAME=PATH"))?;
-        o.push((format!("models[{i}].name"), name.to_string()));
-        o.push((format!("models[{i}].path"), path.to_string()));
+        // NAME=PATH serves a file; a bare NAME, the built-in model of that name.
+        match m.split_once('=') {
+            Some((name, path)) => {
+                o.push((format!("models[{i}].name"), name.to_string()));
+                o.push((format!("models[{i}].path"), path.to_string()));
+            }
+            None => o.push((format!("models[{i}].name"), m.clone())),
+        }
     }
     for s in &cli.set {
         let (k, v) = s
@@ -173,6 +177,12 @@ async fn shutdown_signal() {
     tokio::select! { _ = ctrl_c => {}, _ = term => {} }
 }
 
+/// mimalloc instead of the system allocator: tract allocates each op's output afresh every
+/// step, and glibc hands blocks of this size back to the kernel and faults them in again each
+/// time (a [1024, 128] matmul of the model took 690 µs with it, 355 µs with mimalloc).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[tokio::main]
 async fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -180,7 +190,7 @@ async fn main() -> ExitCode {
         return healthcheck(addr, tls).await;
     }
     let cfg = match overrides(&cli)
-        .map_err(tpose::Error::InvalidArgument)
+        .map_err(tpose_core::Error::InvalidArgument)
         .and_then(|o| ServerConfig::load(cli.config.as_deref(), &o))
     {
         Ok(c) => c,

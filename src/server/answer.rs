@@ -3,11 +3,12 @@
 //! and the samples when asked.
 
 use super::options::Options;
-use crate::api;
-use crate::calibration::RegionRadii;
-use crate::forecast::summarize;
-use crate::model::ModelMeta;
-use crate::rollout::{RolloutMode, TrackRollout};
+use tpose_api as api;
+use tpose_core::forecast::summarize;
+use tpose_core::model::ModelMeta;
+use tpose_core::pose::Pose;
+use tpose_core::region::RegionRadii;
+use tpose_core::rollout::{RolloutMode, TrackRollout};
 
 /// Encoded bytes of one `PredictedStep` at most: ten doubles (tag + 8 bytes) and its own tag and
 /// length.
@@ -92,7 +93,7 @@ pub(crate) fn prediction(
         r.trajectories
             .iter()
             .map(|t| api::Trajectory {
-                poses: t.iter().map(api::TimedPose::from).collect(),
+                poses: t.iter().map(timed_pose).collect(),
             })
             .collect()
     } else {
@@ -104,6 +105,16 @@ pub(crate) fn prediction(
         steps,
         samples,
         observed_steps: steps_seen,
+    }
+}
+
+/// A pose of the rollout as the API's timed pose (yaw always set: the model predicts it).
+pub fn timed_pose(p: &Pose) -> api::TimedPose {
+    api::TimedPose {
+        t: p.t,
+        x: p.x,
+        y: p.y,
+        yaw: Some(p.yaw),
     }
 }
 

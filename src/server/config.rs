@@ -7,13 +7,33 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use super::tls::Tls;
-use crate::error::{Error, Result};
+use tpose_core::error::{Error, Result};
 
-/// One model to load.
+/// One model to load: the ONNX file at `path`, or without a path the built-in model of that
+/// name ([`super::builtin`]).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct ModelEntry {
     pub name: String,
-    pub path: PathBuf,
+    #[serde(default)]
+    pub path: Option<PathBuf>,
+}
+
+impl ModelEntry {
+    /// The built-in model `name`.
+    pub fn builtin(name: &str) -> ModelEntry {
+        ModelEntry {
+            name: name.into(),
+            path: None,
+        }
+    }
+
+    /// The model file at `path`, served as `name`.
+    pub fn file(name: &str, path: impl Into<PathBuf>) -> ModelEntry {
+        ModelEntry {
+            name: name.into(),
+            path: Some(path.into()),
+        }
+    }
 }
 
 /// Limits that bound memory and work; exceeding one answers with an error naming it.
@@ -88,7 +108,7 @@ pub struct ServerConfig {
     pub shutdown_grace_s: f64,
     /// pretty | json.
     pub log_format: String,
-    /// tract's kernels: auto | native | avx2 (`tpose::model::kernels`).
+    /// tract's kernels: auto | native | avx2 (`tpose_core::model::kernels`).
     pub kernels: String,
 }
 
@@ -98,14 +118,8 @@ impl Default for ServerConfig {
             listen: "127.0.0.1:50051".into(),
             metrics_listen: "127.0.0.1:9090".into(),
             models: vec![
-                ModelEntry {
-                    name: "default".into(),
-                    path: PathBuf::from("models/default.onnx"),
-                },
-                ModelEntry {
-                    name: "default-l3".into(),
-                    path: PathBuf::from("models/default-l3.onnx"),
-                },
+                ModelEntry::builtin("default"),
+                ModelEntry::builtin("default-l3"),
             ],
             default_model: String::new(),
             replica_id: String::new(),
@@ -195,6 +209,17 @@ impl ServerConfig {
         if names.windows(2).any(|w| w[0] == w[1]) || names.iter().any(|n| n.is_empty()) {
             return bad("models: names must be unique and non-empty".into());
         }
+        if let Some(m) = self
+            .models
+            .iter()
+            .find(|m| m.path.is_none() && super::builtin::builtin(&m.name).is_none())
+        {
+            return bad(format!(
+                "models: `{}` has no path and is not a built-in model ({})",
+                m.name,
+                super::builtin::names()
+            ));
+        }
         if !self.default_model.is_empty() && !names.contains(&self.default_model.as_str()) {
             return bad(format!(
                 "default_model `{}` is not among models",
@@ -240,7 +265,7 @@ impl ServerConfig {
         }
         // Reads and parses the files, so a bad certificate is named before anything binds.
         self.tls.apply(tonic::transport::Server::builder())?;
-        if let Err(e) = crate::model::kernels::Kernels::parse(&self.kernels) {
+        if let Err(e) = tpose_core::model::kernels::Kernels::parse(&self.kernels) {
             return bad(e.to_string());
         }
         if !matches!(self.log_format.as_str(), "pretty" | "json") {

@@ -1,10 +1,10 @@
 //! Prometheus metrics of the service (served as text by `http.rs`, on their own port).
 
-use crate::error::Result;
-use crate::model::{BatchState, StepModel, StepOutput};
 use prometheus::{
     Encoder, Histogram, HistogramOpts, IntCounterVec, IntGauge, Opts, Registry, TextEncoder,
 };
+use tpose_core::error::Result;
+use tpose_core::model::{BatchState, StepModel, StepOutput};
 
 /// The service's metrics.
 #[derive(Debug, Clone)]

@@ -3,7 +3,8 @@
 //! resolves, then drains: health NOT_SERVING, streams end with UNAVAILABLE after their in-flight
 //! frame, and the server stops within the grace period.
 
-mod answer;
+pub mod answer;
+pub mod builtin;
 pub mod config;
 mod http;
 pub mod metrics;
@@ -23,9 +24,9 @@ use std::time::Duration;
 use tokio::net::TcpListener;
 use tonic::codec::CompressionEncoding;
 
-use crate::api;
-use crate::error::{Error, Result};
 use state::AppState;
+use tpose_api as api;
+use tpose_core::error::{Error, Result};
 
 /// The service name health reports on (besides the overall "").
 pub const SERVICE_NAME: &str = "tpose.v1.Predictor";
@@ -85,10 +86,10 @@ pub async fn serve(
     // as its first prediction needs.
     for m in state.registry.all() {
         let (spec, dt) = (&m.meta().features, m.meta().dt);
-        let walk: Vec<crate::pose::Pose> = (0..spec.min_history())
-            .map(|i| crate::pose::Pose::new(i as f64 * dt, 0.1 * i as f64, 0.0, 0.0))
+        let walk: Vec<tpose_core::pose::Pose> = (0..spec.min_history())
+            .map(|i| tpose_core::pose::Pose::new(i as f64 * dt, 0.1 * i as f64, 0.0, 0.0))
             .collect();
-        crate::rollout::advance(&m.model, spec, vec![None], &[&walk])?;
+        tpose_core::rollout::advance(&m.model, spec, vec![None], &[&walk])?;
     }
     // Tests bind the gRPC port themselves; the HTTP port comes from the configuration. It is
     // aborted when `serve` returns, so that a server that stopped answers no probe as alive.

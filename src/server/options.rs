@@ -3,8 +3,8 @@
 
 use super::config::ServerConfig;
 use super::registry::Registry;
-use crate::api;
-use crate::rollout::RolloutMode;
+use tpose_api as api;
+use tpose_core::rollout::RolloutMode;
 
 /// Options with every value decided.
 #[derive(Debug, Clone, PartialEq)]

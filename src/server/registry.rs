@@ -3,10 +3,11 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
+use super::builtin::builtin;
 use super::config::ServerConfig;
-use crate::error::{Error, Result};
-use crate::model::kernels;
-use crate::model::{ModelMeta, TractModel};
+use tpose_core::error::{Error, Result};
+use tpose_core::model::kernels;
+use tpose_core::model::{ModelMeta, TractModel};
 
 /// A model ready to serve.
 #[derive(Debug)]
@@ -36,7 +37,18 @@ impl Registry {
         tracing::info!(kernels = %cfg.kernels, tract_cpu_isa = ?isa, "tract kernels");
         let mut models = BTreeMap::new();
         for m in &cfg.models {
-            let model = TractModel::load(&m.path)?;
+            let model = match (&m.path, builtin(&m.name)) {
+                (Some(path), _) => TractModel::load(path)?,
+                (None, Some(bytes)) => {
+                    TractModel::from_bytes(&format!("built-in {}", m.name), bytes)?
+                }
+                (None, None) => {
+                    return Err(Error::InvalidArgument(format!(
+                        "model `{}` has no path and is not built in",
+                        m.name
+                    )));
+                }
+            };
             models.insert(
                 m.name.clone(),
                 Arc::new(ServedModel {

@@ -13,7 +13,7 @@ use tracing::{Instrument, info_span};
 use super::session::Session;
 use super::state::AppState;
 use super::validate::bad_time;
-use crate::api;
+use tpose_api as api;
 
 /// The `tpose.v1.Predictor` service.
 #[derive(Debug, Clone)]

@@ -9,7 +9,7 @@ use tokio_util::sync::CancellationToken;
 use super::config::ServerConfig;
 use super::metrics::Metrics;
 use super::registry::Registry;
-use crate::error::{Error, Result};
+use tpose_core::error::{Error, Result};
 
 /// Shared server state.
 #[derive(Debug)]

@@ -6,7 +6,7 @@ use std::path::Path;
 use serde::Deserialize;
 use tonic::transport::{Certificate, Identity, Server, ServerTlsConfig};
 
-use crate::error::{Error, Result};
+use tpose_core::error::{Error, Result};
 
 /// The `[tls]` table; all empty: plaintext (a proxy or mesh in front may terminate TLS).
 #[derive(Debug, Clone, Default, PartialEq, Deserialize)]

@@ -5,10 +5,10 @@ use std::collections::VecDeque;
 
 use tokio::time::Instant;
 
-use crate::pose::{Pose, wrap_angle};
-use crate::resample::resample;
-use crate::rollout::WarmState;
-use crate::track::Observation;
+use tpose_core::pose::{Pose, wrap_angle};
+use tpose_core::resample::resample;
+use tpose_core::rollout::WarmState;
+use tpose_core::track::Observation;
 
 /// A track as the server holds it.
 #[derive(Debug, Clone)]

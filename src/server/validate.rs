@@ -1,7 +1,7 @@
 //! Checks of what a client sends: poses and re-warm histories. Messages name the field.
 
-use crate::api;
-use crate::track::Observation;
+use tpose_api as api;
+use tpose_core::track::Observation;
 
 /// The largest |x| or |y| accepted (m): room for UTM northings and Earth-centred frames, while
 /// the sample statistics keep millimetres (an f64 near 1e8 resolves 15 nm).

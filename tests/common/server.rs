@@ -7,28 +7,29 @@ use tokio::net::TcpListener;
 use tokio::sync::oneshot;
 use tokio_stream::StreamExt;
 use tonic::transport::Channel;
-use tpose::api::{self, error::Code, predictor_client::PredictorClient, track_result::Result as R};
-use tpose::data::{LoadOptions, load};
-use tpose::pose::Pose;
 use tpose::server::config::ServerConfig;
 use tpose::server::registry::Registry;
 use tpose::server::state::AppState;
+use tpose_api::{
+    self as api, error::Code, predictor_client::PredictorClient, track_result::Result as R,
+};
+use tpose_core::data::{LoadOptions, load};
+use tpose_core::pose::Pose;
 
 pub struct Server {
     pub addr: String,
     pub state: Arc<AppState>,
     pub stop: Option<oneshot::Sender<()>>,
-    pub task: tokio::task::JoinHandle<tpose::Result<()>>,
+    pub task: tokio::task::JoinHandle<tpose_core::Result<()>>,
 }
 
 pub fn config() -> ServerConfig {
-    let mut cfg = ServerConfig::default();
-    for m in &mut cfg.models {
-        m.path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(&m.path);
+    // The built-in models: the committed files, compiled into the server.
+    ServerConfig {
+        metrics_listen: String::new(),
+        listen: "127.0.0.1:0".into(),
+        ..ServerConfig::default()
     }
-    cfg.metrics_listen = String::new();
-    cfg.listen = "127.0.0.1:0".into();
-    cfg
 }
 
 pub async fn start(cfg: ServerConfig) -> Server {
@@ -85,7 +86,10 @@ pub fn obs(id: &str, p: &Pose) -> api::Observation {
 
 /// A track's poses as a re-warm / Predict history.
 pub fn timed(poses: &[Pose]) -> Vec<api::TimedPose> {
-    poses.iter().map(api::TimedPose::from).collect()
+    poses
+        .iter()
+        .map(tpose::server::answer::timed_pose)
+        .collect()
 }
 
 pub fn opts(horizon: u32, samples: u32, mode: api::RolloutMode) -> Option<api::PredictionOptions> {
@@ -150,7 +154,7 @@ pub async fn stream(
     out
 }
 
-pub fn zara1() -> Vec<tpose::track::Track> {
+pub fn zara1() -> Vec<tpose_core::track::Track> {
     load(
         &super::data_root().join("eth-ucy/zara1/test"),
         None,
@@ -164,10 +168,10 @@ pub fn zara1() -> Vec<tpose::track::Track> {
 /// returns the offline steps.
 pub fn assert_offline_mean(
     served: &api::Prediction,
-    offline: &tpose::predictor::LstmPredictor,
+    offline: &tpose_core::predictor::LstmPredictor,
     hist: &[Pose],
-) -> Vec<tpose::forecast::StepForecast> {
-    use tpose::predictor::{PredictOptions, Predictor};
+) -> Vec<tpose_core::forecast::StepForecast> {
+    use tpose_core::predictor::{PredictOptions, Predictor};
     let po = PredictOptions {
         horizon: 12,
         dt: 0.4,
@@ -189,7 +193,7 @@ pub fn assert_offline_mean(
 }
 
 /// The first track of at least 12 poses.
-pub fn long_track(tracks: &[tpose::track::Track]) -> &tpose::track::Track {
+pub fn long_track(tracks: &[tpose_core::track::Track]) -> &tpose_core::track::Track {
     tracks
         .iter()
         .find(|t| t.len() >= 12)

@@ -7,13 +7,13 @@ use std::collections::HashSet;
 use tokio::time::Instant;
 
 use super::{Job, MAX_TRACK_ID_BYTES, Session, error};
-use crate::api;
-use crate::api::error::Code;
-use crate::pose::Pose;
 use crate::server::options::Options;
 use crate::server::track::{TrackState, new_grid_poses};
 use crate::server::validate::{bad_pose, rewarm_history};
-use crate::track::Observation;
+use tpose_api as api;
+use tpose_api::error::Code;
+use tpose_core::pose::Pose;
+use tpose_core::track::Observation;
 
 impl Session {
     /// Checks every pose; returns the jobs of the valid ones and writes errors for the others.

@@ -15,11 +15,11 @@ use super::options::Options;
 use super::state::AppState;
 use super::track::TrackState;
 use super::validate::bad_time;
-use crate::api;
-use crate::api::error::Code;
-use crate::data::split::fnv1a;
-use crate::pose::Pose;
-use crate::rollout::WarmState;
+use tpose_api as api;
+use tpose_api::error::Code;
+use tpose_core::data::split::fnv1a;
+use tpose_core::pose::Pose;
+use tpose_core::rollout::WarmState;
 
 /// A step is split over idle inference threads only in parts of at least this many rows of a
 /// one-layer model (a model of L layers: a L-th of it, its rows cost L times as much). A

@@ -2,15 +2,15 @@
 //! every warm track's rollout in one batched call per step, and the states committed.
 
 use super::{Job, MIN_ROWS_PER_THREAD, Session, error, track_seed};
-use crate::api;
-use crate::api::error::Code;
-use crate::calibration::last_speed;
-use crate::model::SplitStep;
-use crate::pose::Pose;
-use crate::rollout::{RolloutOptions, WarmState, advance, rollout_full};
 use crate::server::answer::prediction;
 use crate::server::metrics::Timed;
 use crate::server::options::Options;
+use tpose_api as api;
+use tpose_api::error::Code;
+use tpose_core::model::SplitStep;
+use tpose_core::pose::Pose;
+use tpose_core::region::last_speed;
+use tpose_core::rollout::{RolloutOptions, WarmState, advance, rollout_full};
 
 impl Session {
     /// Feeds the new grid poses of every job through the model (one batched call per step),

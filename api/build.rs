@@ -1,0 +1,13 @@
+//! Compiles the repository's `proto/tpose/v1/tpose.proto` with the vendored protoc (no system protoc needed) and
+//! keeps the file descriptor set for server reflection.
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let mut config = prost_build::Config::new();
+    config.protoc_executable(protoc_bin_vendored::protoc_bin_path()?);
+    let out = std::path::PathBuf::from(std::env::var("OUT_DIR")?);
+    tonic_prost_build::configure()
+        .file_descriptor_set_path(out.join("tpose_descriptor.bin"))
+        .compile_with_config(config, &["../proto/tpose/v1/tpose.proto"], &["../proto"])?;
+    println!("cargo:rerun-if-changed=../proto/tpose/v1/tpose.proto");
+    Ok(())
+}

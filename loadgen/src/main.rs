@@ -1,0 +1,140 @@
+//! `tpose-load`: offers a `tpose.v1` server (this one or a peer) N streams × M tracks at R Hz,
+//! replaying real ETH/UCY tracks, and prints frames/s, predictions/s, latency quantiles and errors
+//! (markdown, or JSON lines). `--levels` sweeps the number of tracks until p99 passes `--max-p99`.
+//!
+//!   tpose-load --addr http://127.0.0.1:50051 --streams 20 --tracks 10 --rate 2.5 --seconds 10
+//!   tpose-load --levels 50,100,200,300 --tracks 10 --rate 2.5
+
+use std::process::ExitCode;
+use std::sync::Arc;
+
+use clap::Parser;
+use tpose_load::{LoadReport, LoadSpec, replay_tracks, run};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "tpose-load",
+    version,
+    about = "Load generator for the tpose.v1 Track API"
+)]
+struct Cli {
+    #[arg(long, default_value = "http://127.0.0.1:50051")]
+    addr: String,
+    /// Streams (sessions) at once; with --levels: derived from the level and --tracks.
+    #[arg(long, default_value_t = 1)]
+    streams: usize,
+    /// Tracks per stream (people per frame).
+    #[arg(long, default_value_t = 10)]
+    tracks: usize,
+    /// Frames per second per stream; 0: back to back.
+    #[arg(long, default_value_t = 2.5)]
+    rate: f64,
+    #[arg(long, default_value_t = 10.0)]
+    seconds: f64,
+    #[arg(long, default_value_t = 20)]
+    samples: u32,
+    #[arg(long, default_value_t = 12)]
+    horizon: u32,
+    /// Sweep: total tracks per level (streams = level / --tracks, rounded up).
+    #[arg(long, value_delimiter = ',')]
+    levels: Vec<usize>,
+    /// Stop a sweep after the first level whose p99 (ms) is at or above this, or has errors.
+    #[arg(long, default_value_t = 100.0)]
+    max_p99: f64,
+    /// JSON lines instead of a markdown table.
+    #[arg(long)]
+    json: bool,
+    /// Keep the streams (and their tracks) open this long after the load (s).
+    #[arg(long, default_value_t = 0.0)]
+    hold: f64,
+    /// A label for the rows (e.g. the server's name).
+    #[arg(long, default_value = "")]
+    label: String,
+}
+
+fn row(label: &str, r: &LoadReport) -> String {
+    format!(
+        "| {label} | {} | {} | {:.1} | {:.1} | {:.0} | {:.1} | {:.1} | {:.1} | {} |",
+        r.tracks,
+        r.streams,
+        r.offered_frames_per_s,
+        r.frames_per_s,
+        r.predictions_per_s,
+        r.p50_ms,
+        r.p95_ms,
+        r.p99_ms,
+        r.stream_errors + r.track_errors
+    )
+}
+
+#[tokio::main]
+async fn main() -> ExitCode {
+    let cli = Cli::parse();
+    if cli.tracks == 0 || cli.seconds <= 0.0 || !cli.rate.is_finite() || cli.rate < 0.0 {
+        eprintln!("error: --tracks ≥ 1, --seconds > 0 and --rate ≥ 0 are needed");
+        return ExitCode::from(2);
+    }
+    let root = tpose_core::data_root().join("eth-ucy");
+    let tracks = match replay_tracks(&[root.join("zara1/test"), root.join("univ/test")], 20) {
+        Ok(t) if !t.is_empty() => Arc::new(t),
+        Ok(_) => {
+            eprintln!("error: no tracks under {}", root.display());
+            return ExitCode::FAILURE;
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let levels: Vec<(usize, usize)> = if cli.levels.is_empty() {
+        vec![(cli.streams, cli.tracks)]
+    } else {
+        cli.levels
+            .iter()
+            .map(|&l| (l.div_ceil(cli.tracks), cli.tracks))
+            .collect()
+    };
+    if !cli.json {
+        println!(
+            "| server | tracks | streams | offered frames/s | frames/s | predictions/s | p50 (ms) | p95 (ms) | p99 (ms) | errors |"
+        );
+        println!("|---|---|---|---|---|---|---|---|---|---|");
+    }
+    let mut sustained = 0;
+    for (streams, per) in levels {
+        let spec = LoadSpec {
+            addr: cli.addr.clone(),
+            streams,
+            tracks_per_stream: per,
+            rate_hz: cli.rate,
+            seconds: cli.seconds,
+            samples: cli.samples,
+            horizon_steps: cli.horizon,
+            dt: 0.4,
+            hold_s: cli.hold,
+        };
+        let r = run(spec, tracks.clone()).await;
+        if cli.json {
+            match serde_json::to_string(&r) {
+                Ok(s) => println!("{s}"),
+                Err(e) => eprintln!("error: {e}"),
+            }
+        } else {
+            println!("{}", row(&cli.label, &r));
+        }
+        // Saturated: fewer frames than offered (a stream waits for its answers) also fails.
+        let kept_up = cli.rate == 0.0 || r.frames_per_s >= 0.95 * r.offered_frames_per_s;
+        if r.p99_ms < cli.max_p99 && r.stream_errors + r.track_errors == 0 && kept_up {
+            sustained = r.tracks;
+        } else if !cli.levels.is_empty() {
+            break;
+        }
+    }
+    if !cli.levels.is_empty() && !cli.json {
+        println!(
+            "\nsustained with p99 < {} ms: {sustained} tracks at {} Hz",
+            cli.max_p99, cli.rate
+        );
+    }
+    ExitCode::SUCCESS
+}

@@ -1,0 +1,60 @@
+//! The workspace's shape: the server links no trainer, and no crate of ours reaches back up.
+
+use std::process::Command;
+
+use tpose_testkit::repo_root;
+
+/// The packages `cargo tree -e normal -p PACKAGE` lists (names only, each once).
+fn normal_deps(package: &str) -> Vec<String> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let out = Command::new(cargo)
+        .current_dir(repo_root())
+        .args([
+            "tree", "-e", "normal", "-p", package, "--prefix", "none", "--format", "{p}",
+            "--locked",
+        ])
+        .output()
+        .unwrap_or_else(|e| panic!("cargo tree: {e}"));
+    assert!(
+        out.status.success(),
+        "cargo tree: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut names: Vec<String> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| l.split_whitespace().next().map(str::to_string))
+        .collect();
+    names.sort();
+    names.dedup();
+    names
+}
+
+#[test]
+fn server_builds_without_the_trainer() {
+    let server = normal_deps("tpose");
+    assert!(server.iter().any(|n| n == "tract-onnx"), "{server:?}");
+    for heavy in [
+        "burn",
+        "plotters",
+        "indicatif",
+        "tpose-train",
+        "tpose-testkit",
+    ] {
+        assert!(
+            !server.iter().any(|n| n == heavy),
+            "the server links {heavy}: {server:?}"
+        );
+    }
+}
+
+#[test]
+fn the_core_links_no_network_and_the_api_no_model() {
+    let core = normal_deps("tpose-core");
+    for net in ["tonic", "tokio", "burn", "tpose-api"] {
+        assert!(!core.iter().any(|n| n == net), "tpose-core links {net}");
+    }
+    let api = normal_deps("tpose-api");
+    for model in ["tract-onnx", "tpose-core", "burn"] {
+        assert!(!api.iter().any(|n| n == model), "tpose-api links {model}");
+    }
+}

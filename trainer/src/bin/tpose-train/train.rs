@@ -1,0 +1,311 @@
+//! `tpose-train train`: learns T-Pose-LSTM on real tracks, exports it as ONNX and calibrates
+//! its probability regions.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use tpose_core::data::split::{Part, split_by_person};
+use tpose_core::data::{Format, LoadOptions, load};
+use tpose_core::features::{PositionMode, Variant};
+use tpose_core::model::export_onnx;
+use tpose_core::{Result, data_root};
+use tpose_train::provenance::{describe, digests};
+use tpose_train::{Progress, TrainConfig, TrainJob};
+
+use crate::json;
+
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    /// Training data: files or folders (repeat the flag to join several).
+    #[arg(long, required = true)]
+    data: Vec<PathBuf>,
+    /// eth-ucy | atc | trajnet | lcas-csv | csv; detected when left out.
+    #[arg(long, value_parser = Format::parse)]
+    format: Option<Format>,
+    /// Validation data (repeatable); without it, --val-fraction of the persons of --data.
+    #[arg(long)]
+    val: Vec<PathBuf>,
+    /// More training data (repeatable), any format at --data's step, all of it on the training
+    /// side: e.g. other sites' tracks beside a split of --data.
+    #[arg(long)]
+    extra_train: Vec<PathBuf>,
+    /// Share of persons held out for validation when no --val is given.
+    #[arg(long, default_value_t = 0.2)]
+    val_fraction: f64,
+    /// 2d | pose | tpose.
+    #[arg(long, default_value = "pose", value_parser = Variant::parse)]
+    variant: Variant,
+    /// relative | absolute.
+    #[arg(long, default_value = "relative", value_parser = PositionMode::parse)]
+    position_mode: PositionMode,
+    /// Resampling step in seconds (default: the format's native step).
+    #[arg(long)]
+    dt: Option<f64>,
+    /// Frame rate of frame-numbered formats.
+    #[arg(long)]
+    fps: Option<f64>,
+    /// The site's local time minus UTC, in hours (ATC, Osaka: 9); used by tpose.
+    #[arg(long, default_value_t = 0.0)]
+    utc_offset_hours: f64,
+    #[arg(long, default_value_t = 3)]
+    layers: usize,
+    #[arg(long, default_value_t = 128)]
+    hidden: usize,
+    /// Phase 1 epochs (fixed length).
+    #[arg(long, default_value_t = 20)]
+    epochs: usize,
+    /// Phase 2 epochs (variable lengths in [min-len, seq-len]).
+    #[arg(long, default_value_t = 10)]
+    epochs2: usize,
+    /// Phase 1 learning rate (the paper's 0.005 was unstable here; see the model cards).
+    #[arg(long, default_value_t = 0.001)]
+    lr: f64,
+    /// Phase 2 learning rate (the paper: 0.003).
+    #[arg(long, default_value_t = 0.0006)]
+    lr2: f64,
+    #[arg(long, default_value_t = 0.98)]
+    lr_decay: f64,
+    #[arg(long, default_value_t = 128)]
+    batch: usize,
+    #[arg(long, default_value_t = 20)]
+    seq_len: usize,
+    #[arg(long, default_value_t = 8)]
+    min_len: usize,
+    /// λ of the L2 term on the weights (RMSprop weight decay).
+    #[arg(long, default_value_t = 0.005)]
+    weight_decay: f64,
+    /// Steps between the starts of training slices.
+    #[arg(long, default_value_t = 1)]
+    stride: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Epochs without a better validation ADE before stopping.
+    #[arg(long, default_value_t = 6)]
+    patience: usize,
+    #[arg(long, default_value_t = 8)]
+    val_obs: usize,
+    #[arg(long, default_value_t = 12)]
+    val_pred: usize,
+    /// At most this many validation windows per epoch (0: all).
+    #[arg(long, default_value_t = 3000)]
+    val_windows: usize,
+    /// Rotate each training slice by a random angle about its first pose (augmentation).
+    #[arg(long)]
+    rotate: bool,
+    /// Mirror each training slice with probability ½ (augmentation).
+    #[arg(long)]
+    mirror: bool,
+    /// Run each training slice backwards in time with probability ½ (augmentation).
+    #[arg(long)]
+    reverse: bool,
+    /// Walk each training slice faster or slower by a factor log-uniform in [1/(1+S), 1+S].
+    #[arg(long, default_value_t = 0.0)]
+    speed_jitter: f64,
+    /// Add Gaussian position noise, σ uniform in [0, S] m per slice (headings re-derived).
+    #[arg(long, default_value_t = 0.0)]
+    position_noise: f64,
+    /// Each training scene's (file's) share of an epoch ∝ its slice count to this power:
+    /// 1 every slice once, 0 every scene alike.
+    #[arg(long, default_value_t = 1.0)]
+    scene_balance: f64,
+    /// Base of the model's correction: the mean of the last K displacements (1: constant
+    /// velocity; more for data whose positions jitter, e.g. 6 for L-CAS).
+    #[arg(long, default_value_t = 1)]
+    base_window: usize,
+    /// Jitter gate on the base window: use its mean only for histories whose successive
+    /// changes of displacement correlate below R (jitter anticorrelates them; e.g. -0.1).
+    #[arg(long, allow_hyphen_values = true, value_name = "R")]
+    base_gate: Option<f64>,
+    /// Normalise (dx, dy, qz, qw) with the statistics of the training set turned every way.
+    #[arg(long)]
+    isotropic_norm: bool,
+    /// Rollout training: score the last N positions of every slice predicted from the model's
+    /// own predictions, as the server rolls out (0: teacher forcing only, the paper's).
+    #[arg(long, default_value_t = 0)]
+    rollout_steps: usize,
+    /// Weight of the rollout's mean distance (m) in the loss.
+    #[arg(long, default_value_t = 10.0)]
+    rollout_weight: f64,
+    /// Validate, stop early on and export a moving average of the weights with this decay per
+    /// batch (e.g. 0.99; 0: the weights as trained, the paper's).
+    #[arg(long, default_value_t = 0.0)]
+    weight_average: f64,
+    /// Where to write the model.
+    #[arg(long)]
+    out: PathBuf,
+    /// Checkpoint file (default: OUT with extension .ckpt.json).
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
+    /// Continue from the checkpoint.
+    #[arg(long)]
+    resume: bool,
+    /// No progress bar (logs one line per epoch instead).
+    #[arg(long)]
+    quiet: bool,
+}
+
+pub fn run_train(a: &TrainArgs) -> Result<()> {
+    let load_opts = LoadOptions {
+        dt: a.dt,
+        fps: a.fps,
+        ..LoadOptions::default()
+    };
+    let data = tpose_core::data::load_all(&a.data, a.format, &load_opts)?;
+    let root = data_root();
+    let (train, val, split) = if a.val.is_empty() {
+        let split = format!(
+            "{:.0} % of persons held out by hash (tpose_core::data::split)",
+            100.0 * a.val_fraction
+        );
+        let mut tr = data.clone();
+        tr.tracks = split_by_person(data.tracks.clone(), a.val_fraction, Part::Train);
+        let mut va = data;
+        va.tracks = split_by_person(va.tracks, a.val_fraction, Part::Val);
+        (tr, va, split)
+    } else {
+        let val = tpose_core::data::load_all(
+            &a.val,
+            a.format,
+            &LoadOptions {
+                dt: Some(data.dt),
+                ..load_opts
+            },
+        )?;
+        let split = format!("validation: {}", describe(&a.val, &root));
+        (data, val, split)
+    };
+    let mut train = train;
+    for p in &a.extra_train {
+        let extra = load(
+            p,
+            None,
+            &LoadOptions {
+                dt: Some(train.dt),
+                ..load_opts
+            },
+        )?;
+        train.tracks.extend(extra.tracks);
+        train.name = format!("{} + {}", train.name, p.display());
+    }
+    // What the model records: paths relative to the data root, and every file's digest.
+    let data_desc = describe(&[a.data.clone(), a.extra_train.clone()].concat(), &root);
+    let data_files = digests(
+        &[a.data.clone(), a.extra_train.clone(), a.val.clone()].concat(),
+        &root,
+    )?;
+    let cfg = TrainConfig {
+        variant: a.variant,
+        position_mode: a.position_mode,
+        utc_offset_s: (a.utc_offset_hours * 3600.0).round() as i32,
+        layers: a.layers,
+        hidden: a.hidden,
+        batch: a.batch,
+        epochs: a.epochs,
+        lr: a.lr,
+        epochs2: a.epochs2,
+        lr2: a.lr2,
+        lr_decay: a.lr_decay,
+        seq_len: a.seq_len,
+        min_len: a.min_len,
+        weight_decay: a.weight_decay,
+        stride: a.stride,
+        seed: a.seed,
+        patience: a.patience,
+        val_obs: a.val_obs,
+        val_pred: a.val_pred,
+        val_windows: a.val_windows,
+        rotate: a.rotate,
+        mirror: a.mirror,
+        reverse: a.reverse,
+        speed_jitter: a.speed_jitter,
+        position_noise: a.position_noise,
+        scene_balance: a.scene_balance,
+        base_window: a.base_window,
+        base_gate: a.base_gate,
+        isotropic_norm: a.isotropic_norm,
+        rollout_steps: a.rollout_steps,
+        rollout_weight: a.rollout_weight,
+        weight_average: a.weight_average,
+        ..TrainConfig::default()
+    };
+    let checkpoint = a
+        .checkpoint
+        .clone()
+        .unwrap_or_else(|| a.out.with_extension("ckpt.json"));
+    eprintln!(
+        "training {} ({} tracks) validating on {} tracks; {}",
+        train.name,
+        train.tracks.len(),
+        val.tracks.len(),
+        split
+    );
+    let cv = tpose_train::baseline_on_validation(&val, &cfg)?;
+    eprintln!("constant velocity on the validation windows: ADE {cv:.4} m");
+    let job = TrainJob {
+        train: &train,
+        val: &val,
+        data_desc,
+        split_desc: split,
+        data_files,
+        checkpoint: Some(checkpoint),
+        resume: a.resume,
+    };
+    let bar = indicatif::ProgressBar::new(0);
+    if a.quiet {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg} eta {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let started = std::time::Instant::now();
+    let mut batches = 0;
+    let mut progress = |p: Progress| match p {
+        Progress::Batch {
+            epoch,
+            epochs,
+            done,
+            total,
+            loss,
+        } => {
+            batches = total;
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+            bar.set_prefix(format!("epoch {}/{epochs}", epoch + 1));
+            bar.set_message(format!("loss {loss:.4}"));
+        }
+        Progress::Epoch {
+            epoch,
+            epochs,
+            loss,
+            val_ade,
+            best_ade,
+            seconds,
+        } => {
+            let left = seconds * (epochs - epoch - 1) as f64;
+            let line = format!(
+                "epoch {}/{epochs}: loss {loss:.4}  val ADE {val_ade:.4} (best {best_ade:.4})  {seconds:.0} s, {batches} batches  at most {:.0} min left",
+                epoch + 1,
+                left / 60.0
+            );
+            if a.quiet {
+                eprintln!("{line}")
+            } else {
+                bar.println(line)
+            }
+        }
+    };
+    let trained = tpose_train::train(&cfg, job, &mut progress)?;
+    bar.finish_and_clear();
+    export_onnx(&a.out, &trained.weights, &trained.meta)?;
+    let summary = serde_json::json!({
+        "out": a.out,
+        "seconds": started.elapsed().as_secs_f64(),
+        "seconds_per_epoch": trained.seconds_per_epoch,
+        "validation": trained.meta.validation,
+        "sigma_scale": trained.meta.sigma_scale,
+        "log": trained.log,
+    });
+    println!("{}", json(&summary)?);
+    Ok(())
+}
