@@ -11,6 +11,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import time
 
 import grpc
 
@@ -37,12 +38,12 @@ HISTORY_S = 16.0  # seconds of history to re-warm a track: the server's ring, 40
 def main(addr):
     recent = collections.defaultdict(collections.deque)
     state = {"t": 0.0}
-    while state["t"] < 8.0:
+    while state["t"] < 4.0:
         stub = rpc.PredictorStub(grpc.insecure_channel(addr))
 
         def frames():
             first = True
-            while state["t"] < 8.0:
+            while state["t"] < 4.0:
                 state["t"] += 0.1
                 t = state["t"]
                 req = pb.TrackRequest(stamp=t, frame_id=f"{t:.1f}")
@@ -58,6 +59,7 @@ def main(addr):
                         recent[pid].popleft()
                 first = False
                 yield req
+                time.sleep(0.1)  # a tracker's 10 Hz
 
         try:
             for resp in stub.Track(frames(), metadata=[("x-session-key", "robot-7")]):

@@ -43,6 +43,18 @@ fn python_grpcurl_metrics_and_sigterm() {
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
+    // The burst that used to end every stream of a grpcio connection.
+    let out = Command::new(&py)
+        .arg(root.join("tests/py/burst_test.py"))
+        .arg(&addr)
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        out.status.success(),
+        "python burst: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
     let grpcurl = Path::new(&py).with_file_name("grpcurl");
     let out = Command::new(root.join("tests/py/grpcurl_smoke.sh"))
         .args([addr.as_str(), &grpcurl.to_string_lossy()])
@@ -142,10 +154,11 @@ fn examples_run_as_documented_against_a_server_started_anywhere() {
             "{who}: {text}{}",
             String::from_utf8_lossy(&out.stderr)
         );
-        // Two people, a frame every 0.1 s for 8 s: every frame answers both once they have two
-        // poses (the first frame only starts them).
+        // Two people, a frame every 0.1 s for 4 s (Python, paced as a tracker) or 8 s (Rust, each
+        // frame after the last answer): every frame answers both once they have two grid poses
+        // (0.4 s apart), from t = 0.8 s.
         let lines = text.lines().filter(|l| l.contains(" at (")).count();
-        assert!(lines >= 2 * 70, "{who}: {lines} predictions:\n{text}");
+        assert!(lines >= 2 * 32, "{who}: {lines} predictions:\n{text}");
         for who in ["alice", "bob"] {
             assert!(text.contains(&format!("{who} t=")), "{text}");
         }

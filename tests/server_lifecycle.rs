@@ -20,20 +20,20 @@ async fn ended_and_idle_tracks_are_freed() {
     let now = tokio::time::Instant::now();
     let f =
         |i: usize, ids: &[&str]| frame(p[i].t, ids.iter().map(|id| obs(id, &p[i])).collect(), None);
-    s.process(f(0, &["a", "b"]), now);
-    s.process(f(1, &["a", "b"]), now);
+    s.process(f(0, &["a", "b"]), now, true);
+    s.process(f(1, &["a", "b"]), now, true);
     assert_eq!(s.track_count(), 2);
     assert_eq!(server.state.metrics.tracks.get(), 2, "active tracks gauge");
     let mut end = f(2, &["a"]);
     end.ended_track_ids = vec!["b".into()];
-    let r = s.process(end, now + std::time::Duration::from_secs(1));
+    let r = s.process(end, now + std::time::Duration::from_secs(1), true);
     prediction(&r.results[0]);
     assert_eq!(s.track_count(), 1, "ended track freed");
     // 11 s later, b's replacement and a are idle past the TTL: freed; a restarts cold.
-    let r = s.process(f(3, &["c"]), now + std::time::Duration::from_secs(12));
+    let r = s.process(f(3, &["c"]), now + std::time::Duration::from_secs(12), true);
     assert_eq!(s.track_count(), 1);
     assert_eq!(error_code(&r.results[0]), Code::WarmingUp);
-    let r = s.process(f(4, &["a"]), now + std::time::Duration::from_secs(12));
+    let r = s.process(f(4, &["a"]), now + std::time::Duration::from_secs(12), true);
     assert_eq!(
         error_code(&r.results[0]),
         Code::WarmingUp,

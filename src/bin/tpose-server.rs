@@ -46,6 +46,9 @@ enum Command {
         #[command(flatten)]
         tls: ClientTls,
     },
+    /// Print the SHA-256 of a bearer token read from stdin, as `[auth]` clients hold it
+    /// (`openssl rand -hex 32 | tee token | tpose-server hash-token`).
+    HashToken,
 }
 
 /// TLS for the health check of a server with `[tls]`.
@@ -186,8 +189,18 @@ static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 #[tokio::main]
 async fn main() -> ExitCode {
     let cli = Cli::parse();
-    if let Some(Command::Healthcheck { addr, tls }) = &cli.command {
-        return healthcheck(addr, tls).await;
+    match &cli.command {
+        Some(Command::Healthcheck { addr, tls }) => return healthcheck(addr, tls).await,
+        Some(Command::HashToken) => {
+            let mut token = String::new();
+            if std::io::stdin().read_line(&mut token).is_err() || token.trim().is_empty() {
+                eprintln!("error: no token on stdin");
+                return ExitCode::from(2);
+            }
+            println!("{}", tpose::server::auth::sha256_hex(&token));
+            return ExitCode::SUCCESS;
+        }
+        None => {}
     }
     let cfg = match overrides(&cli)
         .map_err(tpose_core::Error::InvalidArgument)

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+use super::auth::Auth;
 use super::tls::Tls;
 use tpose_core::error::{Error, Result};
 
@@ -52,6 +53,17 @@ pub struct Limits {
     /// Largest answer (bytes) a frame may need: gRPC clients decode 4 MiB unless told more, and
     /// a bigger answer would break the client's stream rather than the frame.
     pub max_response_bytes: usize,
+    /// Model rows one frame may cost (every pose's re-warm history and new pose, plus its
+    /// rollout: steps × trajectories), checked before any work: one frame at the other limits'
+    /// maxima is about 5 M rows, several seconds of every core, and cannot be cancelled.
+    pub max_rows_per_frame: usize,
+    /// Frames read off the transport ahead of the session's model work (a bounded queue per
+    /// stream): a burst is taken in as it arrives instead of sitting unread in HTTP/2's buffers.
+    pub max_queued_frames: usize,
+    /// Concurrent HTTP/2 streams per connection (hyper's cap is off unless it is set).
+    pub max_concurrent_streams: u32,
+    /// Predict calls in flight at once; past it RESOURCE_EXHAUSTED at once, not a queue.
+    pub max_predicts_in_flight: usize,
 }
 
 impl Default for Limits {
@@ -65,6 +77,11 @@ impl Default for Limits {
             max_history: 200,
             max_message_bytes: 16 << 20,
             max_response_bytes: 4 << 20,
+            // 1024 tracks × 20 samples × 12 steps, plus their new poses.
+            max_rows_per_frame: 1 << 18,
+            max_queued_frames: 64,
+            max_concurrent_streams: 1024,
+            max_predicts_in_flight: 64,
         }
     }
 }
@@ -85,6 +102,8 @@ pub struct ServerConfig {
     pub limits: Limits,
     /// TLS on the gRPC port (`[tls]`: cert, key, client_ca); none by default.
     pub tls: Tls,
+    /// Bearer tokens (`[auth]`: clients, tokens_file, reflection); none by default.
+    pub auth: Auth,
     /// Default prediction options.
     pub horizon_steps: usize,
     pub samples: usize,
@@ -93,6 +112,12 @@ pub struct ServerConfig {
     /// A track whose observations are further apart than this (s of stream time, either way)
     /// restarts.
     pub max_gap_s: f64,
+    /// A Track stream that sends no frame for this long (s) is ended with DEADLINE_EXCEEDED and
+    /// its session permit and tracks are freed.
+    pub session_idle_s: f64,
+    /// A Track stream whose client has not taken an answer for this long (s) is ended: a client
+    /// that stops reading holds no session.
+    pub send_timeout_s: f64,
     /// Grid poses kept per track to rebuild its state (e.g. for another model).
     pub ring_len: usize,
     /// Frames run through the model at once (each on its own blocking thread); default: the
@@ -125,10 +150,13 @@ impl Default for ServerConfig {
             replica_id: String::new(),
             limits: Limits::default(),
             tls: Tls::default(),
+            auth: Auth::default(),
             horizon_steps: 12,
             samples: 20,
             track_ttl_s: 10.0,
             max_gap_s: 2.0,
+            session_idle_s: 60.0,
+            send_timeout_s: 10.0,
             ring_len: 40,
             // The CPUs this process may use (Rust's count honours cgroup quotas, so a container
             // limited to 2 CPUs gets 2 on a larger host).
@@ -235,6 +263,13 @@ impl ServerConfig {
             ("limits.max_frame_poses", l.max_frame_poses),
             ("limits.max_message_bytes", l.max_message_bytes),
             ("limits.max_response_bytes", l.max_response_bytes),
+            ("limits.max_rows_per_frame", l.max_rows_per_frame),
+            ("limits.max_queued_frames", l.max_queued_frames),
+            (
+                "limits.max_concurrent_streams",
+                l.max_concurrent_streams as usize,
+            ),
+            ("limits.max_predicts_in_flight", l.max_predicts_in_flight),
             ("inference_threads", self.inference_threads),
             ("ring_len", self.ring_len),
         ] {
@@ -257,14 +292,17 @@ impl ServerConfig {
         for (k, v) in [
             ("track_ttl_s", self.track_ttl_s),
             ("max_gap_s", self.max_gap_s),
+            ("session_idle_s", self.session_idle_s),
+            ("send_timeout_s", self.send_timeout_s),
             ("shutdown_grace_s", self.shutdown_grace_s),
         ] {
-            if !(v.is_finite() && v > 0.0) {
+            if !(v.is_finite() && v > 0.0) || std::time::Duration::try_from_secs_f64(v).is_err() {
                 return bad(format!("{k} must be a positive number of seconds, got {v}"));
             }
         }
         // Reads and parses the files, so a bad certificate is named before anything binds.
         self.tls.apply(tonic::transport::Server::builder())?;
+        self.auth.tokens()?;
         if let Err(e) = tpose_core::model::kernels::Kernels::parse(&self.kernels) {
             return bad(e.to_string());
         }

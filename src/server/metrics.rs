@@ -1,7 +1,8 @@
 //! Prometheus metrics of the service (served as text by `http.rs`, on their own port).
 
 use prometheus::{
-    Encoder, Histogram, HistogramOpts, IntCounterVec, IntGauge, Opts, Registry, TextEncoder,
+    Encoder, Histogram, HistogramOpts, IntCounter, IntCounterVec, IntGauge, Opts, Registry,
+    TextEncoder,
 };
 use tpose_core::error::Result;
 use tpose_core::model::{BatchState, StepModel, StepOutput};
@@ -19,6 +20,12 @@ pub struct Metrics {
     /// 1 while the health service says SERVING (after the warm-up, until the drain begins).
     pub serving: IntGauge,
     pub frame_seconds: Histogram,
+    /// From a frame's arrival off the transport until its session starts on it.
+    pub queue_wait_seconds: Histogram,
+    /// Frames answered without a rollout because a newer frame of the stream was waiting.
+    pub frames_skipped: IntCounter,
+    /// Track streams the server ended, by reason (`idle`, `send_timeout`).
+    pub streams_ended: IntCounterVec,
     pub step_seconds: Histogram,
     pub batch_size: Histogram,
 }
@@ -65,6 +72,24 @@ impl Metrics {
             HistogramOpts::new("tpose_frame_seconds", "time to answer one frame")
                 .buckets(lat.clone()),
         ));
+        let queue_wait_seconds = must(Histogram::with_opts(
+            HistogramOpts::new(
+                "tpose_queue_wait_seconds",
+                "time a frame waited between arriving and its session starting on it",
+            )
+            .buckets(lat.clone()),
+        ));
+        let frames_skipped = must(IntCounter::new(
+            "tpose_frames_skipped_total",
+            "frames whose poses were taken in but whose rollout was skipped for a newer frame",
+        ));
+        let streams_ended = must(IntCounterVec::new(
+            Opts::new(
+                "tpose_streams_ended_total",
+                "Track streams the server ended, by reason",
+            ),
+            &["reason"],
+        ));
         let step_seconds = must(Histogram::with_opts(
             HistogramOpts::new("tpose_model_step_seconds", "one batched model step").buckets(lat),
         ));
@@ -80,6 +105,9 @@ impl Metrics {
             Box::new(tracks.clone()),
             Box::new(serving.clone()),
             Box::new(frame_seconds.clone()),
+            Box::new(queue_wait_seconds.clone()),
+            Box::new(frames_skipped.clone()),
+            Box::new(streams_ended.clone()),
             Box::new(step_seconds.clone()),
             Box::new(batch_size.clone()),
         ] {
@@ -93,6 +121,9 @@ impl Metrics {
             tracks,
             serving,
             frame_seconds,
+            queue_wait_seconds,
+            frames_skipped,
+            streams_ended,
             step_seconds,
             batch_size,
         }

@@ -4,6 +4,7 @@
 //! frame, and the server stops within the grace period.
 
 pub mod answer;
+pub mod auth;
 pub mod builtin;
 pub mod config;
 mod http;
@@ -27,6 +28,12 @@ use tonic::codec::CompressionEncoding;
 use state::AppState;
 use tpose_api as api;
 use tpose_core::error::{Error, Result};
+
+/// HTTP/2 connection window (bytes). h2 ends a whole connection (GOAWAY "too_many_data_frames")
+/// when too many small DATA frames sit received but unread, a budget that grows with this
+/// window: a proxy multiplexing many robots' streams, or a robot flushing a backlog, must not
+/// reach it. Streams keep hyper's window; the sessions read their frames as they arrive.
+pub const HTTP2_CONNECTION_WINDOW: u32 = 16 << 20;
 
 /// The service name health reports on (besides the overall "").
 pub const SERVICE_NAME: &str = "tpose.v1.Predictor";
@@ -130,15 +137,27 @@ pub async fn serve(
         token.cancel();
     };
     let max_message = state.cfg.limits.max_message_bytes;
+    // Everything but health is behind the tokens (when there are any).
+    let auth = auth::Authenticate {
+        tokens: state.tokens.clone(),
+    };
+    let intercepted = |s| tonic::service::interceptor::InterceptedService::new(s, auth.clone());
+    let reflection = state.cfg.auth.reflection;
     let server = state
         .cfg
         .tls
         .apply(tonic::transport::Server::builder())?
         .http2_keepalive_interval(Some(Duration::from_secs(30)))
+        .initial_connection_window_size(Some(HTTP2_CONNECTION_WINDOW))
+        .max_concurrent_streams(Some(state.cfg.limits.max_concurrent_streams))
         .add_service(health_service)
-        .add_service(reflection_v1)
-        .add_service(reflection_v1alpha)
-        .add_service(
+        .add_optional_service(reflection.then(|| {
+            tonic::service::interceptor::InterceptedService::new(reflection_v1, auth.clone())
+        }))
+        .add_optional_service(reflection.then(|| {
+            tonic::service::interceptor::InterceptedService::new(reflection_v1alpha, auth.clone())
+        }))
+        .add_service(intercepted(
             // Clients that compress their frames (grpcio's `compression=Gzip`, grpc-go's
             // `UseCompressor(gzip)`) are understood; answers go out compressed only where the
             // configuration asks for it, since the client's offer alone would cost every stream
@@ -149,7 +168,7 @@ pub async fn serve(
                     .accept_compressed(CompressionEncoding::Gzip),
                 state.cfg.compress_answers,
             ),
-        )
+        ))
         // Without TCP_NODELAY a small answer waits for the client's delayed ACK: 40 ms tails.
         .serve_with_incoming_shutdown(
             tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),

@@ -3,6 +3,7 @@
 
 use std::pin::Pin;
 use std::sync::Arc;
+use std::time::Duration;
 
 use tokio::sync::mpsc;
 use tokio_stream::Stream;
@@ -21,6 +22,13 @@ pub struct PredictorService {
     pub state: Arc<AppState>,
 }
 
+/// The client the authentication named (`anonymous` with it off).
+fn client_of<T>(req: &Request<T>) -> String {
+    req.extensions()
+        .get::<super::auth::Client>()
+        .map_or_else(|| "anonymous".to_string(), |c| c.0.clone())
+}
+
 fn with_replica<T>(state: &AppState, msg: T) -> Response<T> {
     let mut r = Response::new(msg);
     if let Ok(v) = state.replica.parse() {
@@ -29,12 +37,17 @@ fn with_replica<T>(state: &AppState, msg: T) -> Response<T> {
     r
 }
 
-/// Runs one frame of a session on a blocking thread; gives the session back.
-async fn run_frame(
+/// A frame as it came off the transport, with when it came.
+type Arrived = (tokio::time::Instant, api::TrackRequest);
+
+/// Runs a session's waiting frames, oldest first, on one blocking thread under one inference
+/// permit: every frame's poses are taken in, only the newest is predicted (the older ones are
+/// answered `SKIPPED`). Gives the session back.
+async fn run_frames(
     state: &Arc<AppState>,
     mut session: Session,
-    frame: api::TrackRequest,
-) -> Result<(Session, api::TrackResponse), Status> {
+    frames: Vec<Arrived>,
+) -> Result<(Session, Vec<api::TrackResponse>), Status> {
     let permit = state
         .inference
         .clone()
@@ -42,21 +55,68 @@ async fn run_frame(
         .await
         .map_err(|_| Status::unavailable("server shutting down"))?;
     let now = tokio::time::Instant::now();
-    let n = frame.poses.len();
-    let span = info_span!("frame", tracks = n, frame_id = %frame.frame_id);
+    let n: usize = frames.iter().map(|(_, f)| f.poses.len()).sum();
+    let span = info_span!("frames", frames = frames.len(), tracks = n);
     let metrics = state.metrics.clone();
     tokio::task::spawn_blocking(move || {
         let _permit = permit;
         let _g = span.enter();
-        let t = std::time::Instant::now();
-        let resp = session.process(frame, now);
-        let secs = t.elapsed().as_secs_f64();
-        metrics.frame_seconds.observe(secs);
-        tracing::debug!(inference_ms = secs * 1e3, "frame answered");
-        (session, resp)
+        let last = frames.len().saturating_sub(1);
+        let mut answers = Vec::with_capacity(frames.len());
+        for (i, (arrived, frame)) in frames.into_iter().enumerate() {
+            metrics
+                .queue_wait_seconds
+                .observe(now.saturating_duration_since(arrived).as_secs_f64());
+            let predict = i == last;
+            if !predict {
+                metrics.frames_skipped.inc();
+            }
+            let t = std::time::Instant::now();
+            answers.push(session.process(frame, now, predict));
+            let secs = t.elapsed().as_secs_f64();
+            metrics.frame_seconds.observe(secs);
+            tracing::debug!(inference_ms = secs * 1e3, predict, "frame answered");
+        }
+        (session, answers)
     })
     .await
     .map_err(|e| Status::internal(format!("frame task failed: {e}")))
+}
+
+/// Sends one answer, waiting at most `timeout` for the client to take earlier ones. A slot of
+/// the channel is always kept free, so that the status that ends a stream can still be queued
+/// behind the answers of a client that stopped reading. False: the stream is over.
+async fn send_answer(
+    tx: &mpsc::Sender<Result<api::TrackResponse, Status>>,
+    answer: Result<api::TrackResponse, Status>,
+    timeout: Duration,
+    metrics: &super::metrics::Metrics,
+) -> bool {
+    match tokio::time::timeout(timeout, tx.reserve_many(2)).await {
+        Ok(Ok(mut permits)) => {
+            if let Some(p) = permits.next() {
+                p.send(answer);
+            }
+            true
+        }
+        Ok(Err(_)) => false,
+        Err(_) => {
+            metrics
+                .streams_ended
+                .with_label_values(&["send_timeout"])
+                .inc();
+            let _ = tx.try_send(Err(Status::deadline_exceeded(format!(
+                "answers not read for send_timeout_s = {} s: stream ended",
+                timeout.as_secs_f64()
+            ))));
+            false
+        }
+    }
+}
+
+/// `after` from now; a year at most (a configured wait of centuries must not overflow the clock).
+fn deadline(after: Duration) -> tokio::time::Instant {
+    tokio::time::Instant::now() + after.min(Duration::from_secs(365 * 86_400))
 }
 
 /// A decoding error of an inbound message, with an over-size one named as the limit it hit.
@@ -82,6 +142,7 @@ impl api::predictor_server::Predictor for PredictorService {
         &self,
         req: Request<Streaming<api::TrackRequest>>,
     ) -> Result<Response<TrackStream>, Status> {
+        let client = client_of(&req);
         let state = self.state.clone();
         let permit = state.sessions.clone().try_acquire_owned().map_err(|_| {
             state
@@ -95,53 +156,121 @@ impl api::predictor_server::Predictor for PredictorService {
             ))
         })?;
         let mut inbound = req.into_inner();
+        // Answers: two slots at least, one kept free for the status that ends the stream.
         let (tx, rx) = mpsc::channel(8);
+        // Frames are read off the transport as they arrive, into the session's own bounded
+        // queue: unread frames in HTTP/2's buffers count against the connection's budget for
+        // small frames, and past it h2 ends every stream of the connection.
+        let (frames_tx, mut frames_rx) =
+            mpsc::channel::<Result<Arrived, Status>>(state.cfg.limits.max_queued_frames);
+        let reader = tokio::spawn(async move {
+            loop {
+                let m = match inbound.message().await {
+                    Ok(Some(f)) => Ok((tokio::time::Instant::now(), f)),
+                    Ok(None) => break,
+                    Err(st) => Err(st),
+                };
+                let end = m.is_err();
+                if frames_tx.send(m).await.is_err() || end {
+                    break;
+                }
+            }
+        });
         let task_state = state.clone();
         tokio::spawn(
             async move {
                 let state = task_state;
                 let _permit = permit;
                 state.metrics.sessions.inc();
+                let idle = Duration::from_secs_f64(state.cfg.session_idle_s);
+                let send_timeout = Duration::from_secs_f64(state.cfg.send_timeout_s);
+                // Idle tracks are freed on this tick, not only when the next frame comes.
+                let every = Duration::from_secs_f64(state.cfg.track_ttl_s / 2.0);
+                let mut sweep =
+                    tokio::time::interval(every.min(Duration::from_secs(365 * 86_400)));
+                sweep.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+                let mut idle_until = deadline(idle);
                 let mut session = Some(Session::new(state.clone()));
                 loop {
                     let msg = tokio::select! {
                         biased;
                         _ = state.shutdown.cancelled() => {
-                            let _ = tx.send(Err(Status::unavailable("server shutting down: reconnect and re-warm"))).await;
+                            let _ = tx.try_send(Err(Status::unavailable("server shutting down: reconnect and re-warm")));
                             break;
                         }
-                        m = inbound.message() => m,
-                    };
-                    match msg {
-                        Ok(Some(frame)) => {
-                            let Some(s) = session.take() else { break };
-                            match run_frame(&state, s, frame).await {
-                                Ok((s, resp)) => {
-                                    session = Some(s);
-                                    state.metrics.requests.with_label_values(&["Track", "Ok"]).inc();
-                                    if tx.send(Ok(resp)).await.is_err() {
-                                        break;
-                                    }
-                                }
-                                Err(st) => {
-                                    let _ = tx.send(Err(st)).await;
-                                    break;
-                                }
-                            }
+                        _ = tokio::time::sleep_until(idle_until) => {
+                            state.metrics.streams_ended.with_label_values(&["idle"]).inc();
+                            let _ = tx.try_send(Err(Status::deadline_exceeded(format!(
+                                "no frame for session_idle_s = {} s: stream ended; its tracks are freed",
+                                idle.as_secs_f64()
+                            ))));
+                            break;
                         }
-                        Ok(None) => break,
+                        _ = sweep.tick() => {
+                            if let Some(s) = session.as_mut() {
+                                s.expire_idle(tokio::time::Instant::now());
+                            }
+                            continue;
+                        }
+                        m = frames_rx.recv() => m,
+                    };
+                    let first = match msg {
+                        Some(Ok(f)) => f,
+                        None => break,
                         // A message the transport could not take (too large, malformed): say
                         // why, then end the stream (its framing is lost).
+                        Some(Err(st)) => {
+                            let _ = tx.try_send(Err(transport_status(st, &state)));
+                            break;
+                        }
+                    };
+                    idle_until = deadline(idle);
+                    // Every frame already waiting joins this turn; a transport error after them
+                    // ends the stream once they are answered.
+                    let mut batch = vec![first];
+                    let mut broken = None;
+                    while let Ok(m) = frames_rx.try_recv() {
+                        match m {
+                            Ok(f) => batch.push(f),
+                            Err(st) => {
+                                broken = Some(st);
+                                break;
+                            }
+                        }
+                    }
+                    let Some(s) = session.take() else { break };
+                    let answers = match run_frames(&state, s, batch).await {
+                        Ok((s, answers)) => {
+                            session = Some(s);
+                            answers
+                        }
                         Err(st) => {
-                            let _ = tx.send(Err(transport_status(st, &state))).await;
+                            let _ = tx.try_send(Err(st));
+                            break;
+                        }
+                    };
+                    let mut open = true;
+                    for a in answers {
+                        state.metrics.requests.with_label_values(&["Track", "Ok"]).inc();
+                        if !send_answer(&tx, Ok(a), send_timeout, &state.metrics).await {
+                            open = false;
                             break;
                         }
                     }
+                    if let Some(st) = broken.filter(|_| open) {
+                        let _ = tx.try_send(Err(transport_status(st, &state)));
+                        break;
+                    }
+                    if !open {
+                        break;
+                    }
                 }
+                reader.abort();
                 drop(session);
                 state.metrics.sessions.dec();
+                tracing::debug!("stream ended");
             }
-            .in_current_span(),
+            .instrument(info_span!("session", client = %client)),
         );
         Ok(with_replica(
             &state,
@@ -189,7 +318,31 @@ impl api::predictor_server::Predictor for PredictorService {
             ended_track_ids: Vec::new(),
             frame_id: String::new(),
         };
-        let (_, resp) = run_frame(&state, Session::new(state.clone()), frame).await?;
+        // Bounded, and checked before it waits for the model: a flood of Predicts is refused at
+        // once rather than queued, and a bad one never takes an inference permit.
+        let Ok(_permit) = state.predicts.clone().try_acquire_owned() else {
+            code("ResourceExhausted");
+            return Err(Status::resource_exhausted(format!(
+                "limit limits.max_predicts_in_flight = {} reached: retry later",
+                state.cfg.limits.max_predicts_in_flight
+            )));
+        };
+        let session = Session::new(state.clone());
+        if let Err(e) = session.check(&frame) {
+            return Err(if e.code == api::error::Code::LimitExceeded as i32 {
+                code("ResourceExhausted");
+                Status::resource_exhausted(e.message)
+            } else {
+                code("InvalidArgument");
+                Status::invalid_argument(e.message)
+            });
+        }
+        let (_, mut answers) =
+            run_frames(&state, session, vec![(tokio::time::Instant::now(), frame)]).await?;
+        let Some(resp) = answers.pop() else {
+            code("Internal");
+            return Err(Status::internal("no answer"));
+        };
         if let Some(e) = resp.frame_error {
             code("InvalidArgument");
             return Err(Status::invalid_argument(e.message));

@@ -6,6 +6,7 @@ use std::sync::Arc;
 use tokio::sync::Semaphore;
 use tokio_util::sync::CancellationToken;
 
+use super::auth::Tokens;
 use super::config::ServerConfig;
 use super::metrics::Metrics;
 use super::registry::Registry;
@@ -19,6 +20,8 @@ pub struct AppState {
     pub metrics: Arc<Metrics>,
     /// One permit per open Track stream (`limits.max_sessions`); the permit lives in the stream.
     pub sessions: Arc<Semaphore>,
+    /// One permit per Predict call in flight (`limits.max_predicts_in_flight`).
+    pub predicts: Arc<Semaphore>,
     /// One permit per frame in the model at once (`inference_threads`).
     pub inference: Arc<Semaphore>,
     /// The threads besides a frame's own that take parts of its steps while others are idle.
@@ -26,6 +29,8 @@ pub struct AppState {
     /// Cancelled at shutdown: streams end with UNAVAILABLE after their in-flight frame.
     pub shutdown: CancellationToken,
     pub replica: String,
+    /// The bearer tokens accepted (empty: authentication off).
+    pub tokens: Arc<Tokens>,
 }
 
 impl AppState {
@@ -40,10 +45,13 @@ impl AppState {
             .thread_name(|i| format!("tpose-infer-{i}"))
             .build()
             .map_err(|e| Error::InvalidArgument(format!("inference threads: {e}")))?;
+        let tokens = Arc::new(cfg.auth.tokens()?);
         Ok(Arc::new(AppState {
+            tokens,
             pool,
             sessions: Arc::new(Semaphore::new(cfg.limits.max_sessions)),
             inference: Arc::new(Semaphore::new(cfg.inference_threads)),
+            predicts: Arc::new(Semaphore::new(cfg.limits.max_predicts_in_flight)),
             metrics: Arc::new(Metrics::new()),
             shutdown: CancellationToken::new(),
             replica,

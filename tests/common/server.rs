@@ -135,8 +135,42 @@ pub fn track_frames(
         .collect()
 }
 
-/// Streams `frames` on one stream and returns every response.
+/// Streams `frames` on one stream, each after the answer to the one before (as a planner
+/// waits for its predictions: no frame is skipped for a newer one), and returns every answer.
 pub async fn stream(
+    c: &mut PredictorClient<Channel>,
+    frames: Vec<api::TrackRequest>,
+) -> Vec<api::TrackResponse> {
+    let n = frames.len();
+    let (tx, rx) = tokio::sync::mpsc::channel(1);
+    let mut frames = frames.into_iter();
+    let mut out = Vec::new();
+    let Some(first) = frames.next() else {
+        return out;
+    };
+    let _ = tx.send(first).await;
+    let resp = c
+        .track(tokio_stream::wrappers::ReceiverStream::new(rx))
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut s = resp.into_inner();
+    let mut tx = Some(tx);
+    while let Some(r) = s.next().await {
+        out.push(r.unwrap_or_else(|e| panic!("stream failed: {e}")));
+        match (frames.next(), &tx) {
+            (Some(f), Some(t)) => {
+                let _ = t.send(f).await;
+            }
+            _ => tx = None,
+        }
+    }
+    assert_eq!(out.len(), n, "one response per frame");
+    out
+}
+
+/// Streams `frames` on one stream all at once, as a client flushing a backlog does, and
+/// returns every answer.
+pub async fn burst(
     c: &mut PredictorClient<Channel>,
     frames: Vec<api::TrackRequest>,
 ) -> Vec<api::TrackResponse> {

@@ -60,8 +60,11 @@ def main():
                     # The default model's calibrated regions (sampled mode): 0 < r1 < r2.
                     assert 0 < s.region_radius_1sigma < s.region_radius_2sigma, s
             else:
-                assert r.error.code == pb.Error.CODE_WARMING_UP, r
-    assert n_pred > 50, n_pred
+                # Sent all at once: frames behind newer ones are taken in but not predicted.
+                assert r.error.code in (pb.Error.CODE_WARMING_UP, pb.Error.CODE_SKIPPED), r
+        if i == len(keys) - 1:
+            assert any(r.WhichOneof("result") == "prediction" for r in resp.results), resp
+    assert n_pred > 0, n_pred
 
     hist = [pb.TimedPose(t=0.4 * i, x=0.5 * i, y=0.0) for i in range(8)]
     pr = stub.Predict(pb.PredictRequest(track_id="walker", history=hist))

@@ -31,6 +31,17 @@ pub const MIN_ROWS_PER_THREAD: usize = 32;
 /// Longest track id accepted.
 pub const MAX_TRACK_ID_BYTES: usize = 128;
 
+/// Longest frame id accepted (and echoed).
+pub const MAX_FRAME_ID_BYTES: usize = 128;
+
+/// Model rows a frame costs with options `opts`: every pose's re-warm history and new pose fed
+/// once, and its rollout (steps × trajectories). Counted before any work.
+pub fn frame_rows(req: &api::TrackRequest, opts: &Options) -> usize {
+    let fed: usize = req.poses.iter().map(|o| 1 + o.history.len()).sum();
+    let rollout = opts.horizon.saturating_mul(opts.mode.trajectories());
+    fed.saturating_add(req.poses.len().saturating_mul(rollout))
+}
+
 fn error(code: Code, message: impl Into<String>) -> api::Error {
     api::Error {
         code: code as i32,
@@ -79,56 +90,55 @@ impl Session {
             .add(self.tracks.len() as i64 - before as i64);
     }
 
-    /// Answers one frame. Nothing a client sends makes it panic; errors are in-band.
-    pub fn process(&mut self, req: api::TrackRequest, now: Instant) -> api::TrackResponse {
+    /// Answers one frame. Nothing a client sends makes it panic; errors are in-band. With
+    /// `predict` false (a newer frame is waiting) the poses are taken in but not predicted:
+    /// their results say `SKIPPED`.
+    pub fn process(
+        &mut self,
+        req: api::TrackRequest,
+        now: Instant,
+        predict: bool,
+    ) -> api::TrackResponse {
         let before = self.tracks.len();
-        let resp = self.process_inner(req, now);
+        let resp = self.process_inner(req, now, predict);
         self.set_tracks_gauge(before);
         resp
     }
 
-    fn process_inner(&mut self, req: api::TrackRequest, now: Instant) -> api::TrackResponse {
+    /// The frame's options and the checks of the whole frame, before any work: its options,
+    /// stamp, frame id, pose count, answer size and model rows. The error is the frame's.
+    pub fn check(&self, req: &api::TrackRequest) -> Result<Options, api::Error> {
         let cfg = &self.state.cfg;
-        let first = self.frames == 0;
-        self.frames += 1;
-        let mut resp = api::TrackResponse {
-            frame_id: req.frame_id.clone(),
-            stamp: req.stamp,
-            results: Vec::new(),
-            frame_error: None,
-        };
-        let opts = match self
+        let opts = self
             .defaults
             .overlay(req.options.as_ref(), cfg, &self.state.registry)
-        {
-            Ok(o) => o,
-            Err(m) => {
-                resp.frame_error = Some(error(Code::InvalidOptions, m));
-                return resp;
-            }
-        };
-        if first {
-            self.defaults = opts.clone();
+            .map_err(|m| error(Code::InvalidOptions, m))?;
+        if req.frame_id.len() > MAX_FRAME_ID_BYTES {
+            return Err(error(
+                Code::LimitExceeded,
+                format!(
+                    "frame_id is {} bytes: limit {MAX_FRAME_ID_BYTES}",
+                    req.frame_id.len()
+                ),
+            ));
         }
         if let Some(m) = bad_time(req.stamp) {
-            resp.frame_error = Some(error(Code::InvalidPose, format!("stamp {m}")));
-            return resp;
+            return Err(error(Code::InvalidPose, format!("stamp {m}")));
         }
         let max_poses = cfg.limits.max_frame_poses;
         if req.poses.len() > max_poses {
-            resp.frame_error = Some(error(
+            return Err(error(
                 Code::LimitExceeded,
                 format!(
                     "{} poses in one frame: limit max_frame_poses = {max_poses}",
                     req.poses.len()
                 ),
             ));
-            return resp;
         }
         let max_bytes = cfg.limits.max_response_bytes;
-        let bound = response_bound(&req, &opts);
+        let bound = response_bound(req, &opts);
         if bound > max_bytes {
-            resp.frame_error = Some(error(
+            return Err(error(
                 Code::LimitExceeded,
                 format!(
                     "the answer to {} poses could take {bound} bytes: limit \
@@ -137,13 +147,54 @@ impl Session {
                     req.poses.len()
                 ),
             ));
-            return resp;
+        }
+        let max_rows = cfg.limits.max_rows_per_frame;
+        let rows = frame_rows(req, &opts);
+        if rows > max_rows {
+            return Err(error(
+                Code::LimitExceeded,
+                format!(
+                    "the frame costs {rows} model rows (poses and histories fed, steps × \
+                     samples rolled out): limit limits.max_rows_per_frame = {max_rows}; ask \
+                     fewer steps or samples, send shorter histories or split the frame"
+                ),
+            ));
+        }
+        Ok(opts)
+    }
+
+    fn process_inner(
+        &mut self,
+        req: api::TrackRequest,
+        now: Instant,
+        predict: bool,
+    ) -> api::TrackResponse {
+        let first = self.frames == 0;
+        self.frames += 1;
+        let mut resp = api::TrackResponse {
+            frame_id: if req.frame_id.len() <= MAX_FRAME_ID_BYTES {
+                req.frame_id.clone()
+            } else {
+                String::new()
+            },
+            stamp: req.stamp,
+            results: Vec::new(),
+            frame_error: None,
+        };
+        let opts = match self.check(&req) {
+            Ok(o) => o,
+            Err(e) => {
+                resp.frame_error = Some(e);
+                return resp;
+            }
+        };
+        if first {
+            self.defaults = opts.clone();
         }
         for id in &req.ended_track_ids {
             self.tracks.remove(id);
         }
-        let ttl = std::time::Duration::from_secs_f64(cfg.track_ttl_s);
-        self.tracks.retain(|_, t| now.duration_since(t.seen) <= ttl);
+        self.drop_idle(now);
         resp.results = req
             .poses
             .iter()
@@ -153,7 +204,7 @@ impl Session {
             })
             .collect();
         let jobs = self.admit(&req, &opts, now, &mut resp.results);
-        self.run(jobs, &opts, &mut resp.results);
+        self.run(jobs, &opts, predict, &mut resp.results);
         for r in &resp.results {
             if let Some(api::track_result::Result::Error(e)) = &r.result {
                 let code = Code::try_from(e.code).map_or("unknown", |c| c.as_str_name());
@@ -165,6 +216,21 @@ impl Session {
             }
         }
         resp
+    }
+}
+
+impl Session {
+    /// Frees the tracks not seen for `track_ttl_s` (the stream's sweeper calls it between
+    /// frames, so an idle track is freed without waiting for the next frame).
+    pub fn expire_idle(&mut self, now: Instant) {
+        let before = self.tracks.len();
+        self.drop_idle(now);
+        self.set_tracks_gauge(before);
+    }
+
+    fn drop_idle(&mut self, now: Instant) {
+        let ttl = std::time::Duration::from_secs_f64(self.state.cfg.track_ttl_s);
+        self.tracks.retain(|_, t| now.duration_since(t.seen) <= ttl);
     }
 }
 

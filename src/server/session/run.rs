@@ -14,11 +14,13 @@ use tpose_core::rollout::{RolloutOptions, WarmState, advance, rollout_full};
 
 impl Session {
     /// Feeds the new grid poses of every job through the model (one batched call per step),
-    /// predicts every warm track (one batched call per step), and commits the states.
+    /// predicts every warm track (one batched call per step) unless `predict` is false (a newer
+    /// frame waits: those tracks are answered `SKIPPED`), and commits the states.
     pub(super) fn run(
         &mut self,
         mut jobs: Vec<Job>,
         opts: &Options,
+        predict: bool,
         results: &mut [api::TrackResult],
     ) {
         let Some(model) = self.state.registry.get(Some(&opts.model)).cloned() else {
@@ -96,7 +98,16 @@ impl Session {
             sigma_scale: meta.sigma_scale,
             standstill_step: 0.2 * meta.dt,
         };
-        let rolled = if warm.is_empty() {
+        let rolled = if !predict {
+            for &j in &ready {
+                results[jobs[j].index].result = Some(api::track_result::Result::Error(error(
+                    Code::Skipped,
+                    "a newer frame of this stream was waiting: the pose is taken in, the \
+                     newest frame is predicted",
+                )));
+            }
+            Ok(Vec::new())
+        } else if warm.is_empty() {
             Ok(Vec::new())
         } else {
             rollout_full(&timed, &meta.features, &warm, &seeds, &ro)

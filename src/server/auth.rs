@@ -1,0 +1,262 @@
+//! Client identity on the gRPC port: bearer tokens (`authorization: bearer <token>`), each
+//! known to the server by its SHA-256 only (in the configuration or a tokens file, e.g. a
+//! mounted Kubernetes Secret) and compared in constant time. The client a token names rides in
+//! the request's extensions to the handlers. Off when no token is configured; health is never
+//! behind it (probes carry no token).
+
+use std::sync::Arc;
+
+use serde::Deserialize;
+use sha2::{Digest, Sha256};
+use tonic::{Request, Status};
+
+use tpose_core::error::{Error, Result};
+
+/// One client and the SHA-256 (64 hex digits) of its token.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct ClientToken {
+    pub name: String,
+    pub sha256: String,
+}
+
+/// The `[auth]` table.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default)]
+pub struct Auth {
+    /// Clients and their tokens' digests.
+    pub clients: Vec<ClientToken>,
+    /// A TOML file of more `[[clients]]` (`name`, `sha256`); empty: none.
+    pub tokens_file: String,
+    /// Server reflection (what grpcurl needs without a .proto); behind the tokens when they are
+    /// on, and `false` takes it away.
+    pub reflection: bool,
+}
+
+impl Default for Auth {
+    fn default() -> Self {
+        Auth {
+            clients: Vec::new(),
+            tokens_file: String::new(),
+            reflection: true,
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+struct TokensFile {
+    #[serde(default)]
+    clients: Vec<ClientToken>,
+}
+
+/// The tokens the server accepts: digests and client names, checked.
+#[derive(Debug, Clone, Default)]
+pub struct Tokens {
+    entries: Vec<([u8; 32], String)>,
+}
+
+/// The client a request came from (`anonymous` with authentication off).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Client(pub String);
+
+/// The hex SHA-256 of a token, as the configuration holds it (`tpose-server hash-token`).
+pub fn sha256_hex(token: &str) -> String {
+    format!("{:x}", Sha256::digest(token.trim().as_bytes()))
+}
+
+fn parse_digest(name: &str, hex: &str) -> Result<[u8; 32]> {
+    let bad = || {
+        Error::InvalidArgument(format!(
+            "configuration: auth client `{name}`: sha256 must be 64 hex digits (tpose-server \
+             hash-token makes it)"
+        ))
+    };
+    if hex.len() != 64 || !hex.is_ascii() {
+        return Err(bad());
+    }
+    let mut out = [0u8; 32];
+    for (i, b) in out.iter_mut().enumerate() {
+        *b = u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).map_err(|_| bad())?;
+    }
+    Ok(out)
+}
+
+impl Auth {
+    /// The tokens of the configuration and of the tokens file, checked (names non-empty,
+    /// digests well-formed and unique); read when the configuration is validated.
+    pub fn tokens(&self) -> Result<Tokens> {
+        let mut all = self.clients.clone();
+        if !self.tokens_file.is_empty() {
+            let text = std::fs::read_to_string(&self.tokens_file).map_err(|e| {
+                Error::InvalidArgument(format!(
+                    "configuration: auth.tokens_file `{}` cannot be read: {e}",
+                    self.tokens_file
+                ))
+            })?;
+            let file: TokensFile = toml_from_str(&text).map_err(|e| {
+                Error::InvalidArgument(format!(
+                    "configuration: auth.tokens_file `{}`: {e}",
+                    self.tokens_file
+                ))
+            })?;
+            all.extend(file.clients);
+        }
+        let mut entries = Vec::with_capacity(all.len());
+        for c in &all {
+            if c.name.is_empty() || c.name.len() > 64 {
+                return Err(Error::InvalidArgument(
+                    "configuration: auth client names must be 1..=64 bytes".into(),
+                ));
+            }
+            let d = parse_digest(&c.name, &c.sha256)?;
+            if entries.iter().any(|(e, _)| *e == d) {
+                return Err(Error::InvalidArgument(format!(
+                    "configuration: auth client `{}`: the same token as another client",
+                    c.name
+                )));
+            }
+            entries.push((d, c.name.clone()));
+        }
+        Ok(Tokens { entries })
+    }
+}
+
+/// The tokens file is TOML, read with the configuration crate's own TOML support.
+fn toml_from_str(text: &str) -> std::result::Result<TokensFile, config::ConfigError> {
+    config::Config::builder()
+        .add_source(config::File::from_str(text, config::FileFormat::Toml))
+        .build()?
+        .try_deserialize()
+}
+
+/// Equal in time independent of where the bytes differ.
+fn same(a: &[u8; 32], b: &[u8]) -> bool {
+    b.len() == 32 && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+impl Tokens {
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    /// The client whose token this is; every entry is compared, whatever matches.
+    pub fn identify(&self, token: &str) -> Option<&str> {
+        let d = Sha256::digest(token.as_bytes());
+        let mut found = None;
+        for (h, name) in &self.entries {
+            if same(h, &d) {
+                found = Some(name.as_str());
+            }
+        }
+        found
+    }
+}
+
+/// The interceptor in front of the Predictor and reflection services.
+#[derive(Debug, Clone)]
+pub struct Authenticate {
+    pub tokens: Arc<Tokens>,
+}
+
+impl tonic::service::Interceptor for Authenticate {
+    fn call(&mut self, mut req: Request<()>) -> std::result::Result<Request<()>, Status> {
+        if self.tokens.is_empty() {
+            req.extensions_mut().insert(Client("anonymous".into()));
+            return Ok(req);
+        }
+        let token = req
+            .metadata()
+            .get("authorization")
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| {
+                let (scheme, token) = v.split_once(' ')?;
+                scheme.eq_ignore_ascii_case("bearer").then(|| token.trim())
+            });
+        match token.and_then(|t| self.tokens.identify(t)) {
+            Some(name) => {
+                let client = Client(name.to_string());
+                req.extensions_mut().insert(client);
+                Ok(req)
+            }
+            None => Err(Status::unauthenticated(
+                "this server needs `authorization: bearer <token>` with a token it knows",
+            )),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tonic::service::Interceptor;
+
+    fn with(header: Option<&str>, auth: &mut Authenticate) -> std::result::Result<String, Status> {
+        let mut r = Request::new(());
+        if let Some(h) = header {
+            r.metadata_mut().insert(
+                "authorization",
+                h.parse().unwrap_or_else(|e| panic!("{e:?}")),
+            );
+        }
+        auth.call(r).map(|r| {
+            r.extensions()
+                .get::<Client>()
+                .map(|c| c.0.clone())
+                .unwrap_or_default()
+        })
+    }
+
+    #[test]
+    fn only_known_tokens_pass_and_name_their_client() {
+        let cfg = Auth {
+            clients: vec![
+                ClientToken {
+                    name: "robot-7".into(),
+                    sha256: sha256_hex("s3cret"),
+                },
+                ClientToken {
+                    name: "planner".into(),
+                    sha256: sha256_hex("other"),
+                },
+            ],
+            ..Auth::default()
+        };
+        let mut auth = Authenticate {
+            tokens: Arc::new(cfg.tokens().unwrap_or_else(|e| panic!("{e}"))),
+        };
+        assert_eq!(
+            with(Some("Bearer s3cret"), &mut auth).ok().as_deref(),
+            Some("robot-7")
+        );
+        assert_eq!(
+            with(Some("bearer other"), &mut auth).ok().as_deref(),
+            Some("planner")
+        );
+        for bad in [
+            None,
+            Some("Bearer wrong"),
+            Some("Basic s3cret"),
+            Some("s3cret"),
+        ] {
+            let st = with(bad, &mut auth).err();
+            assert_eq!(
+                st.map(|s| s.code()),
+                Some(tonic::Code::Unauthenticated),
+                "{bad:?}"
+            );
+        }
+        let off = Authenticate {
+            tokens: Arc::new(Tokens::default()),
+        };
+        assert_eq!(
+            with(None, &mut off.clone()).ok().as_deref(),
+            Some("anonymous")
+        );
+        // A malformed digest or a repeated token is named when the configuration is read.
+        let mut twice = cfg.clone();
+        twice.clients[1].sha256 = sha256_hex("s3cret");
+        assert!(twice.tokens().is_err());
+        let mut short = cfg;
+        short.clients[0].sha256 = "abc".into();
+        assert!(short.tokens().is_err());
+    }
+}
