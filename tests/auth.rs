@@ -4,6 +4,7 @@
 
 mod common;
 
+use tokio_stream::StreamExt;
 use tonic::Request;
 use tonic::transport::Channel;
 use tpose::server::auth::{ClientToken, sha256_hex};
@@ -130,5 +131,156 @@ async fn reflection_can_be_switched_off() {
     );
     // Without tokens configured every client is served, as the README's first command is.
     assert_eq!(predict_with(ch, None).await, tonic::Code::Ok);
+    server.stop().await;
+}
+
+/// A PredictorClient that sends `token` as its bearer token.
+async fn client_with(
+    server: &Server,
+    token: &'static str,
+) -> PredictorClient<
+    tonic::service::interceptor::InterceptedService<
+        Channel,
+        impl FnMut(Request<()>) -> Result<Request<()>, tonic::Status> + Clone,
+    >,
+> {
+    let ch = channel(server).await;
+    PredictorClient::with_interceptor(ch, move |mut r: Request<()>| {
+        if let Ok(v) = format!("Bearer {token}").parse() {
+            r.metadata_mut().insert("authorization", v);
+        }
+        Ok(r)
+    })
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn quotas_hold_per_client_and_name_themselves() {
+    use tpose::server::quota::Quota;
+    let mut cfg = config();
+    cfg.auth.clients = vec![
+        ClientToken {
+            name: "small".into(),
+            sha256: sha256_hex("small-token"),
+        },
+        ClientToken {
+            name: "big".into(),
+            sha256: sha256_hex("big-token"),
+        },
+    ];
+    cfg.quotas.clients.insert(
+        "small".into(),
+        Quota {
+            sessions: 1,
+            tracks: 3,
+            frames_per_s: 5.0,
+            rows_per_s: 1e6,
+        },
+    );
+    let server = start(cfg).await;
+    let mut small = client_with(&server, "small-token").await;
+    let mut big = client_with(&server, "big-token").await;
+    // Sessions: small's one stream is its quota; big opens two beside it.
+    let (tx, rx) = tokio::sync::mpsc::channel(8);
+    let mut first = small
+        .track(tokio_stream::wrappers::ReceiverStream::new(rx))
+        .await
+        .unwrap_or_else(|e| panic!("{e}"))
+        .into_inner();
+    let second = small
+        .track(tokio_stream::iter(vec![frame(0.0, vec![], None)]))
+        .await
+        .err()
+        .unwrap_or_else(|| panic!("a second session over the quota was opened"));
+    assert_eq!(second.code(), tonic::Code::ResourceExhausted);
+    assert!(
+        second
+            .message()
+            .contains("quota sessions = 1 of client `small`"),
+        "{}",
+        second.message()
+    );
+    let p = |t: f64, i: usize| obs(&format!("p{i}"), &Pose::new(t, t, i as f64, 0.0));
+    let big_frames: Vec<api::TrackRequest> = (0..3)
+        .map(|k| {
+            frame(
+                0.4 * k as f64,
+                (0..5).map(|i| p(0.4 * k as f64, i)).collect(),
+                None,
+            )
+        })
+        .collect();
+    let b1: Vec<_> = big
+        .track(tokio_stream::iter(big_frames.clone()))
+        .await
+        .unwrap_or_else(|e| panic!("{e}"))
+        .into_inner()
+        .collect()
+        .await;
+    assert!(
+        b1.iter()
+            .all(|a| a.as_ref().is_ok_and(|a| a.frame_error.is_none()))
+    );
+    // Tracks: small holds 3 at most across its streams; the fourth is refused in-band.
+    let _ = tx
+        .send(frame(0.0, (0..4).map(|i| p(0.0, i)).collect(), None))
+        .await;
+    let a = first
+        .message()
+        .await
+        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap_or_default();
+    let codes: Vec<i32> = a
+        .results
+        .iter()
+        .map(|r| match &r.result {
+            Some(tpose_api::track_result::Result::Error(e)) => e.code,
+            _ => 0,
+        })
+        .collect();
+    assert_eq!(
+        codes[3],
+        tpose_api::error::Code::LimitExceeded as i32,
+        "{a:?}"
+    );
+    // Frames per second: 5 a second; a burst of 20 sent one after another gets the quota named.
+    let mut limited = 0;
+    for k in 1..=20 {
+        let _ = tx
+            .send(frame(0.1 * k as f64, vec![p(0.1 * k as f64, 0)], None))
+            .await;
+        let a = first
+            .message()
+            .await
+            .unwrap_or_else(|e| panic!("{e}"))
+            .unwrap_or_default();
+        if let Some(e) = a.frame_error {
+            assert!(
+                e.message
+                    .contains("quota frames_per_s = 5 of client `small`"),
+                "{}",
+                e.message
+            );
+            limited += 1;
+        }
+    }
+    assert!(
+        limited >= 10,
+        "only {limited} of 20 frames over the quota refused"
+    );
+    // Big is untouched by small's quotas.
+    let b2: Vec<_> = big
+        .track(tokio_stream::iter(big_frames))
+        .await
+        .unwrap_or_else(|e| panic!("{e}"))
+        .into_inner()
+        .collect()
+        .await;
+    assert_eq!(b2.len(), 3);
+    assert!(
+        b2.iter()
+            .all(|a| a.as_ref().is_ok_and(|a| a.frame_error.is_none()))
+    );
+    drop(tx);
+    drop((small, big, first));
     server.stop().await;
 }

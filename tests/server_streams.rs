@@ -219,14 +219,25 @@ async fn fifty_bursting_streams_on_one_connection_all_go_on() {
             burst(&mut c, frames).await
         }));
     }
+    // 25 000 frames at once from one (anonymous) client are over its frames_per_s quota: the
+    // frames past it are refused in-band, naming the quota; no stream ends.
+    let mut predicted = 0;
     for t in tasks {
         let answers = t.await.unwrap_or_else(|e| panic!("a stream failed: {e}"));
         assert_eq!(answers.len(), 500);
-        assert!(matches!(
-            answers[499].results[0].result,
-            Some(R::Prediction(_))
-        ));
+        for a in &answers {
+            if let Some(e) = &a.frame_error {
+                assert_eq!(e.code, Code::LimitExceeded as i32, "{e:?}");
+                assert!(e.message.contains("quota"), "{}", e.message);
+            }
+            predicted += a
+                .results
+                .iter()
+                .filter(|r| matches!(r.result, Some(R::Prediction(_))))
+                .count();
+        }
     }
+    assert!(predicted > 0, "no prediction at all");
     server.stop().await;
 }
 

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use super::auth::Auth;
+use super::quota::Quotas;
 use super::tls::Tls;
 use tpose_core::error::{Error, Result};
 
@@ -104,6 +105,8 @@ pub struct ServerConfig {
     pub tls: Tls,
     /// Bearer tokens (`[auth]`: clients, tokens_file, reflection); none by default.
     pub auth: Auth,
+    /// Per-client quotas (`[quotas]`: default, clients.NAME).
+    pub quotas: Quotas,
     /// Default prediction options.
     pub horizon_steps: usize,
     pub samples: usize,
@@ -151,6 +154,7 @@ impl Default for ServerConfig {
             limits: Limits::default(),
             tls: Tls::default(),
             auth: Auth::default(),
+            quotas: Quotas::default(),
             horizon_steps: 12,
             samples: 20,
             track_ttl_s: 10.0,
@@ -303,6 +307,9 @@ impl ServerConfig {
         // Reads and parses the files, so a bad certificate is named before anything binds.
         self.tls.apply(tonic::transport::Server::builder())?;
         self.auth.tokens()?;
+        if let Err(m) = self.quotas.validate() {
+            return bad(m);
+        }
         if let Err(e) = tpose_core::model::kernels::Kernels::parse(&self.kernels) {
             return bad(e.to_string());
         }

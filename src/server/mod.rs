@@ -10,6 +10,7 @@ pub mod config;
 mod http;
 pub mod metrics;
 pub mod options;
+pub mod quota;
 pub mod registry;
 pub mod service;
 pub mod session;

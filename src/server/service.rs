@@ -114,6 +114,18 @@ async fn send_answer(
     }
 }
 
+/// A Predict's frame error as its status: a limit or quota is RESOURCE_EXHAUSTED, the rest the
+/// client's argument. `code` counts it.
+fn frame_status(e: api::Error, code: impl Fn(&str)) -> Status {
+    if e.code == api::error::Code::LimitExceeded as i32 {
+        code("ResourceExhausted");
+        Status::resource_exhausted(e.message)
+    } else {
+        code("InvalidArgument");
+        Status::invalid_argument(e.message)
+    }
+}
+
 /// `after` from now; a year at most (a configured wait of centuries must not overflow the clock).
 fn deadline(after: Duration) -> tokio::time::Instant {
     tokio::time::Instant::now() + after.min(Duration::from_secs(365 * 86_400))
@@ -144,6 +156,15 @@ impl api::predictor_server::Predictor for PredictorService {
     ) -> Result<Response<TrackStream>, Status> {
         let client = client_of(&req);
         let state = self.state.clone();
+        let usage = state.quotas.client(&client);
+        let quota_guard = usage.open_session().map_err(|m| {
+            state
+                .metrics
+                .requests
+                .with_label_values(&["Track", "ResourceExhausted"])
+                .inc();
+            Status::resource_exhausted(m)
+        })?;
         let permit = state.sessions.clone().try_acquire_owned().map_err(|_| {
             state
                 .metrics
@@ -181,6 +202,7 @@ impl api::predictor_server::Predictor for PredictorService {
             async move {
                 let state = task_state;
                 let _permit = permit;
+                let _quota = quota_guard;
                 state.metrics.sessions.inc();
                 let idle = Duration::from_secs_f64(state.cfg.session_idle_s);
                 let send_timeout = Duration::from_secs_f64(state.cfg.send_timeout_s);
@@ -190,7 +212,7 @@ impl api::predictor_server::Predictor for PredictorService {
                     tokio::time::interval(every.min(Duration::from_secs(365 * 86_400)));
                 sweep.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
                 let mut idle_until = deadline(idle);
-                let mut session = Some(Session::new(state.clone()));
+                let mut session = Some(Session::for_client(state.clone(), usage));
                 loop {
                     let msg = tokio::select! {
                         biased;
@@ -282,6 +304,7 @@ impl api::predictor_server::Predictor for PredictorService {
         &self,
         req: Request<api::PredictRequest>,
     ) -> Result<Response<api::PredictResponse>, Status> {
+        let client = client_of(&req);
         let state = self.state.clone();
         let req = req.into_inner();
         let code = |c: &str| {
@@ -327,15 +350,9 @@ impl api::predictor_server::Predictor for PredictorService {
                 state.cfg.limits.max_predicts_in_flight
             )));
         };
-        let session = Session::new(state.clone());
+        let session = Session::for_client(state.clone(), state.quotas.client(&client));
         if let Err(e) = session.check(&frame) {
-            return Err(if e.code == api::error::Code::LimitExceeded as i32 {
-                code("ResourceExhausted");
-                Status::resource_exhausted(e.message)
-            } else {
-                code("InvalidArgument");
-                Status::invalid_argument(e.message)
-            });
+            return Err(frame_status(e, code));
         }
         let (_, mut answers) =
             run_frames(&state, session, vec![(tokio::time::Instant::now(), frame)]).await?;
@@ -344,8 +361,7 @@ impl api::predictor_server::Predictor for PredictorService {
             return Err(Status::internal("no answer"));
         };
         if let Some(e) = resp.frame_error {
-            code("InvalidArgument");
-            return Err(Status::invalid_argument(e.message));
+            return Err(frame_status(e, code));
         }
         match resp.results.into_iter().next().and_then(|r| r.result) {
             Some(api::track_result::Result::Prediction(p)) => {

@@ -9,6 +9,7 @@ use tokio_util::sync::CancellationToken;
 use super::auth::Tokens;
 use super::config::ServerConfig;
 use super::metrics::Metrics;
+use super::quota::QuotaBook;
 use super::registry::Registry;
 use tpose_core::error::{Error, Result};
 
@@ -31,6 +32,8 @@ pub struct AppState {
     pub replica: String,
     /// The bearer tokens accepted (empty: authentication off).
     pub tokens: Arc<Tokens>,
+    /// What each client holds against its quota.
+    pub quotas: QuotaBook,
 }
 
 impl AppState {
@@ -48,6 +51,7 @@ impl AppState {
         let tokens = Arc::new(cfg.auth.tokens()?);
         Ok(Arc::new(AppState {
             tokens,
+            quotas: QuotaBook::new(cfg.quotas.clone()),
             pool,
             sessions: Arc::new(Semaphore::new(cfg.limits.max_sessions)),
             inference: Arc::new(Semaphore::new(cfg.inference_threads)),

@@ -28,8 +28,12 @@ def main():
                 yield req
         try:
             answers = list(stub.Track(frames(), metadata=[("x-session-key", f"burst-{s}")]))
-            last = answers[-1].results[0].WhichOneof("result") if answers else None
-            results[s] = (len(answers), last)
+            # Frames past the client's frames_per_s quota are refused in-band, naming it.
+            for a in answers:
+                if a.HasField("frame_error"):
+                    assert "quota" in a.frame_error.message, a.frame_error
+            predicted = sum(r.WhichOneof("result") == "prediction" for a in answers for r in a.results)
+            results[s] = (len(answers), predicted > 0)
         except grpc.RpcError as e:
             results[s] = (e.code(), e.details())
 
@@ -38,7 +42,8 @@ def main():
         t.start()
     for t in threads:
         t.join()
-    bad = [(s, r) for s, r in enumerate(results) if r != (FRAMES, "prediction")]
+    bad = [(s, r) for s, r in enumerate(results) if r is None or r[0] != FRAMES]
+    assert any(r[1] for r in results), "no stream got a prediction"
     assert not bad, f"{len(bad)} of {STREAMS} streams failed, e.g. {bad[:3]}"
     print(f"burst: {STREAMS} streams x {FRAMES} frames on one channel, all answered")
 

@@ -95,6 +95,20 @@ impl Session {
                         );
                         continue;
                     }
+                    let quota = self.client.quota.tracks;
+                    if !self.tracks.contains_key(&o.track_id)
+                        && self.client.tracks() + new_tracks >= quota
+                    {
+                        fail(
+                            results,
+                            Code::LimitExceeded,
+                            format!(
+                                "quota tracks = {quota} of client `{}` reached",
+                                self.client.name
+                            ),
+                        );
+                        continue;
+                    }
                     new_tracks += 1;
                     let history = match rewarm_history(
                         &o.history,

@@ -12,6 +12,7 @@ use tokio::time::Instant;
 
 use super::answer::response_bound;
 use super::options::Options;
+use super::quota::ClientUsage;
 use super::state::AppState;
 use super::track::TrackState;
 use super::validate::bad_time;
@@ -37,9 +38,13 @@ pub const MAX_FRAME_ID_BYTES: usize = 128;
 /// Model rows a frame costs with options `opts`: every pose's re-warm history and new pose fed
 /// once, and its rollout (steps × trajectories). Counted before any work.
 pub fn frame_rows(req: &api::TrackRequest, opts: &Options) -> usize {
-    let fed: usize = req.poses.iter().map(|o| 1 + o.history.len()).sum();
     let rollout = opts.horizon.saturating_mul(opts.mode.trajectories());
-    fed.saturating_add(req.poses.len().saturating_mul(rollout))
+    fed_rows(req).saturating_add(req.poses.len().saturating_mul(rollout))
+}
+
+/// The rows of a frame that is taken in but not rolled out (a newer one waits).
+fn fed_rows(req: &api::TrackRequest) -> usize {
+    req.poses.iter().map(|o| 1 + o.history.len()).sum()
 }
 
 fn error(code: Code, message: impl Into<String>) -> api::Error {
@@ -53,6 +58,8 @@ fn error(code: Code, message: impl Into<String>) -> api::Error {
 #[derive(Debug)]
 pub struct Session {
     state: Arc<AppState>,
+    /// The client whose quotas this session counts against.
+    client: Arc<ClientUsage>,
     tracks: HashMap<String, TrackState>,
     defaults: Options,
     frames: u64,
@@ -69,9 +76,17 @@ struct Job {
 }
 
 impl Session {
+    /// A session of the anonymous client.
     pub fn new(state: Arc<AppState>) -> Self {
+        let client = state.quotas.client("anonymous");
+        Self::for_client(state, client)
+    }
+
+    /// A session counted against `client`'s quotas.
+    pub fn for_client(state: Arc<AppState>, client: Arc<ClientUsage>) -> Self {
         let defaults = Options::defaults(&state.cfg, &state.registry);
         Session {
+            client,
             state,
             tracks: HashMap::new(),
             defaults,
@@ -84,10 +99,9 @@ impl Session {
     }
 
     fn set_tracks_gauge(&self, before: usize) {
-        self.state
-            .metrics
-            .tracks
-            .add(self.tracks.len() as i64 - before as i64);
+        let delta = self.tracks.len() as i64 - before as i64;
+        self.state.metrics.tracks.add(delta);
+        self.client.add_tracks(delta);
     }
 
     /// Answers one frame. Nothing a client sends makes it panic; errors are in-band. With
@@ -188,6 +202,15 @@ impl Session {
                 return resp;
             }
         };
+        let rows = if predict {
+            frame_rows(&req, &opts)
+        } else {
+            fed_rows(&req)
+        };
+        if let Err(m) = self.client.charge(rows) {
+            resp.frame_error = Some(error(Code::LimitExceeded, m));
+            return resp;
+        }
         if first {
             self.defaults = opts.clone();
         }
@@ -237,6 +260,7 @@ impl Session {
 impl Drop for Session {
     fn drop(&mut self) {
         self.state.metrics.tracks.sub(self.tracks.len() as i64);
+        self.client.add_tracks(-(self.tracks.len() as i64));
     }
 }
 

@@ -1,0 +1,266 @@
+//! Per-client quotas, keyed by the identity the tokens give (anonymous clients share one):
+//! open sessions, tracks across them, frames per second and model rows per second (the real
+//! cost: tracks × samples × steps). Rates are token buckets holding one second of the quota, so
+//! a client may burst to its quota and no further. Over a quota a stream is refused
+//! (RESOURCE_EXHAUSTED) or a frame answered in-band (LIMIT_EXCEEDED), naming the quota.
+
+use std::collections::{BTreeMap, HashMap};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use serde::Deserialize;
+
+/// One client's quota.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default)]
+pub struct Quota {
+    /// Open Track streams.
+    pub sessions: usize,
+    /// Tracks held across the client's streams.
+    pub tracks: usize,
+    /// Track frames and Predict calls per second.
+    pub frames_per_s: f64,
+    /// Model rows per second (poses and histories fed, steps × trajectories rolled out).
+    pub rows_per_s: f64,
+}
+
+impl Default for Quota {
+    /// Above what two cores serve (about 1000 tracks at 2.5 Hz, 600 000 rows/s), so that the
+    /// defaults limit nobody on one replica; fleets set their own.
+    fn default() -> Self {
+        Quota {
+            sessions: 256,
+            tracks: 16_384,
+            frames_per_s: 2_000.0,
+            rows_per_s: 4_000_000.0,
+        }
+    }
+}
+
+/// The `[quotas]` table: `default` for every client, `clients.NAME` for named ones.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(default)]
+pub struct Quotas {
+    pub default: Quota,
+    pub clients: BTreeMap<String, Quota>,
+}
+
+impl Quotas {
+    /// Checks every quota; the message names the key.
+    pub fn validate(&self) -> Result<(), String> {
+        let all = std::iter::once(("default", &self.default))
+            .chain(self.clients.iter().map(|(n, q)| (n.as_str(), q)));
+        for (name, q) in all {
+            if q.sessions == 0 || q.tracks == 0 {
+                return Err(format!(
+                    "quotas.{name}: sessions and tracks must be at least 1"
+                ));
+            }
+            for (k, v) in [
+                ("frames_per_s", q.frames_per_s),
+                ("rows_per_s", q.rows_per_s),
+            ] {
+                if !(v.is_finite() && v >= 1.0) {
+                    return Err(format!("quotas.{name}.{k} must be at least 1, got {v}"));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A token bucket of one second of `rate`.
+#[derive(Debug)]
+struct Bucket {
+    rate: f64,
+    level: f64,
+    at: Instant,
+}
+
+impl Bucket {
+    fn new(rate: f64) -> Self {
+        Bucket {
+            rate,
+            level: rate,
+            at: Instant::now(),
+        }
+    }
+
+    fn refill(&mut self, now: Instant) {
+        let dt = now.saturating_duration_since(self.at).as_secs_f64();
+        self.level = (self.level + dt * self.rate).min(self.rate);
+        self.at = now;
+    }
+}
+
+/// What one client holds now, against its quota.
+#[derive(Debug)]
+pub struct ClientUsage {
+    pub name: String,
+    pub quota: Quota,
+    sessions: AtomicUsize,
+    tracks: AtomicUsize,
+    /// Frames, rows.
+    buckets: Mutex<(Bucket, Bucket)>,
+}
+
+/// A session counted against its client's quota; the count is given back on drop.
+#[derive(Debug)]
+pub struct SessionGuard(Arc<ClientUsage>);
+
+impl Drop for SessionGuard {
+    fn drop(&mut self) {
+        self.0.sessions.fetch_sub(1, Ordering::AcqRel);
+    }
+}
+
+impl ClientUsage {
+    fn new(name: &str, quota: Quota) -> Self {
+        ClientUsage {
+            name: name.into(),
+            buckets: Mutex::new((
+                Bucket::new(quota.frames_per_s),
+                Bucket::new(quota.rows_per_s),
+            )),
+            quota,
+            sessions: AtomicUsize::new(0),
+            tracks: AtomicUsize::new(0),
+        }
+    }
+
+    /// Opens a session, or says which quota it is over.
+    pub fn open_session(self: &Arc<Self>) -> Result<SessionGuard, String> {
+        let max = self.quota.sessions;
+        let ok = self
+            .sessions
+            .fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| {
+                (n < max).then_some(n + 1)
+            });
+        match ok {
+            Ok(_) => Ok(SessionGuard(self.clone())),
+            Err(_) => Err(format!(
+                "quota sessions = {max} of client `{}` reached: no more Track streams",
+                self.name
+            )),
+        }
+    }
+
+    /// Takes one frame of `rows` model rows from the rate quotas, or says which is exhausted
+    /// (then nothing is taken).
+    pub fn charge(&self, rows: usize) -> Result<(), String> {
+        let Ok(mut b) = self.buckets.lock() else {
+            return Ok(());
+        };
+        let now = Instant::now();
+        b.0.refill(now);
+        b.1.refill(now);
+        if b.0.level < 1.0 {
+            return Err(format!(
+                "quota frames_per_s = {} of client `{}` exhausted: send fewer frames",
+                self.quota.frames_per_s, self.name
+            ));
+        }
+        if b.1.level < rows as f64 {
+            return Err(format!(
+                "quota rows_per_s = {} of client `{}` exhausted by a frame of {rows} model rows: \
+                 ask fewer tracks, samples or steps per second",
+                self.quota.rows_per_s, self.name
+            ));
+        }
+        b.0.level -= 1.0;
+        b.1.level -= rows as f64;
+        Ok(())
+    }
+
+    /// Tracks the client holds across its sessions.
+    pub fn tracks(&self) -> usize {
+        self.tracks.load(Ordering::Acquire)
+    }
+
+    /// A session's track count changed by `delta`.
+    pub fn add_tracks(&self, delta: i64) {
+        if delta >= 0 {
+            self.tracks.fetch_add(delta as usize, Ordering::AcqRel);
+        } else {
+            let d = delta.unsigned_abs() as usize;
+            let _ = self
+                .tracks
+                .fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| {
+                    Some(n.saturating_sub(d))
+                });
+        }
+    }
+}
+
+/// Every client's usage, made on its first call.
+#[derive(Debug, Default)]
+pub struct QuotaBook {
+    quotas: Quotas,
+    clients: Mutex<HashMap<String, Arc<ClientUsage>>>,
+}
+
+impl QuotaBook {
+    pub fn new(quotas: Quotas) -> Self {
+        QuotaBook {
+            quotas,
+            clients: Mutex::new(HashMap::new()),
+        }
+    }
+
+    /// The usage of client `name` (bounded: only configured names and `anonymous` reach here).
+    pub fn client(&self, name: &str) -> Arc<ClientUsage> {
+        let quota = self
+            .quotas
+            .clients
+            .get(name)
+            .unwrap_or(&self.quotas.default)
+            .clone();
+        match self.clients.lock() {
+            Ok(mut m) => m
+                .entry(name.to_string())
+                .or_insert_with(|| Arc::new(ClientUsage::new(name, quota)))
+                .clone(),
+            Err(_) => Arc::new(ClientUsage::new(name, quota)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn buckets_hold_one_second_and_sessions_count_back() {
+        let q = Quota {
+            sessions: 1,
+            tracks: 10,
+            frames_per_s: 3.0,
+            rows_per_s: 100.0,
+        };
+        let u = Arc::new(ClientUsage::new("r", q));
+        for _ in 0..3 {
+            assert!(u.charge(10).is_ok());
+        }
+        let e = u.charge(10).err().unwrap_or_default();
+        assert!(e.contains("frames_per_s = 3"), "{e}");
+        let e = ClientUsage::new("r", u.quota.clone())
+            .charge(101)
+            .err()
+            .unwrap_or_default();
+        assert!(e.contains("rows_per_s = 100"), "{e}");
+        let g = u.open_session();
+        assert!(g.is_ok());
+        assert!(
+            u.open_session()
+                .err()
+                .unwrap_or_default()
+                .contains("quota sessions = 1")
+        );
+        drop(g);
+        assert!(u.open_session().is_ok());
+        u.add_tracks(4);
+        u.add_tracks(-6);
+        assert_eq!(u.tracks(), 0);
+    }
+}
