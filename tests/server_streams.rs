@@ -298,3 +298,47 @@ async fn the_rows_budget_and_the_frame_id_limit_are_named() {
     );
     server.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_predict_flood_is_refused_at_once_not_queued() {
+    let mut cfg = config();
+    cfg.inference_threads = 1;
+    cfg.limits.max_predicts_in_flight = 2;
+    let server = start(cfg).await;
+    let c = server.client().await;
+    let history = timed(
+        &(0..8)
+            .map(|k| Pose::new(0.4 * k as f64, 0.5 * k as f64, 0.0, 0.0))
+            .collect::<Vec<_>>(),
+    );
+    let mut calls = Vec::new();
+    for _ in 0..40 {
+        let mut c = c.clone();
+        let history = history.clone();
+        calls.push(tokio::spawn(async move {
+            c.predict(api::PredictRequest {
+                track_id: "w".into(),
+                history,
+                options: opts(50, 100, api::RolloutMode::Sampled),
+            })
+            .await
+        }));
+    }
+    let (mut ok, mut refused) = (0, 0);
+    for call in calls {
+        match call.await.unwrap_or_else(|e| panic!("{e}")) {
+            Ok(_) => ok += 1,
+            Err(st) => {
+                assert_eq!(st.code(), tonic::Code::ResourceExhausted, "{st:?}");
+                assert!(
+                    st.message().contains("limits.max_predicts_in_flight = 2"),
+                    "{}",
+                    st.message()
+                );
+                refused += 1;
+            }
+        }
+    }
+    assert!(ok >= 2 && refused >= 1, "{ok} answered, {refused} refused");
+    server.stop().await;
+}

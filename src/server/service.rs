@@ -22,6 +22,19 @@ pub struct PredictorService {
     pub state: Arc<AppState>,
 }
 
+/// Ends a Track stream with `status` (queued behind its answers; a slot is always free for
+/// it), logged once with the session's client.
+fn end_stream(tx: &mpsc::Sender<Result<api::TrackResponse, Status>>, status: Status) {
+    tracing::info!(code = ?status.code(), message = status.message(), "stream ended");
+    let _ = tx.try_send(Err(status));
+}
+
+/// A number for each Track stream, for its log lines.
+fn next_session_id() -> u64 {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+    NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+}
+
 /// The client the authentication named (`anonymous` with it off).
 fn client_of<T>(req: &Request<T>) -> String {
     req.extensions()
@@ -105,10 +118,13 @@ async fn send_answer(
                 .streams_ended
                 .with_label_values(&["send_timeout"])
                 .inc();
-            let _ = tx.try_send(Err(Status::deadline_exceeded(format!(
-                "answers not read for send_timeout_s = {} s: stream ended",
-                timeout.as_secs_f64()
-            ))));
+            end_stream(
+                tx,
+                Status::deadline_exceeded(format!(
+                    "answers not read for send_timeout_s = {} s: stream ended",
+                    timeout.as_secs_f64()
+                )),
+            );
             false
         }
     }
@@ -217,15 +233,15 @@ impl api::predictor_server::Predictor for PredictorService {
                     let msg = tokio::select! {
                         biased;
                         _ = state.shutdown.cancelled() => {
-                            let _ = tx.try_send(Err(Status::unavailable("server shutting down: reconnect and re-warm")));
+                            end_stream(&tx, Status::unavailable("server shutting down: reconnect and re-warm"));
                             break;
                         }
                         _ = tokio::time::sleep_until(idle_until) => {
                             state.metrics.streams_ended.with_label_values(&["idle"]).inc();
-                            let _ = tx.try_send(Err(Status::deadline_exceeded(format!(
+                            end_stream(&tx, Status::deadline_exceeded(format!(
                                 "no frame for session_idle_s = {} s: stream ended; its tracks are freed",
                                 idle.as_secs_f64()
-                            ))));
+                            )));
                             break;
                         }
                         _ = sweep.tick() => {
@@ -242,7 +258,7 @@ impl api::predictor_server::Predictor for PredictorService {
                         // A message the transport could not take (too large, malformed): say
                         // why, then end the stream (its framing is lost).
                         Some(Err(st)) => {
-                            let _ = tx.try_send(Err(transport_status(st, &state)));
+                            end_stream(&tx, transport_status(st, &state));
                             break;
                         }
                     };
@@ -267,7 +283,7 @@ impl api::predictor_server::Predictor for PredictorService {
                             answers
                         }
                         Err(st) => {
-                            let _ = tx.try_send(Err(st));
+                            end_stream(&tx, st);
                             break;
                         }
                     };
@@ -280,7 +296,7 @@ impl api::predictor_server::Predictor for PredictorService {
                         }
                     }
                     if let Some(st) = broken.filter(|_| open) {
-                        let _ = tx.try_send(Err(transport_status(st, &state)));
+                        end_stream(&tx, transport_status(st, &state));
                         break;
                     }
                     if !open {
@@ -292,7 +308,7 @@ impl api::predictor_server::Predictor for PredictorService {
                 state.metrics.sessions.dec();
                 tracing::debug!("stream ended");
             }
-            .instrument(info_span!("session", client = %client)),
+            .instrument(info_span!("session", client = %client, session = next_session_id())),
         );
         Ok(with_replica(
             &state,

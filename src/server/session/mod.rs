@@ -116,6 +116,7 @@ impl Session {
         let before = self.tracks.len();
         let resp = self.process_inner(req, now, predict);
         self.set_tracks_gauge(before);
+        log_errors(&resp);
         resp
     }
 
@@ -261,6 +262,23 @@ impl Drop for Session {
     fn drop(&mut self) {
         self.state.metrics.tracks.sub(self.tracks.len() as i64);
         self.client.add_tracks(-(self.tracks.len() as i64));
+    }
+}
+
+/// Every error the answer carries, logged once (the session's span names its client): frame
+/// errors and track errors, but for `SKIPPED` and `WARMING_UP`, which are no fault of anyone's.
+fn log_errors(resp: &api::TrackResponse) {
+    let name = |c: i32| Code::try_from(c).map_or("unknown", |c| c.as_str_name());
+    if let Some(e) = &resp.frame_error {
+        tracing::info!(code = name(e.code), message = %e.message, "frame refused");
+    }
+    for r in &resp.results {
+        if let Some(api::track_result::Result::Error(e)) = &r.result
+            && e.code != Code::Skipped as i32
+            && e.code != Code::WarmingUp as i32
+        {
+            tracing::info!(code = name(e.code), track = %r.track_id, message = %e.message, "track error");
+        }
     }
 }
 
