@@ -80,24 +80,23 @@ async fn main() {
     // 0. The model step alone, as the server's rollouts call it after their first step (its
     // plans and wrappers, the state the previous step wrote; median of 200 calls).
     if let Some(m) = served {
-        use tpose_core::model::StepModel;
         println!("| model step | batch | median (µs) | GFLOP/s |\n|---|---|---|---|");
         for b in [1usize, 20, 200, 1000] {
-            let (f, l, h) = (m.model.input_dim(), m.model.layers(), m.model.hidden());
+            let (f, l, h) = (m.step.input_dim(), m.step.layers(), m.step.hidden());
             let x = vec![0.1f32; b * f];
             let st = vec![0.0f32; l * b * h];
-            let Ok(written) = m.model.step(&x, b, &st, &st) else {
+            let Ok(written) = m.step.step(&x, b, &st, &st) else {
                 continue;
             };
             let mut t: Vec<f64> = (0..200)
                 .map(|_| {
                     let t0 = Instant::now();
-                    let _ = m.model.step_on(&x, b, &written.h, &written.c);
+                    let _ = m.step.step_on(&x, b, &written.h, &written.c);
                     t0.elapsed().as_secs_f64() * 1e6
                 })
                 .collect();
             let med = quantile(&mut t, 0.5);
-            let flop = 2.0 * (m.model.macs_per_row() * b) as f64;
+            let flop = 2.0 * (m.step.macs_per_row() * b) as f64;
             println!(
                 "| tract, as the server calls it | {b} | {med:.0} | {:.1} |",
                 flop / med / 1e3

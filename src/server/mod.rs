@@ -97,7 +97,7 @@ pub async fn serve(
         let walk: Vec<tpose_core::pose::Pose> = (0..spec.min_history())
             .map(|i| tpose_core::pose::Pose::new(i as f64 * dt, 0.1 * i as f64, 0.0, 0.0))
             .collect();
-        tpose_core::rollout::advance(&m.model, spec, vec![None], &[&walk])?;
+        tpose_core::rollout::advance(&*m.step, spec, vec![None], &[&walk])?;
     }
     // Tests bind the gRPC port themselves; the HTTP port comes from the configuration. It is
     // aborted when `serve` returns, so that a server that stopped answers no probe as alive.

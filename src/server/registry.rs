@@ -7,18 +7,38 @@ use super::builtin::builtin;
 use super::config::ServerConfig;
 use tpose_core::error::{Error, Result};
 use tpose_core::model::kernels;
-use tpose_core::model::{ModelMeta, TractModel};
+use tpose_core::model::{ModelMeta, StepModel, TractModel};
 
-/// A model ready to serve.
-#[derive(Debug)]
+/// A model ready to serve: its metadata and the step that runs it (tract's plan of the file;
+/// any [`StepModel`] can serve, which is how the tests put faults inside inference).
 pub struct ServedModel {
     pub name: String,
-    pub model: TractModel,
+    pub meta: ModelMeta,
+    pub step: Arc<dyn StepModel>,
 }
 
 impl ServedModel {
+    /// A loaded ONNX model.
+    pub fn tract(name: &str, model: TractModel) -> Self {
+        ServedModel {
+            name: name.into(),
+            meta: model.meta.clone(),
+            step: Arc::new(model),
+        }
+    }
+
     pub fn meta(&self) -> &ModelMeta {
-        &self.model.meta
+        &self.meta
+    }
+}
+
+impl std::fmt::Debug for ServedModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ServedModel")
+            .field("name", &self.name)
+            .field("layers", &self.meta.layers)
+            .field("hidden", &self.meta.hidden)
+            .finish_non_exhaustive()
     }
 }
 
@@ -49,13 +69,7 @@ impl Registry {
                     )));
                 }
             };
-            models.insert(
-                m.name.clone(),
-                Arc::new(ServedModel {
-                    name: m.name.clone(),
-                    model,
-                }),
-            );
+            models.insert(m.name.clone(), Arc::new(ServedModel::tract(&m.name, model)));
         }
         Ok(Registry {
             models,

@@ -35,6 +35,11 @@ pub fn config() -> ServerConfig {
 pub async fn start(cfg: ServerConfig) -> Server {
     let registry = Registry::load(&cfg).unwrap_or_else(|e| panic!("{e}"));
     let state = AppState::new(cfg, registry).unwrap_or_else(|e| panic!("{e}"));
+    start_with(state).await
+}
+
+/// A server on a real port over `state` (its own registry, e.g. a model with faults put in).
+pub async fn start_with(state: Arc<AppState>) -> Server {
     let listener = TcpListener::bind("127.0.0.1:0")
         .await
         .unwrap_or_else(|e| panic!("{e}"));

@@ -114,7 +114,25 @@ impl Session {
         predict: bool,
     ) -> api::TrackResponse {
         let before = self.tracks.len();
-        let resp = self.process_inner(req, now, predict);
+        let (frame_id, stamp) = (req.frame_id.clone(), req.stamp);
+        // A panic inside inference ends this frame, not the stream: the tracks it took out of
+        // the session are not put back, the others keep their state from before the frame.
+        let resp = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            self.process_inner(req, now, predict)
+        }))
+        .unwrap_or_else(|_| api::TrackResponse {
+            frame_id: if frame_id.len() <= MAX_FRAME_ID_BYTES {
+                frame_id
+            } else {
+                String::new()
+            },
+            stamp,
+            results: Vec::new(),
+            frame_error: Some(error(
+                Code::Internal,
+                "the model failed on this frame (a panic inside inference); the stream goes on",
+            )),
+        });
         self.set_tracks_gauge(before);
         log_errors(&resp);
         resp

@@ -31,7 +31,7 @@ impl Session {
         let inference = &self.state.inference;
         let threads_now = || inference.available_permits() + 1;
         let split = SplitStep {
-            inner: &model.model,
+            inner: &*model.step,
             pool: &self.state.pool,
             min_rows: if self.state.cfg.split_steps {
                 MIN_ROWS_PER_THREAD.div_ceil(meta.layers.max(1))
@@ -48,6 +48,7 @@ impl Session {
         // Which jobs have something for the model: a state and new poses, or from scratch the
         // poses its first prediction needs (two, or three for `heading` features).
         let needs = meta.features.min_history();
+        let mut failed = vec![false; jobs.len()];
         let feeding: Vec<usize> = (0..jobs.len())
             .filter(|&j| match &jobs[j].start {
                 Some(_) => !jobs[j].feed.is_empty(),
@@ -61,7 +62,18 @@ impl Session {
             match advance(&timed, &meta.features, starts, &seqs) {
                 Ok(states) => {
                     for (&j, w) in feeding.iter().zip(states) {
-                        jobs[j].track.warm = Some(w);
+                        if finite_state(&w) {
+                            jobs[j].track.warm = Some(w);
+                        } else {
+                            // Not committed: the track keeps its state from before this pose.
+                            failed[j] = true;
+                            results[jobs[j].index].result =
+                                Some(api::track_result::Result::Error(error(
+                                    Code::Internal,
+                                    "the model's state became non-finite on this pose; the \
+                                     track keeps its state from before it",
+                                )));
+                        }
                     }
                 }
                 Err(e) => {
@@ -81,7 +93,7 @@ impl Session {
             job.track.push_grid(&feed, ring_len);
         }
         let ready: Vec<usize> = (0..jobs.len())
-            .filter(|&j| jobs[j].track.warm.is_some())
+            .filter(|&j| !failed[j] && jobs[j].track.warm.is_some())
             .collect();
         let warm: Vec<WarmState> = ready
             .iter()
@@ -118,7 +130,14 @@ impl Session {
                     let speed = last_speed(w.recent.as_slice());
                     let class = (speed, w.smooth);
                     let p = prediction(&model.name, meta, jobs[j].track.grid_steps, class, r, opts);
-                    results[jobs[j].index].result = Some(api::track_result::Result::Prediction(p));
+                    results[jobs[j].index].result = Some(if finite_prediction(&p) {
+                        api::track_result::Result::Prediction(p)
+                    } else {
+                        api::track_result::Result::Error(error(
+                            Code::Internal,
+                            "the model's prediction is not finite; the pose was taken in",
+                        ))
+                    });
                 }
             }
             Err(e) => {
@@ -130,7 +149,10 @@ impl Session {
                 }
             }
         }
-        for job in jobs {
+        for (job, failed) in jobs.into_iter().zip(failed) {
+            if failed {
+                continue;
+            }
             let r = &mut results[job.index];
             if r.result.is_none() {
                 r.result = Some(api::track_result::Result::Error(error(
@@ -144,4 +166,21 @@ impl Session {
             self.tracks.insert(job.id, job.track);
         }
     }
+}
+
+/// Whether a state the model returned is usable (a fault inside inference shows as NaN or ∞).
+fn finite_state(w: &WarmState) -> bool {
+    w.h.iter()
+        .chain(&w.c)
+        .chain(&w.params)
+        .all(|v| v.is_finite())
+}
+
+/// Whether every number of a prediction is finite.
+fn finite_prediction(p: &api::Prediction) -> bool {
+    p.steps.iter().all(|s| {
+        [s.x, s.y, s.yaw, s.cov_xx, s.cov_xy, s.cov_yy, s.yaw_spread]
+            .iter()
+            .all(|v| v.is_finite())
+    })
 }
