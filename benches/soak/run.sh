@@ -14,7 +14,7 @@ cargo build --release --locked --bins >&2
 bin="${CARGO_TARGET_DIR:-target}/release"
 port=50161
 mport=50162
-"$bin/tpose-server" --listen "127.0.0.1:$port" --metrics-listen "127.0.0.1:$mport" > "$out/server.log" 2>&1 &
+TPOSE_LOG_FORMAT=json "$bin/tpose-server" --listen "127.0.0.1:$port" --metrics-listen "127.0.0.1:$mport" > "$out/server.log" 2>&1 &
 server=$!
 trap 'kill $server 2>/dev/null || true' EXIT
 until "$bin/tpose-server" healthcheck "127.0.0.1:$port" 2>/dev/null; do sleep 0.2; done
