@@ -35,13 +35,18 @@ fn predict_request() -> api::PredictRequest {
     }
 }
 
+/// Puts `header` (if any) on `req` as its `authorization`.
+fn authorize<T>(req: &mut Request<T>, header: Option<&str>) {
+    if let Some(h) = header
+        && let Ok(v) = h.parse()
+    {
+        req.metadata_mut().insert("authorization", v);
+    }
+}
+
 async fn predict_with(channel: Channel, header: Option<&'static str>) -> tonic::Code {
     let mut c = PredictorClient::with_interceptor(channel, move |mut r: Request<()>| {
-        if let Some(h) = header
-            && let Ok(v) = h.parse()
-        {
-            r.metadata_mut().insert("authorization", v);
-        }
+        authorize(&mut r, header);
         Ok(r)
     });
     match c.predict(predict_request()).await {
@@ -60,11 +65,7 @@ async fn list_services(channel: Channel, header: Option<&'static str>) -> tonic:
         host: String::new(),
         message_request: Some(MessageRequest::ListServices(String::new())),
     }]));
-    if let Some(h) = header
-        && let Ok(v) = h.parse()
-    {
-        req.metadata_mut().insert("authorization", v);
-    }
+    authorize(&mut req, header);
     match c.server_reflection_info(req).await {
         Ok(resp) => {
             let mut s = resp.into_inner();
@@ -146,9 +147,7 @@ async fn client_with(
 > {
     let ch = channel(server).await;
     PredictorClient::with_interceptor(ch, move |mut r: Request<()>| {
-        if let Ok(v) = format!("Bearer {token}").parse() {
-            r.metadata_mut().insert("authorization", v);
-        }
+        authorize(&mut r, Some(&format!("Bearer {token}")));
         Ok(r)
     })
 }

@@ -15,6 +15,7 @@ pub mod registry;
 pub mod service;
 pub mod session;
 pub mod state;
+mod stream;
 pub mod tls;
 pub mod track;
 mod validate;

@@ -210,19 +210,18 @@ impl QuotaBook {
 
     /// The usage of client `name` (bounded: only configured names and `anonymous` reach here).
     pub fn client(&self, name: &str) -> Arc<ClientUsage> {
-        let quota = self
-            .quotas
+        let usage = || Arc::new(ClientUsage::new(name, self.quota_of(name).clone()));
+        match self.clients.lock() {
+            Ok(mut m) => m.entry(name.to_string()).or_insert_with(usage).clone(),
+            Err(_) => usage(),
+        }
+    }
+
+    fn quota_of(&self, name: &str) -> &Quota {
+        self.quotas
             .clients
             .get(name)
             .unwrap_or(&self.quotas.default)
-            .clone();
-        match self.clients.lock() {
-            Ok(mut m) => m
-                .entry(name.to_string())
-                .or_insert_with(|| Arc::new(ClientUsage::new(name, quota)))
-                .clone(),
-            Err(_) => Arc::new(ClientUsage::new(name, quota)),
-        }
     }
 }
 

@@ -1,6 +1,8 @@
 //! The exported model: train/serve parity (burn's step, the plain reference step, tract running
 //! the exported file), and refusal of damaged files.
 
+mod real;
+use real::real_inputs;
 use tpose_testkit as common;
 
 use burn::tensor::{Device, Tensor, TensorData};
@@ -30,26 +32,6 @@ fn meta(spec: &FeatureSpec, layers: usize, hidden: usize) -> ModelMeta {
         validation: ValidationMetrics::default(),
         training: Default::default(),
     }
-}
-
-/// Real inputs: features of real ETH/UCY poses, and a state reached by running real tracks.
-fn real_inputs(spec: &FeatureSpec, batch: usize) -> Vec<f32> {
-    let ds = load(
-        &common::data_root().join("eth-ucy/zara1/test"),
-        None,
-        &LoadOptions::default(),
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
-    let mut x = Vec::new();
-    // More rows than the scene has tracks repeat them (the large plans' batches).
-    for tr in ds.tracks.iter().cycle().take(batch) {
-        x.extend(
-            spec.encode_history(&tr.poses[..2])
-                .pop()
-                .unwrap_or_default(),
-        );
-    }
-    x
 }
 
 fn burn_step(

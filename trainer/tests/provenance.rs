@@ -5,8 +5,8 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-use tpose_core::data::{LoadOptions, load};
 use tpose_core::model::{StepModel, TractModel, rewrite_meta};
+mod real;
 use tpose_testkit as common;
 use tpose_train::provenance::sha256_file;
 
@@ -55,30 +55,8 @@ fn shipped_models_name_their_data_relative_to_the_data_root_with_true_digests() 
     }
 }
 
-/// Features of real ETH/UCY poses for `batch` rows.
-fn real_features(model: &TractModel, batch: usize) -> Vec<f32> {
-    let ds = load(
-        &common::data_root().join("eth-ucy/zara1/test"),
-        None,
-        &LoadOptions::default(),
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
-    let mut x = Vec::new();
-    for tr in ds.tracks.iter().cycle().take(batch) {
-        x.extend(
-            model
-                .meta
-                .features
-                .encode_history(&tr.poses[..2])
-                .pop()
-                .unwrap_or_default(),
-        );
-    }
-    x
-}
-
 fn outputs(model: &TractModel, batch: usize) -> Vec<Vec<f32>> {
-    let x = real_features(model, batch);
+    let x = real::real_inputs(&model.meta.features, batch);
     let zeros = vec![0.0f32; model.layers() * batch * model.hidden()];
     let first = model
         .step(&x, batch, &zeros, &zeros)

@@ -47,6 +47,15 @@ fn fed_rows(req: &api::TrackRequest) -> usize {
     req.poses.iter().map(|o| 1 + o.history.len()).sum()
 }
 
+/// The frame id an answer echoes: none for one over [`MAX_FRAME_ID_BYTES`].
+fn echoed(frame_id: &str) -> String {
+    if frame_id.len() <= MAX_FRAME_ID_BYTES {
+        frame_id.to_string()
+    } else {
+        String::new()
+    }
+}
+
 fn error(code: Code, message: impl Into<String>) -> api::Error {
     api::Error {
         code: code as i32,
@@ -121,11 +130,7 @@ impl Session {
             self.process_inner(req, now, predict)
         }))
         .unwrap_or_else(|_| api::TrackResponse {
-            frame_id: if frame_id.len() <= MAX_FRAME_ID_BYTES {
-                frame_id
-            } else {
-                String::new()
-            },
+            frame_id: echoed(&frame_id),
             stamp,
             results: Vec::new(),
             frame_error: Some(error(
@@ -205,11 +210,7 @@ impl Session {
         let first = self.frames == 0;
         self.frames += 1;
         let mut resp = api::TrackResponse {
-            frame_id: if req.frame_id.len() <= MAX_FRAME_ID_BYTES {
-                req.frame_id.clone()
-            } else {
-                String::new()
-            },
+            frame_id: echoed(&req.frame_id),
             stamp: req.stamp,
             results: Vec::new(),
             frame_error: None,
