@@ -1,5 +1,7 @@
 # One tpose server and Prometheus scraping it:  podman-compose -f deploy/compose.yaml up
-# (or docker compose). gRPC on localhost:50051, Prometheus on localhost:9091.
+# (or docker compose). gRPC with TLS and bearer tokens on localhost:50051, Prometheus on
+# localhost:9091. The secrets are files of deploy/secrets/ that you make (its README says how);
+# without a client in tokens.toml the server refuses to start.
 services:
   tpose:
     build:
@@ -9,6 +11,18 @@ services:
     environment:
       TPOSE_REPLICA_ID: tpose-compose
       TPOSE_SHUTDOWN_GRACE_S: "10"
+      TPOSE_AUTH__REQUIRED: "true"
+      TPOSE_AUTH__TOKENS_FILE: /run/secrets/tokens.toml
+      TPOSE_TLS__CERT: /run/secrets/server.crt
+      TPOSE_TLS__KEY: /run/secrets/server.key
+    secrets: [tokens.toml, server.crt, server.key, ca.crt]
+    # The image's own check speaks plaintext; this one trusts the CA that signed server.crt.
+    healthcheck:
+      test: ["CMD", "/usr/local/bin/tpose-server", "healthcheck", "--ca", "/run/secrets/ca.crt", "--domain", "localhost", "127.0.0.1:50051"]
+      interval: 10s
+      timeout: 3s
+      start_period: 10s
+      retries: 3
     ports:
       - "127.0.0.1:50051:50051"
     read_only: true
@@ -22,3 +36,8 @@ services:
     ports:
       - "127.0.0.1:9091:9090"
     depends_on: [tpose]
+secrets:
+  tokens.toml: { file: ./secrets/tokens.toml }
+  server.crt: { file: ./secrets/server.crt }
+  server.key: { file: ./secrets/server.key }
+  ca.crt: { file: ./secrets/ca.crt }

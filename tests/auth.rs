@@ -173,6 +173,7 @@ async fn quotas_hold_per_client_and_name_themselves() {
             tracks: 3,
             frames_per_s: 5.0,
             rows_per_s: 1e6,
+            frames_in_flight: 2,
         },
     );
     let server = start(cfg).await;

@@ -27,14 +27,67 @@ fn one(rel: &str, kind: &str) -> Value {
         .unwrap_or_else(|| panic!("{rel}: no {kind}"))
 }
 
-/// The configuration the ConfigMap ships, loaded by the server's own loader.
-fn configmap_config() -> ServerConfig {
+/// The tokens file the Secret ships (no client: a template).
+fn secret_tokens() -> String {
+    let s = one("deploy/k8s/secret.yaml", "Secret");
+    s["stringData"]["tokens.toml"]
+        .as_str()
+        .unwrap_or_default()
+        .to_string()
+}
+
+/// The ConfigMap's configuration, loaded by the server's own loader with the Secrets' files
+/// (the tokens file `tokens`, a certificate made here) where the pod mounts them; also the
+/// paths the configuration names, and the folder of the files.
+fn load_configmap(
+    tokens: &str,
+) -> (
+    Result<ServerConfig, String>,
+    ServerConfig,
+    tempfile::TempDir,
+) {
     let cm = one("deploy/k8s/configmap.yaml", "ConfigMap");
     let toml = cm["data"]["tpose.toml"].as_str().unwrap_or_default();
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let path = dir.path().join("tpose.toml");
     std::fs::write(&path, toml).unwrap_or_else(|e| panic!("{e}"));
-    ServerConfig::load(Some(&path), &[]).unwrap_or_else(|e| panic!("configmap.yaml: {e}"))
+    let key = rcgen::KeyPair::generate().unwrap_or_else(|e| panic!("{e}"));
+    let cert = rcgen::CertificateParams::new(vec!["tpose-headless.tpose.svc".to_string()])
+        .and_then(|p| p.self_signed(&key))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let put = |name: &str, text: &str| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap_or_else(|e| panic!("{e}"));
+        p.to_string_lossy().to_string()
+    };
+    let overrides = [
+        ("auth.tokens_file".to_string(), put("tokens.toml", tokens)),
+        ("tls.cert".to_string(), put("tls.crt", &cert.pem())),
+        ("tls.key".to_string(), put("tls.key", &key.serialize_pem())),
+    ];
+    // The paths as shipped, read as plain TOML (the loader would open the files).
+    let text = config::Config::builder()
+        .add_source(config::File::from_str(toml, config::FileFormat::Toml))
+        .build()
+        .unwrap_or_else(|e| panic!("configmap.yaml: {e}"));
+    let get = |k: &str| text.get_string(k).unwrap_or_default();
+    let mut named = ServerConfig::default();
+    named.auth.tokens_file = get("auth.tokens_file");
+    named.tls.cert = get("tls.cert");
+    named.tls.key = get("tls.key");
+    named.auth.required = text.get_bool("auth.required").unwrap_or(false);
+    let loaded = ServerConfig::load(Some(&path), &overrides).map_err(|e| e.to_string());
+    (loaded, named, dir)
+}
+
+/// A tokens file with one client (the SHA-256 of `robot-7-token`).
+const ONE_CLIENT: &str = "[[clients]]\nname = \"robot-7\"\nsha256 = \"3d5d2b91a63cbee284dc500ce6c096e9f87931873919eaf59b5a2ee1ded81148\"\n";
+
+/// The configuration the ConfigMap ships, loaded by the server's own loader.
+fn configmap_config() -> ServerConfig {
+    load_configmap(ONE_CLIENT)
+        .0
+        .unwrap_or_else(|e| panic!("configmap.yaml: {e}"))
 }
 
 /// The `USER uid` and `EXPOSE` ports of the Dockerfile's final stage.
@@ -101,11 +154,15 @@ fn deployment_probes_ports_security_and_drain() {
         [port("grpc"), port("metrics")],
         "Dockerfile EXPOSE"
     );
-    // Native gRPC probes on the gRPC port; readiness on the service's own health entry.
+    // The gRPC port speaks TLS, which native gRPC probes cannot: /healthz on the metrics port.
+    assert!(
+        !cfg.tls.cert.is_empty(),
+        "the shipped configuration serves TLS"
+    );
     for probe in ["startupProbe", "livenessProbe", "readinessProbe"] {
-        assert_eq!(c[probe]["grpc"]["port"], port("grpc"), "{probe}");
+        assert_eq!(c[probe]["httpGet"]["port"], "metrics", "{probe}");
+        assert_eq!(c[probe]["httpGet"]["path"], "/healthz", "{probe}");
     }
-    assert_eq!(c["readinessProbe"]["grpc"]["service"], "tpose.v1.Predictor");
     // Non-root, the image's user, nothing writable, nothing escalates.
     assert_eq!(pod["securityContext"]["runAsNonRoot"], true);
     assert_eq!(
@@ -146,6 +203,81 @@ fn deployment_probes_ports_security_and_drain() {
 }
 
 #[test]
+fn the_shipped_configuration_needs_tokens_and_serves_tls_from_the_secrets() {
+    let (empty, shipped, _) = load_configmap(&secret_tokens());
+    // The Secret as shipped holds no client: the pod refuses to start, and says why.
+    let e = empty.err().unwrap_or_default();
+    assert!(e.contains("auth.required"), "{e}");
+    assert!(shipped.auth.required);
+    let (cfg, _, _files) = load_configmap(ONE_CLIENT);
+    let cfg = cfg.unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        !cfg.auth.tokens().map(|t| t.is_empty()).unwrap_or(true),
+        "one client in the Secret turns authentication on"
+    );
+    // Each file the configuration names lies in a volume mounted from the right Secret.
+    let d = one("deploy/k8s/deployment.yaml", "Deployment");
+    let pod = &d["spec"]["template"]["spec"];
+    let mounts = pod["containers"][0]["volumeMounts"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default();
+    let secret_of = |path: &str| -> String {
+        let m = mounts
+            .iter()
+            .filter(|m| {
+                m["mountPath"]
+                    .as_str()
+                    .is_some_and(|p| Path::new(path).parent() == Some(Path::new(p)))
+            })
+            .find_map(|m| m["name"].as_str())
+            .unwrap_or_else(|| panic!("nothing mounted where {path} is"));
+        pod["volumes"]
+            .as_array()
+            .and_then(|v| v.iter().find(|v| v["name"] == m))
+            .and_then(|v| v["secret"]["secretName"].as_str())
+            .unwrap_or_else(|| panic!("volume {m} is not a Secret"))
+            .to_string()
+    };
+    let tokens = one("deploy/k8s/secret.yaml", "Secret");
+    assert_eq!(
+        secret_of(&shipped.auth.tokens_file),
+        tokens["metadata"]["name"].as_str().unwrap_or_default()
+    );
+    assert!(shipped.auth.tokens_file.ends_with("/tokens.toml"));
+    assert_eq!(secret_of(&shipped.tls.cert), "tpose-tls");
+    assert_eq!(secret_of(&shipped.tls.key), "tpose-tls");
+    assert!(shipped.tls.cert.ends_with("/tls.crt") && shipped.tls.key.ends_with("/tls.key"));
+
+    // Compose: the same through TPOSE_* variables and compose secrets.
+    let c = &docs("deploy/compose.yaml")[0];
+    let env = &c["services"]["tpose"]["environment"];
+    assert_eq!(env["TPOSE_AUTH__REQUIRED"], "true");
+    let names: Vec<&str> = c["services"]["tpose"]["secrets"]
+        .as_array()
+        .map(|a| a.iter().filter_map(Value::as_str).collect())
+        .unwrap_or_default();
+    for key in [
+        "TPOSE_AUTH__TOKENS_FILE",
+        "TPOSE_TLS__CERT",
+        "TPOSE_TLS__KEY",
+    ] {
+        let path = env[key].as_str().unwrap_or_default();
+        let name = path.strip_prefix("/run/secrets/").unwrap_or_default();
+        assert!(
+            names.contains(&name),
+            "{key} = {path}: not a secret of the service"
+        );
+        assert!(c["secrets"][name]["file"].is_string(), "secret {name}");
+    }
+    let check = c["services"]["tpose"]["healthcheck"]["test"].to_string();
+    assert!(
+        check.contains("--ca"),
+        "the health check must trust the CA: {check}"
+    );
+}
+
+#[test]
 fn services_autoscaler_and_disruption_budget_select_the_deployment() {
     let d = one("deploy/k8s/deployment.yaml", "Deployment");
     let labels = &d["spec"]["template"]["metadata"]["labels"];
@@ -168,7 +300,7 @@ fn services_autoscaler_and_disruption_budget_select_the_deployment() {
     let pdb = one("deploy/k8s/pdb.yaml", "PodDisruptionBudget");
     assert_eq!(&pdb["spec"]["selector"]["matchLabels"], labels);
     assert_eq!(pdb["spec"]["maxUnavailable"], 1);
-    for f in ["configmap", "deployment", "service", "hpa", "pdb"] {
+    for f in ["configmap", "secret", "deployment", "service", "hpa", "pdb"] {
         for doc in docs(&format!("deploy/k8s/{f}.yaml")) {
             assert_eq!(doc["metadata"]["namespace"], "tpose", "{f}.yaml");
         }

@@ -35,6 +35,7 @@ fn make_certificates(dir: &Path) -> PathBuf {
             vec!["localhost".to_string(), "127.0.0.1".to_string()],
         ),
         ("client", vec!["planner".to_string()]),
+        ("stranger", vec!["stranger".to_string()]),
     ] {
         let key = KeyPair::generate().unwrap_or_else(|e| panic!("{e}"));
         let cert = CertificateParams::new(sans)
@@ -57,13 +58,22 @@ async fn client(
     dir: &Path,
     identity: bool,
 ) -> Result<PredictorClient<Channel>, tonic::transport::Error> {
+    client_as(addr, dir, identity.then_some("client")).await
+}
+
+/// A client with the certificate `cert` (`client`: SAN planner, `stranger`), or none.
+async fn client_as(
+    addr: &str,
+    dir: &Path,
+    cert: Option<&str>,
+) -> Result<PredictorClient<Channel>, tonic::transport::Error> {
     let mut tls = ClientTlsConfig::new()
         .ca_certificate(Certificate::from_pem(read(dir, "ca.pem")))
         .domain_name("localhost");
-    if identity {
+    if let Some(name) = cert {
         tls = tls.identity(Identity::from_pem(
-            read(dir, "client.pem"),
-            read(dir, "client-key.pem"),
+            read(dir, &format!("{name}.pem")),
+            read(dir, &format!("{name}-key.pem")),
         ));
     }
     let ch = Endpoint::from_shared(format!("https://{addr}"))?
@@ -139,6 +149,61 @@ async fn tls_and_mutual_tls_serve_the_same_predictions() {
         .unwrap_or_else(|e| panic!("{e:?}"));
     let got = c.predict(walker()).await.map(|r| r.into_inner());
     assert_eq!(got.unwrap_or_else(|e| panic!("{e}")), expected);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_certificate_names_its_client() {
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = make_certificates(tmp.path());
+    let mut cfg = tls_config(&dir, true);
+    cfg.auth.certificate_clients = vec!["planner".into()];
+    cfg.auth.clients = vec![tpose::server::auth::ClientToken {
+        name: "robot".into(),
+        sha256: tpose::server::auth::sha256_hex("robot-token"),
+    }];
+    let planner_quota = tpose::server::quota::Quota {
+        frames_per_s: 1.0,
+        ..Default::default()
+    };
+    cfg.quotas.clients.insert("planner".into(), planner_quota);
+    let server = start(cfg).await;
+    let addr = server.addr.trim_start_matches("http://").to_string();
+    let mut planner = client_as(&addr, &dir, Some("client"))
+        .await
+        .unwrap_or_else(|e| panic!("{e:?}"));
+    // The certificate's SAN `planner` is the client: its quota of one frame a second is what
+    // refuses the second call, by name.
+    let first = planner.predict(walker()).await;
+    assert!(first.is_ok(), "{first:?}");
+    let second = planner.predict(walker()).await.err();
+    assert_eq!(
+        second.as_ref().map(|s| s.code()),
+        Some(tonic::Code::ResourceExhausted)
+    );
+    let msg = second.map(|s| s.message().to_string()).unwrap_or_default();
+    assert!(msg.contains("client `planner`"), "{msg}");
+    // A certificate of a name not listed, with no token: refused. With the token: that client.
+    let mut stranger = client_as(&addr, &dir, Some("stranger"))
+        .await
+        .unwrap_or_else(|e| panic!("{e:?}"));
+    let refused = stranger.predict(walker()).await.err().map(|s| s.code());
+    assert_eq!(refused, Some(tonic::Code::Unauthenticated));
+    let mut with_token = tonic::Request::new(walker());
+    with_token.metadata_mut().insert(
+        "authorization",
+        tonic::metadata::MetadataValue::from_static("Bearer robot-token"),
+    );
+    let r = stranger.predict(with_token).await;
+    assert!(r.is_ok(), "{r:?}");
+    // A wrong token is refused even beside a listed certificate.
+    let mut wrong = tonic::Request::new(walker());
+    wrong.metadata_mut().insert(
+        "authorization",
+        tonic::metadata::MetadataValue::from_static("Bearer nope"),
+    );
+    let r = planner.predict(wrong).await.err().map(|s| s.code());
+    assert_eq!(r, Some(tonic::Code::Unauthenticated));
     server.stop().await;
 }
 

@@ -32,6 +32,9 @@ pub enum Error {
     /// Inference failed inside the runtime.
     #[error("inference: {0}")]
     Inference(String),
+    /// Work stopped before it was done, because whoever asked for it has gone.
+    #[error("cancelled: {0}")]
+    Cancelled(String),
 }
 
 impl Error {

@@ -43,6 +43,20 @@ static_resources:
           "@type": type.googleapis.com/envoy.extensions.upstreams.http.v3.HttpProtocolOptions
           explicit_http_config:
             http2_protocol_options: {}
+      # The pods speak TLS (deploy/k8s/configmap.yaml): Envoy checks their certificate against
+      # the CA mounted at /etc/envoy/tls/ca.crt. Clients' bearer tokens pass through.
+      transport_socket:
+        name: envoy.transport_sockets.tls
+        typed_config:
+          "@type": type.googleapis.com/envoy.extensions.transport_sockets.tls.v3.UpstreamTlsContext
+          sni: tpose-headless.tpose.svc
+          common_tls_context:
+            alpn_protocols: [h2]
+            validation_context:
+              trusted_ca: { filename: /etc/envoy/tls/ca.crt }
+              match_typed_subject_alt_names:
+                - san_type: DNS
+                  matcher: { exact: tpose-headless.tpose.svc }
       # The headless Service gives one address per pod (deploy/k8s/service.yaml).
       load_assignment:
         cluster_name: tpose

@@ -20,3 +20,14 @@ data:
     [limits]
     max_sessions = 256
     max_tracks_per_session = 256
+
+    # Every call but health needs a bearer token of the tokens Secret (secret.yaml); a pod whose
+    # Secret holds no client refuses to start rather than serve everyone.
+    [auth]
+    required = true
+    tokens_file = "/etc/tpose/secrets/tokens.toml"
+
+    # The Secret `tpose-tls` (kubernetes.io/tls: tls.crt, tls.key), e.g. from cert-manager.
+    [tls]
+    cert = "/etc/tpose/tls/tls.crt"
+    key = "/etc/tpose/tls/tls.key"

@@ -42,19 +42,20 @@ spec:
           ports:
             - { name: grpc, containerPort: 50051, protocol: TCP }
             - { name: metrics, containerPort: 9090, protocol: TCP }
-          # Native gRPC probes (grpc.health.v1): NOT_SERVING until the model loaded and a test
-          # step passed, and again from SIGTERM on.
+          # The gRPC port speaks TLS, which the kubelet's native gRPC probes cannot: the probes
+          # read /healthz on the metrics port, which says what grpc.health.v1 says (503 until
+          # the model loaded and a test step passed, and again from SIGTERM on).
           startupProbe:
-            grpc: { port: 50051 }
+            httpGet: { port: metrics, path: /healthz }
             periodSeconds: 2
             failureThreshold: 30
           livenessProbe:
-            grpc: { port: 50051 }
+            httpGet: { port: metrics, path: /healthz }
             periodSeconds: 10
             timeoutSeconds: 3
             failureThreshold: 3
           readinessProbe:
-            grpc: { port: 50051, service: tpose.v1.Predictor }
+            httpGet: { port: metrics, path: /healthz }
             periodSeconds: 5
             timeoutSeconds: 2
             failureThreshold: 1
@@ -68,6 +69,12 @@ spec:
             capabilities: { drop: ["ALL"] }
           volumeMounts:
             - { name: config, mountPath: /etc/tpose, readOnly: true }
+            - { name: tokens, mountPath: /etc/tpose/secrets, readOnly: true }
+            - { name: tls, mountPath: /etc/tpose/tls, readOnly: true }
       volumes:
         - name: config
           configMap: { name: tpose-config }
+        - name: tokens
+          secret: { secretName: tpose-tokens }
+        - name: tls
+          secret: { secretName: tpose-tls }

@@ -32,6 +32,8 @@ pub struct LoadSpec {
     /// Keep every stream (and so its tracks) open this long after the load (s): for measuring
     /// the memory of idle tracks.
     pub hold_s: f64,
+    /// A bearer token to send (`authorization: bearer …`), for servers with `[auth]`.
+    pub token: Option<String>,
 }
 
 /// What the load achieved.
@@ -114,6 +116,9 @@ async fn one_stream(
             let mut req = Request::new(ReceiverStream::new(rx));
             if let Ok(key) = format!("load-{first}").parse() {
                 req.metadata_mut().insert("x-session-key", key);
+            }
+            if let Some(Ok(v)) = spec.token.as_ref().map(|t| format!("Bearer {t}").parse()) {
+                req.metadata_mut().insert("authorization", v);
             }
             match client.track(req).await {
                 Ok(r) => inbound = Some(r.into_inner()),

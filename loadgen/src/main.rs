@@ -50,6 +50,9 @@ struct Cli {
     /// A label for the rows (e.g. the server's name).
     #[arg(long, default_value = "")]
     label: String,
+    /// Bearer token for a server with `[auth]` (also `$TPOSE_LOAD_TOKEN`).
+    #[arg(long, env = "TPOSE_LOAD_TOKEN")]
+    token: Option<String>,
 }
 
 fn row(label: &str, r: &LoadReport) -> String {
@@ -112,6 +115,7 @@ async fn main() -> ExitCode {
             horizon_steps: cli.horizon,
             dt: 0.4,
             hold_s: cli.hold,
+            token: cli.token.clone(),
         };
         let r = run(spec, tracks.clone()).await;
         if cli.json {

@@ -1,8 +1,9 @@
 //! Client identity on the gRPC port: bearer tokens (`authorization: bearer <token>`), each
 //! known to the server by its SHA-256 only (in the configuration or a tokens file, e.g. a
-//! mounted Kubernetes Secret) and compared in constant time. The client a token names rides in
-//! the request's extensions to the handlers. Off when no token is configured; health is never
-//! behind it (probes carry no token).
+//! mounted Kubernetes Secret) and compared in constant time; or, under mutual TLS, a name the
+//! client's certificate carries (a DNS or URI subject alternative name, or the subject's common
+//! name) that the configuration lists. The client rides in the request's extensions to the
+//! handlers. Off when neither is configured; health is never behind it (probes carry no token).
 
 use std::sync::Arc;
 
@@ -30,6 +31,13 @@ pub struct Auth {
     /// Server reflection (what grpcurl needs without a .proto); behind the tokens when they are
     /// on, and `false` takes it away.
     pub reflection: bool,
+    /// Client names that a client certificate (mutual TLS, `tls.client_ca`) may carry: such a
+    /// client is that name without a token. Only these names become clients, so metric labels
+    /// stay few.
+    pub certificate_clients: Vec<String>,
+    /// Refuse to start without a client configured, so that a deployment whose Secret is still
+    /// empty never serves everyone.
+    pub required: bool,
 }
 
 impl Default for Auth {
@@ -38,6 +46,8 @@ impl Default for Auth {
             clients: Vec::new(),
             tokens_file: String::new(),
             reflection: true,
+            certificate_clients: Vec::new(),
+            required: false,
         }
     }
 }
@@ -48,10 +58,12 @@ struct TokensFile {
     clients: Vec<ClientToken>,
 }
 
-/// The tokens the server accepts: digests and client names, checked.
+/// The tokens the server accepts (digests and client names, checked), and the client names a
+/// certificate may carry.
 #[derive(Debug, Clone, Default)]
 pub struct Tokens {
     entries: Vec<([u8; 32], String)>,
+    certified: Vec<String>,
 }
 
 /// The client a request came from (`anonymous` with authentication off).
@@ -116,7 +128,26 @@ impl Auth {
             }
             entries.push((d, c.name.clone()));
         }
-        Ok(Tokens { entries })
+        for n in &self.certificate_clients {
+            if n.is_empty() || n.len() > 64 {
+                return Err(Error::InvalidArgument(
+                    "configuration: auth.certificate_clients names must be 1..=64 bytes".into(),
+                ));
+            }
+        }
+        let tokens = Tokens {
+            entries,
+            certified: self.certificate_clients.clone(),
+        };
+        if self.required && tokens.is_empty() {
+            return Err(Error::InvalidArgument(format!(
+                "configuration: auth.required is set and no client is configured (auth.clients, \
+                 auth.tokens_file `{}`, auth.certificate_clients): add a token \
+                 (tpose-server hash-token)",
+                self.tokens_file
+            )));
+        }
+        Ok(tokens)
     }
 }
 
@@ -134,8 +165,34 @@ fn same(a: &[u8; 32], b: &[u8]) -> bool {
 }
 
 impl Tokens {
+    /// No token and no certificate name: authentication is off.
     pub fn is_empty(&self) -> bool {
-        self.entries.is_empty()
+        self.entries.is_empty() && self.certified.is_empty()
+    }
+
+    /// The first configured name that the leaf certificate `der` carries: DNS or URI subject
+    /// alternative names, then the subject's common names.
+    pub fn certified(&self, der: &[u8]) -> Option<&str> {
+        let (_, cert) = x509_parser::parse_x509_certificate(der).ok()?;
+        let mut carried: Vec<String> = Vec::new();
+        if let Ok(Some(san)) = cert.subject_alternative_name() {
+            for n in &san.value.general_names {
+                match n {
+                    x509_parser::extensions::GeneralName::DNSName(s)
+                    | x509_parser::extensions::GeneralName::URI(s) => carried.push(s.to_string()),
+                    _ => {}
+                }
+            }
+        }
+        for cn in cert.subject().iter_common_name() {
+            if let Ok(s) = cn.as_str() {
+                carried.push(s.to_string());
+            }
+        }
+        carried
+            .iter()
+            .find_map(|c| self.certified.iter().find(|n| *n == c))
+            .map(String::as_str)
     }
 
     /// The client whose token this is; every entry is compared, whatever matches.
@@ -171,14 +228,22 @@ impl tonic::service::Interceptor for Authenticate {
                 let (scheme, token) = v.split_once(' ')?;
                 scheme.eq_ignore_ascii_case("bearer").then(|| token.trim())
             });
-        match token.and_then(|t| self.tokens.identify(t)) {
+        // A token, when one is sent, decides (a wrong one is refused even with a certificate).
+        let name = match token {
+            Some(t) => self.tokens.identify(t),
+            None => req
+                .peer_certs()
+                .and_then(|certs| certs.first().and_then(|c| self.tokens.certified(c))),
+        };
+        match name {
             Some(name) => {
                 let client = Client(name.to_string());
                 req.extensions_mut().insert(client);
                 Ok(req)
             }
             None => Err(Status::unauthenticated(
-                "this server needs `authorization: bearer <token>` with a token it knows",
+                "this server needs `authorization: bearer <token>` with a token it knows, or a \
+                 client certificate naming a client of auth.certificate_clients",
             )),
         }
     }

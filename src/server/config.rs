@@ -103,7 +103,8 @@ pub struct ServerConfig {
     pub limits: Limits,
     /// TLS on the gRPC port (`[tls]`: cert, key, client_ca); none by default.
     pub tls: Tls,
-    /// Bearer tokens (`[auth]`: clients, tokens_file, reflection); none by default.
+    /// Client identity (`[auth]`: clients, tokens_file, certificate_clients, reflection); none
+    /// by default.
     pub auth: Auth,
     /// Per-client quotas (`[quotas]`: default, clients.NAME).
     pub quotas: Quotas,
@@ -307,6 +308,11 @@ impl ServerConfig {
         // Reads and parses the files, so a bad certificate is named before anything binds.
         self.tls.apply(tonic::transport::Server::builder())?;
         self.auth.tokens()?;
+        if !self.auth.certificate_clients.is_empty() && self.tls.client_ca.is_empty() {
+            return Err(Error::InvalidArgument(
+                "configuration: auth.certificate_clients needs mutual TLS (tls.client_ca)".into(),
+            ));
+        }
         if let Err(m) = self.quotas.validate() {
             return bad(m);
         }

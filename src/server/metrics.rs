@@ -24,6 +24,8 @@ pub struct Metrics {
     pub queue_wait_seconds: Histogram,
     /// Frames answered without a rollout because a newer frame of the stream was waiting.
     pub frames_skipped: IntCounter,
+    /// Frames stopped inside the model because their stream ended (or the grace was over).
+    pub frames_cancelled: IntCounter,
     /// Track streams the server ended, by reason (`idle`, `send_timeout`).
     pub streams_ended: IntCounterVec,
     pub step_seconds: Histogram,
@@ -83,6 +85,10 @@ impl Metrics {
             "tpose_frames_skipped_total",
             "frames whose poses were taken in but whose rollout was skipped for a newer frame",
         ));
+        let frames_cancelled = must(IntCounter::new(
+            "tpose_frames_cancelled_total",
+            "frames stopped at a model step because their stream ended",
+        ));
         let streams_ended = must(IntCounterVec::new(
             Opts::new(
                 "tpose_streams_ended_total",
@@ -91,10 +97,14 @@ impl Metrics {
             &["reason"],
         ));
         let step_seconds = must(Histogram::with_opts(
-            HistogramOpts::new("tpose_model_step_seconds", "one batched model step").buckets(lat),
+            HistogramOpts::new(
+                "tpose_model_step_seconds",
+                "one part of a batched model step, on one core",
+            )
+            .buckets(lat),
         ));
         let batch_size = must(Histogram::with_opts(
-            HistogramOpts::new("tpose_batch_size", "rows per model step").buckets(vec![
+            HistogramOpts::new("tpose_batch_size", "rows per part of a model step").buckets(vec![
                 1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0, 5000.0,
             ]),
         ));
@@ -107,6 +117,7 @@ impl Metrics {
             Box::new(frame_seconds.clone()),
             Box::new(queue_wait_seconds.clone()),
             Box::new(frames_skipped.clone()),
+            Box::new(frames_cancelled.clone()),
             Box::new(streams_ended.clone()),
             Box::new(step_seconds.clone()),
             Box::new(batch_size.clone()),
@@ -123,6 +134,7 @@ impl Metrics {
             frame_seconds,
             queue_wait_seconds,
             frames_skipped,
+            frames_cancelled,
             streams_ended,
             step_seconds,
             batch_size,

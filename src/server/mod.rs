@@ -12,13 +12,14 @@ pub mod metrics;
 pub mod options;
 pub mod quota;
 pub mod registry;
+pub mod schedule;
 pub mod service;
 pub mod session;
 pub mod state;
 mod stream;
 pub mod tls;
 pub mod track;
-mod validate;
+pub mod validate;
 
 use std::future::Future;
 use std::sync::Arc;
@@ -182,6 +183,8 @@ pub async fn serve(
         r = &mut server => r.map_err(|e| Error::Inference(format!("server: {e}"))),
         _ = async { cancelled.cancelled().await; tokio::time::sleep(grace).await } => {
             tracing::warn!("grace period over: stopping with streams still open");
+            // What is still in the model stops at its next part.
+            state.abandon.cancel();
             Ok(())
         }
     }

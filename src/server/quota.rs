@@ -23,6 +23,9 @@ pub struct Quota {
     pub frames_per_s: f64,
     /// Model rows per second (poses and histories fed, steps × trajectories rolled out).
     pub rows_per_s: f64,
+    /// Frames of the client's streams and Predicts in the model at once; the others wait
+    /// their turn. Bounds what one client holds in memory and in the cores' queue.
+    pub frames_in_flight: usize,
 }
 
 impl Default for Quota {
@@ -34,6 +37,7 @@ impl Default for Quota {
             tracks: 16_384,
             frames_per_s: 2_000.0,
             rows_per_s: 4_000_000.0,
+            frames_in_flight: 4,
         }
     }
 }
@@ -52,9 +56,9 @@ impl Quotas {
         let all = std::iter::once(("default", &self.default))
             .chain(self.clients.iter().map(|(n, q)| (n.as_str(), q)));
         for (name, q) in all {
-            if q.sessions == 0 || q.tracks == 0 {
+            if q.sessions == 0 || q.tracks == 0 || q.frames_in_flight == 0 {
                 return Err(format!(
-                    "quotas.{name}: sessions and tracks must be at least 1"
+                    "quotas.{name}: sessions, tracks and frames_in_flight must be at least 1"
                 ));
             }
             for (k, v) in [
@@ -103,6 +107,10 @@ pub struct ClientUsage {
     tracks: AtomicUsize,
     /// Frames, rows.
     buckets: Mutex<(Bucket, Bucket)>,
+    /// One permit per frame in the model (`frames_in_flight`).
+    pub frames: Arc<tokio::sync::Semaphore>,
+    /// The name as the cores' scheduler keys it.
+    pub key: Arc<str>,
 }
 
 /// A session counted against its client's quota; the count is given back on drop.
@@ -123,6 +131,8 @@ impl ClientUsage {
                 Bucket::new(quota.frames_per_s),
                 Bucket::new(quota.rows_per_s),
             )),
+            frames: Arc::new(tokio::sync::Semaphore::new(quota.frames_in_flight)),
+            key: name.into(),
             quota,
             sessions: AtomicUsize::new(0),
             tracks: AtomicUsize::new(0),
@@ -236,6 +246,7 @@ mod tests {
             tracks: 10,
             frames_per_s: 3.0,
             rows_per_s: 100.0,
+            frames_in_flight: 1,
         };
         let u = Arc::new(ClientUsage::new("r", q));
         for _ in 0..3 {

@@ -1,5 +1,5 @@
-//! The gRPC handlers: thin, over sessions; frames run on blocking threads under an inference
-//! permit, never on tokio's workers.
+//! The gRPC handlers: thin, over sessions; frames run on blocking threads, their steps on the
+//! cores' fair scheduler, never on tokio's workers.
 
 use std::pin::Pin;
 use std::sync::Arc;
@@ -11,7 +11,7 @@ use tonic::{Request, Response, Status, Streaming};
 use super::session::Session;
 use super::state::AppState;
 use super::stream;
-use super::validate::bad_time;
+use super::validate::predict_as_frame;
 use tpose_api as api;
 
 /// The `tpose.v1.Predictor` service.
@@ -102,32 +102,12 @@ impl api::predictor_server::Predictor for PredictorService {
                 .with_label_values(&["Predict", c])
                 .inc()
         };
-        let Some((last, history)) = req.history.split_last() else {
-            code("InvalidArgument");
-            return Err(Status::invalid_argument(
-                "history is empty: send the track's recent poses",
-            ));
-        };
-        if let Some(m) = bad_time(last.t) {
-            code("InvalidArgument");
-            return Err(Status::invalid_argument(format!(
-                "history[{}].t {m}",
-                history.len()
-            )));
-        }
-        // The same path as a Track stream's first frame with a re-warm history.
-        let frame = api::TrackRequest {
-            options: req.options,
-            stamp: last.t,
-            poses: vec![api::Observation {
-                track_id: req.track_id.clone(),
-                x: last.x,
-                y: last.y,
-                yaw: last.yaw,
-                history: history.to_vec(),
-            }],
-            ended_track_ids: Vec::new(),
-            frame_id: String::new(),
+        let frame = match predict_as_frame(req) {
+            Ok(f) => f,
+            Err(m) => {
+                code("InvalidArgument");
+                return Err(Status::invalid_argument(m));
+            }
         };
         // Bounded, and checked before it waits for the model: a flood of Predicts is refused at
         // once rather than queued, and a bad one never takes an inference permit.

@@ -1,5 +1,5 @@
-//! What every handler shares: configuration, models, metrics, the session and inference permits,
-//! and the shutdown signal.
+//! What every handler shares: configuration, models, metrics, the session permits, the cores'
+//! scheduler, and the shutdown signals.
 
 use std::sync::Arc;
 
@@ -11,6 +11,7 @@ use super::config::ServerConfig;
 use super::metrics::Metrics;
 use super::quota::QuotaBook;
 use super::registry::Registry;
+use super::schedule::FairCores;
 use tpose_core::error::{Error, Result};
 
 /// Shared server state.
@@ -23,12 +24,15 @@ pub struct AppState {
     pub sessions: Arc<Semaphore>,
     /// One permit per Predict call in flight (`limits.max_predicts_in_flight`).
     pub predicts: Arc<Semaphore>,
-    /// One permit per frame in the model at once (`inference_threads`).
-    pub inference: Arc<Semaphore>,
+    /// The `inference_threads` cores, shared fairly between clients part by part.
+    pub cores: FairCores,
     /// The threads besides a frame's own that take parts of its steps while others are idle.
     pub pool: rayon::ThreadPool,
     /// Cancelled at shutdown: streams end with UNAVAILABLE after their in-flight frame.
     pub shutdown: CancellationToken,
+    /// Cancelled when the shutdown grace is over: frames still in the model stop at their next
+    /// part. Each session's own token (cancelled when its stream ends) is a child of it.
+    pub abandon: CancellationToken,
     pub replica: String,
     /// The bearer tokens accepted (empty: authentication off).
     pub tokens: Arc<Tokens>,
@@ -54,10 +58,11 @@ impl AppState {
             quotas: QuotaBook::new(cfg.quotas.clone()),
             pool,
             sessions: Arc::new(Semaphore::new(cfg.limits.max_sessions)),
-            inference: Arc::new(Semaphore::new(cfg.inference_threads)),
+            cores: FairCores::new(cfg.inference_threads),
             predicts: Arc::new(Semaphore::new(cfg.limits.max_predicts_in_flight)),
             metrics: Arc::new(Metrics::new()),
             shutdown: CancellationToken::new(),
+            abandon: CancellationToken::new(),
             replica,
             cfg,
             registry,

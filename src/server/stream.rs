@@ -41,25 +41,29 @@ fn next_session_id() -> u64 {
 /// A frame as it came off the transport, with when it came.
 pub(super) type Arrived = (tokio::time::Instant, api::TrackRequest);
 
-/// Runs a session's waiting frames, oldest first, on one blocking thread under one inference
-/// permit: every frame's poses are taken in, only the newest is predicted (the older ones are
+/// Runs a session's waiting frames, oldest first, on one blocking thread under one of its
+/// client's `frames_in_flight` permits (each part of a step then waits for the client's turn on
+/// a core): every frame's poses are taken in, only the newest is predicted (the older ones are
 /// answered `SKIPPED`). Gives the session back.
 pub(super) async fn run_frames(
     state: &Arc<AppState>,
     mut session: Session,
     frames: Vec<Arrived>,
 ) -> Result<(Session, Vec<api::TrackResponse>), Status> {
-    let permit = state
-        .inference
+    let permit = session
+        .client()
+        .frames
         .clone()
         .acquire_owned()
         .await
         .map_err(|_| Status::unavailable("server shutting down"))?;
+    // Dropped before it is done (its caller gone), the frame stops at its next part.
+    let cancel_if_dropped = session.cancel_token().clone().drop_guard();
     let now = tokio::time::Instant::now();
     let n: usize = frames.iter().map(|(_, f)| f.poses.len()).sum();
     let span = info_span!("frames", frames = frames.len(), tracks = n);
     let metrics = state.metrics.clone();
-    tokio::task::spawn_blocking(move || {
+    let done = tokio::task::spawn_blocking(move || {
         let _permit = permit;
         let _g = span.enter();
         let last = frames.len().saturating_sub(1);
@@ -81,7 +85,9 @@ pub(super) async fn run_frames(
         (session, answers)
     })
     .await
-    .map_err(|e| Status::internal(format!("frame task failed: {e}")))
+    .map_err(|e| Status::internal(format!("frame task failed: {e}")));
+    cancel_if_dropped.disarm();
+    done
 }
 
 /// Sends one answer, waiting at most `timeout` for the client to take earlier ones. A slot of
@@ -226,7 +232,16 @@ pub(super) fn open(
                     }
                 }
                 let Some(s) = session.take() else { break };
-                let answers = match run_frames(&state, s, batch).await {
+                // A client that is gone drops its turn: the frame stops at its next part.
+                let done = tokio::select! {
+                    r = run_frames(&state, s, batch) => r,
+                    _ = tx.closed() => {
+                        state.metrics.streams_ended.with_label_values(&["client_gone"]).inc();
+                        tracing::info!("client gone: its frame in the model is cancelled");
+                        break;
+                    }
+                };
+                let answers = match done {
                     Ok((s, answers)) => {
                         session = Some(s);
                         answers

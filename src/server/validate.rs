@@ -81,3 +81,27 @@ pub(crate) fn rewarm_history(
     out.drain(..restart);
     Ok(out)
 }
+
+/// A Predict as the frame it is answered by: a Track stream's first frame, its newest pose
+/// with the rest as the re-warm history. The error says what is wrong with the request.
+pub fn predict_as_frame(req: api::PredictRequest) -> Result<api::TrackRequest, String> {
+    let Some((last, history)) = req.history.split_last() else {
+        return Err("history is empty: send the track's recent poses".into());
+    };
+    if let Some(m) = bad_time(last.t) {
+        return Err(format!("history[{}].t {m}", history.len()));
+    }
+    Ok(api::TrackRequest {
+        options: req.options,
+        stamp: last.t,
+        poses: vec![api::Observation {
+            track_id: req.track_id,
+            x: last.x,
+            y: last.y,
+            yaw: last.yaw,
+            history: history.to_vec(),
+        }],
+        ended_track_ids: Vec::new(),
+        frame_id: String::new(),
+    })
+}

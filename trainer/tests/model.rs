@@ -11,7 +11,7 @@ use tpose_core::features::{FeatureSpec, PositionMode, Variant};
 use tpose_core::model::init_weights;
 use tpose_core::model::{
     BatchState, EXACT_BATCHES, LstmWeights, META_VERSION, ModelMeta, SplitStep, StepModel,
-    StepOutput, TractModel, ValidationMetrics, WHOLE_PRODUCTS_BELOW, onnx_bytes,
+    StepOutput, TractModel, Unscheduled, ValidationMetrics, WHOLE_PRODUCTS_BELOW, onnx_bytes,
 };
 use tpose_train::TPoseNet;
 
@@ -142,7 +142,8 @@ fn trainer_reference_and_tract_agree_on_real_inputs() {
         inner: &tract,
         pool: &pool,
         min_rows: 4,
-        threads_now: &|| 3,
+        max_rows: usize::MAX,
+        cores: &Unscheduled { threads: 3 },
     };
     let s = split.step(&x, b, &h, &c).unwrap_or_else(|e| panic!("{e}"));
     assert_steps_agree("split vs whole", &s, (&t.params, &t.h, &t.c), 1e-6);
@@ -152,6 +153,14 @@ fn trainer_reference_and_tract_agree_on_real_inputs() {
         Some(&s),
         "split step_on differs from step"
     );
+    // More parts than threads (none over 3 rows, as a scheduler's turns are): still the same.
+    let short = SplitStep {
+        max_rows: 3,
+        cores: &Unscheduled { threads: 2 },
+        ..split
+    };
+    let p = short.step(&x, b, &h, &c).unwrap_or_else(|e| panic!("{e}"));
+    assert_steps_agree("short parts vs whole", &p, (&t.params, &t.h, &t.c), 1e-6);
 }
 
 #[test]

@@ -168,16 +168,7 @@ pub fn load(path: &Path, format: Option<Format>, opts: &LoadOptions) -> Result<D
             path: file.clone(),
             source,
         })?;
-        let rows = match format {
-            Format::EthUcy => eth_ucy::read(file, &text)?,
-            Format::Atc => atc::read(file, &text)?,
-            Format::Trajnet => trajnet::read(file, &text, opts.fps)?,
-            Format::LcasCsv => lcas_csv::read(file, &text, opts.fps)?,
-            Format::Csv => user_csv::read(file, &text)?,
-        };
-        absolute_time &= rows.absolute_time;
-        report.files += 1;
-        assemble::assemble(rows, dt, opts, &mut report, &mut tracks)?;
+        absolute_time &= read_text(file, &text, format, dt, opts, &mut report, &mut tracks)?;
     }
     Ok(Dataset {
         name: dataset_name(path),
@@ -187,6 +178,31 @@ pub fn load(path: &Path, format: Option<Format>, opts: &LoadOptions) -> Result<D
         tracks,
         report,
     })
+}
+
+/// Reads the text of one file (`path` names it in errors) in `format` onto the grid of `dt`:
+/// its tracks are added to `tracks`, what was dropped to `report`. True when its times are
+/// wall-clock.
+pub fn read_text(
+    path: &Path,
+    text: &str,
+    format: Format,
+    dt: f64,
+    opts: &LoadOptions,
+    report: &mut LoadReport,
+    tracks: &mut Vec<Track>,
+) -> Result<bool> {
+    let rows = match format {
+        Format::EthUcy => eth_ucy::read(path, text)?,
+        Format::Atc => atc::read(path, text)?,
+        Format::Trajnet => trajnet::read(path, text, opts.fps)?,
+        Format::LcasCsv => lcas_csv::read(path, text, opts.fps)?,
+        Format::Csv => user_csv::read(path, text)?,
+    };
+    let absolute_time = rows.absolute_time;
+    report.files += 1;
+    assemble::assemble(rows, dt, opts, report, tracks)?;
+    Ok(absolute_time)
 }
 
 fn dataset_name(path: &Path) -> String {

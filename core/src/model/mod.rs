@@ -18,7 +18,7 @@ mod weights;
 pub use export::{export_onnx, onnx_bytes, rewrite_meta};
 pub use meta::{DataFile, META_VERSION, ModelMeta, ValidationMetrics};
 pub use plans::{EXACT_BATCHES, PlanChoice, Products, WHOLE_PRODUCTS_BELOW};
-pub use split::SplitStep;
+pub use split::{Cores, SplitStep, Unscheduled};
 pub use step::{BatchState, StepModel, StepOutput};
 pub use tract_step::{NodeTime, TractModel};
 pub use weights::{LstmWeights, init_weights};

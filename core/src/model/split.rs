@@ -1,23 +1,51 @@
-//! One batched step split by rows over threads: the rows of a step are independent, so a large
-//! batch runs on every idle core at once. The caller computes the first part itself and the pool
-//! the others, each with its own plan state; the recurrent state stays explicit and per row.
+//! One batched step split by rows into parts: the rows of a step are independent, so a large
+//! batch runs on every idle core at once, and no part is longer than `max_rows`, so that whoever
+//! hands out the cores ([`Cores`]: the server's fair scheduler) gets them back often. The caller
+//! computes parts itself and the pool the others, each with its own plan state; the recurrent
+//! state stays explicit and per row.
 
 use super::PARAMS;
 use super::step::{BatchState, StepModel, StepOutput};
 use crate::error::{Error, Result};
 
-/// A [`StepModel`] that splits each call's rows into up to `threads_now()` parts of at least
-/// `min_rows` rows: the calling thread takes the first, `pool` the rest.
+/// Who runs a part of a step, and when.
+pub trait Cores: Sync {
+    /// Runs `work`, a part of `rows` rows, on a core once it is this caller's turn. An error
+    /// means the caller's work was cancelled while it waited: `work` did not run.
+    fn run(&self, rows: usize, work: &mut dyn FnMut()) -> Result<()>;
+    /// Cores that would take a part now besides the caller's own.
+    fn idle(&self) -> usize;
+}
+
+/// Every part at once, on up to `threads` threads (a caller alone on its cores).
+#[derive(Debug, Clone, Copy)]
+pub struct Unscheduled {
+    pub threads: usize,
+}
+
+impl Cores for Unscheduled {
+    fn run(&self, _rows: usize, work: &mut dyn FnMut()) -> Result<()> {
+        work();
+        Ok(())
+    }
+    fn idle(&self) -> usize {
+        self.threads.saturating_sub(1)
+    }
+}
+
+/// A [`StepModel`] that splits each call's rows into parts of at least `min_rows` and at most
+/// `max_rows` rows, on up to `cores.idle() + 1` threads: the calling thread and `pool`.
 pub struct SplitStep<'a, M: StepModel + ?Sized> {
     pub inner: &'a M,
     pub pool: &'a rayon::ThreadPool,
     /// Fewer rows than this per part cost more in hand-over than they save.
     pub min_rows: usize,
-    /// Threads that may take a part now, the caller's own included. The server counts the
-    /// frames in flight: under load every core already runs a frame of its own, and handing
-    /// halves over would only add waits (on two cores, rayon's wake-ups and spinning took as much
-    /// CPU as the model).
-    pub threads_now: &'a (dyn Fn() -> usize + Sync),
+    /// The most rows a part holds a core for (`usize::MAX`: parts only for idle threads).
+    pub max_rows: usize,
+    /// Under load every core already runs a part of another frame, and handing halves over
+    /// would only add waits (on two cores, rayon's wake-ups and spinning took as much CPU as the
+    /// model): the scheduler says how many are idle.
+    pub cores: &'a dyn Cores,
 }
 
 impl<M: StepModel + ?Sized> std::fmt::Debug for SplitStep<'_, M> {
@@ -25,6 +53,7 @@ impl<M: StepModel + ?Sized> std::fmt::Debug for SplitStep<'_, M> {
         f.debug_struct("SplitStep")
             .field("pool_threads", &self.pool.current_num_threads())
             .field("min_rows", &self.min_rows)
+            .field("max_rows", &self.max_rows)
             .finish()
     }
 }
@@ -45,7 +74,10 @@ fn rows_of(
     out
 }
 
-/// How many parts a batch of `batch` rows is split into.
+/// One thread's parts of a split step: where each part's output goes, and its rows.
+type Lane<'o> = Vec<(&'o mut Option<Result<StepOutput>>, (usize, usize))>;
+
+/// How many threads take the parts of a batch of `batch` rows.
 pub fn parts(batch: usize, threads: usize, min_rows: usize) -> usize {
     (batch / min_rows.max(1)).clamp(1, threads.max(1))
 }
@@ -62,9 +94,9 @@ impl<M: StepModel + ?Sized> StepModel for SplitStep<'_, M> {
     }
 
     fn step(&self, features: &[f32], batch: usize, h: &[f32], c: &[f32]) -> Result<StepOutput> {
-        match self.parts_now(batch) {
-            n if n > 1 => self.split(n, features, batch, h, c),
-            _ => self.inner.step(features, batch, h, c),
+        match self.plan(batch) {
+            (1, 1) => self.whole(batch, || self.inner.step(features, batch, h, c)),
+            (threads, n) => self.split(threads, n, features, batch, h, c),
         }
     }
 
@@ -75,23 +107,39 @@ impl<M: StepModel + ?Sized> StepModel for SplitStep<'_, M> {
         h: &BatchState,
         c: &BatchState,
     ) -> Result<StepOutput> {
-        // Unsplit, the inner model may read the state as it is.
-        match self.parts_now(batch) {
-            n if n > 1 => self.split(n, features, batch, h, c),
-            _ => self.inner.step_on(features, batch, h, c),
+        // Whole, the inner model may read the state as it is.
+        match self.plan(batch) {
+            (1, 1) => self.whole(batch, || self.inner.step_on(features, batch, h, c)),
+            (threads, n) => self.split(threads, n, features, batch, h, c),
         }
     }
 }
 
 impl<M: StepModel + ?Sized> SplitStep<'_, M> {
-    fn parts_now(&self, batch: usize) -> usize {
-        let threads = (self.threads_now)().min(self.pool.current_num_threads() + 1);
-        parts(batch, threads, self.min_rows)
+    /// Threads, and parts (at least one per thread, none over `max_rows`).
+    fn plan(&self, batch: usize) -> (usize, usize) {
+        let idle = self.cores.idle() + 1;
+        let threads = parts(
+            batch,
+            idle.min(self.pool.current_num_threads() + 1),
+            self.min_rows,
+        );
+        (threads, threads.max(batch.div_ceil(self.max_rows.max(1))))
     }
 
-    /// The step in `n` parts: the first on this thread, the others on the pool.
+    /// The whole step as one part, on this thread.
+    fn whole(&self, batch: usize, step: impl FnOnce() -> Result<StepOutput>) -> Result<StepOutput> {
+        let mut step = Some(step);
+        let mut out = None;
+        self.cores
+            .run(batch, &mut || out = step.take().map(|s| s()))?;
+        out.unwrap_or_else(|| Err(Error::Inference("the step did not run".into())))
+    }
+
+    /// The step in `n` parts taken by `threads` threads: this one, and the pool's.
     fn split(
         &self,
+        threads: usize,
         n: usize,
         features: &[f32],
         batch: usize,
@@ -112,21 +160,36 @@ impl<M: StepModel + ?Sized> SplitStep<'_, M> {
         let bounds: Vec<(usize, usize)> = (0..n)
             .map(|p| (batch * p / n, batch * (p + 1) / n))
             .collect();
-        let part = |(a, b): (usize, usize)| {
-            self.inner.step(
-                &features[a * f..b * f],
-                b - a,
-                &rows_of(h, l, batch, hd, a, b),
-                &rows_of(c, l, batch, hd, a, b),
-            )
+        let part = |(a, b): (usize, usize)| -> Result<StepOutput> {
+            let mut out = None;
+            self.cores.run(b - a, &mut || {
+                out = Some(self.inner.step(
+                    &features[a * f..b * f],
+                    b - a,
+                    &rows_of(h, l, batch, hd, a, b),
+                    &rows_of(c, l, batch, hd, a, b),
+                ))
+            })?;
+            out.unwrap_or_else(|| Err(Error::Inference("a step part did not run".into())))
         };
+        // Thread t takes parts t, t + threads, …
         let mut outs: Vec<Option<Result<StepOutput>>> = (0..n).map(|_| None).collect();
-        let (first, rest) = outs.split_at_mut(1);
-        self.pool.in_place_scope(|s| {
-            for (slot, &bound) in rest.iter_mut().zip(&bounds[1..]) {
-                s.spawn(move |_| *slot = Some(part(bound)));
+        let mut lanes: Vec<Lane> = (0..threads).map(|_| Vec::new()).collect();
+        for (i, (slot, &bound)) in outs.iter_mut().zip(&bounds).enumerate() {
+            lanes[i % threads].push((slot, bound));
+        }
+        let take = |lane: Lane| {
+            for (slot, bound) in lane {
+                *slot = Some(part(bound));
             }
-            first[0] = Some(part(bounds[0]));
+        };
+        let mut lanes = lanes.into_iter();
+        let own = lanes.next().unwrap_or_default();
+        self.pool.in_place_scope(|s| {
+            for lane in lanes {
+                s.spawn(move |_| take(lane));
+            }
+            take(own);
         });
         let outs = outs
             .into_iter()

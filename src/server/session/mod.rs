@@ -72,6 +72,9 @@ pub struct Session {
     tracks: HashMap<String, TrackState>,
     defaults: Options,
     frames: u64,
+    /// Cancelled when the stream ends (or the shutdown grace is over): a frame in the model
+    /// stops at its next part.
+    cancel: tokio_util::sync::CancellationToken,
 }
 
 /// A pose of the frame that passed validation, with what the model must see.
@@ -94,13 +97,25 @@ impl Session {
     /// A session counted against `client`'s quotas.
     pub fn for_client(state: Arc<AppState>, client: Arc<ClientUsage>) -> Self {
         let defaults = Options::defaults(&state.cfg, &state.registry);
+        let cancel = state.abandon.child_token();
         Session {
             client,
             state,
             tracks: HashMap::new(),
             defaults,
             frames: 0,
+            cancel,
         }
+    }
+
+    /// The client whose quotas (and turns on the cores) this session counts against.
+    pub fn client(&self) -> &Arc<ClientUsage> {
+        &self.client
+    }
+
+    /// Fires when this session's work is no longer wanted.
+    pub fn cancel_token(&self) -> &tokio_util::sync::CancellationToken {
+        &self.cancel
     }
 
     pub fn track_count(&self) -> usize {

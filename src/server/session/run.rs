@@ -5,8 +5,10 @@ use super::{Job, MIN_ROWS_PER_THREAD, Session, error, track_seed};
 use crate::server::answer::prediction;
 use crate::server::metrics::Timed;
 use crate::server::options::Options;
+use crate::server::schedule::{ClientCores, MAX_ROWS_PER_TURN};
 use tpose_api as api;
 use tpose_api::error::Code;
+use tpose_core::error::Error;
 use tpose_core::model::SplitStep;
 use tpose_core::pose::Pose;
 use tpose_core::region::last_speed;
@@ -27,22 +29,27 @@ impl Session {
             return;
         };
         let meta = model.meta();
-        // This frame holds one inference permit; each one free is an idle core.
-        let inference = &self.state.inference;
-        let threads_now = || inference.available_permits() + 1;
-        let split = SplitStep {
+        // Every part of every step waits for this client's turn on a core.
+        let cores = ClientCores {
+            cores: &self.state.cores,
+            client: self.client.key.clone(),
+            cancel: self.cancel.clone(),
+        };
+        let layers = meta.layers.max(1);
+        let timed = Timed {
             inner: &*model.step,
+            metrics: &self.state.metrics,
+        };
+        let split = SplitStep {
+            inner: &timed,
             pool: &self.state.pool,
             min_rows: if self.state.cfg.split_steps {
-                MIN_ROWS_PER_THREAD.div_ceil(meta.layers.max(1))
+                MIN_ROWS_PER_THREAD.div_ceil(layers)
             } else {
                 usize::MAX
             },
-            threads_now: &threads_now,
-        };
-        let timed = Timed {
-            inner: &split,
-            metrics: &self.state.metrics,
+            max_rows: (MAX_ROWS_PER_TURN / layers).max(1),
+            cores: &cores,
         };
         let ring_len = self.state.cfg.ring_len;
         // Which jobs have something for the model: a state and new poses, or from scratch the
@@ -59,7 +66,7 @@ impl Session {
             let starts: Vec<Option<WarmState>> =
                 feeding.iter().map(|&j| jobs[j].start.clone()).collect();
             let seqs: Vec<&[Pose]> = feeding.iter().map(|&j| jobs[j].feed.as_slice()).collect();
-            match advance(&timed, &meta.features, starts, &seqs) {
+            match advance(&split, &meta.features, starts, &seqs) {
                 Ok(states) => {
                     for (&j, w) in feeding.iter().zip(states) {
                         if finite_state(&w) {
@@ -77,6 +84,7 @@ impl Session {
                     }
                 }
                 Err(e) => {
+                    self.count_cancelled(&e);
                     for &j in &feeding {
                         let r = &mut results[jobs[j].index];
                         r.result = Some(api::track_result::Result::Error(error(
@@ -122,7 +130,7 @@ impl Session {
         } else if warm.is_empty() {
             Ok(Vec::new())
         } else {
-            rollout_full(&timed, &meta.features, &warm, &seeds, &ro)
+            rollout_full(&split, &meta.features, &warm, &seeds, &ro)
         };
         match rolled {
             Ok(rolled) => {
@@ -141,6 +149,7 @@ impl Session {
                 }
             }
             Err(e) => {
+                self.count_cancelled(&e);
                 for &j in &ready {
                     results[jobs[j].index].result = Some(api::track_result::Result::Error(error(
                         Code::Internal,
@@ -164,6 +173,14 @@ impl Session {
                 )));
             }
             self.tracks.insert(job.id, job.track);
+        }
+    }
+}
+
+impl Session {
+    fn count_cancelled(&self, e: &Error) {
+        if matches!(e, Error::Cancelled(_)) {
+            self.state.metrics.frames_cancelled.inc();
         }
     }
 }

@@ -1,0 +1,272 @@
+//! The model's cores shared fairly between clients. Every part of a model step (at most
+//! [`MAX_ROWS_PER_TURN`] rows) waits for a core, and a core that comes free goes to the waiting
+//! client that has been served the fewest rows (start-time fair queueing, rows as the cost). A
+//! client that sends worst-case frames as fast as it can so delays another by the parts in
+//! progress, not by its frames; a client that comes back after a pause starts level with the
+//! others instead of with the credit of its pause.
+
+use std::collections::{HashMap, VecDeque};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::time::Duration;
+
+use tokio_util::sync::CancellationToken;
+use tpose_core::error::{Error, Result};
+use tpose_core::model::Cores;
+
+/// The most rows one turn on a core takes: about 0.2 ms of the one-layer default model on one
+/// core of an Intel Xeon (0.6 ms of the three-layer one), so that a worst-case frame of another
+/// client holds a core that long at a time, where a well-behaved frame's step is 400 rows.
+pub const MAX_ROWS_PER_TURN: usize = 2048;
+
+/// How often a part that waits for a core looks whether its stream has ended.
+const CANCEL_POLL: Duration = Duration::from_millis(10);
+
+/// The cores, and who waits for them.
+#[derive(Debug)]
+pub struct FairCores {
+    cores: usize,
+    book: Mutex<Book>,
+    freed: Condvar,
+}
+
+#[derive(Debug, Default)]
+struct Book {
+    free: usize,
+    /// The start tag of the part served last: where a client that was idle starts again.
+    clock: u64,
+    next_ticket: u64,
+    waiting: usize,
+    clients: HashMap<Arc<str>, Account>,
+}
+
+/// One client's place in the queue.
+#[derive(Debug, Default)]
+struct Account {
+    /// Rows served to this client (in the clock's terms).
+    served: u64,
+    running: usize,
+    waiting: VecDeque<u64>,
+}
+
+impl Book {
+    /// Whether `ticket` of `client` is the one a free core goes to now.
+    fn is_next(&self, client: &str, ticket: u64) -> bool {
+        let Some(mine) = self.clients.get(client) else {
+            return false;
+        };
+        if self.free == 0 || mine.waiting.front() != Some(&ticket) {
+            return false;
+        }
+        let key = |a: &Account| a.waiting.front().map(|&t| (a.served, t));
+        let me = key(mine);
+        self.clients
+            .values()
+            .filter_map(key)
+            .all(|other| me <= Some(other))
+    }
+
+    fn withdraw(&mut self, client: &str, ticket: u64) {
+        if let Some(a) = self.clients.get_mut(client) {
+            a.waiting.retain(|&t| t != ticket);
+        }
+        self.waiting = self.waiting.saturating_sub(1);
+    }
+}
+
+/// A core held; given back on drop (a panic in the work included).
+struct Held<'a> {
+    cores: &'a FairCores,
+    client: &'a Arc<str>,
+}
+
+impl Drop for Held<'_> {
+    fn drop(&mut self) {
+        let mut book = self.cores.lock();
+        book.free += 1;
+        if let Some(a) = book.clients.get_mut(&**self.client) {
+            a.running = a.running.saturating_sub(1);
+        }
+        drop(book);
+        self.cores.freed.notify_all();
+    }
+}
+
+impl FairCores {
+    pub fn new(cores: usize) -> Self {
+        let cores = cores.max(1);
+        FairCores {
+            cores,
+            book: Mutex::new(Book {
+                free: cores,
+                ..Book::default()
+            }),
+            freed: Condvar::new(),
+        }
+    }
+
+    pub fn cores(&self) -> usize {
+        self.cores
+    }
+
+    /// The work runs outside the lock and never panics while holding it, so a poisoned lock
+    /// still holds a consistent book.
+    fn lock(&self) -> MutexGuard<'_, Book> {
+        self.book.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Waits for `client`'s turn on a core, for `rows` rows; None when `cancel` fires first.
+    fn take<'a>(
+        &'a self,
+        client: &'a Arc<str>,
+        rows: usize,
+        cancel: &CancellationToken,
+    ) -> Option<Held<'a>> {
+        let mut book = self.lock();
+        let ticket = book.next_ticket;
+        book.next_ticket += 1;
+        book.waiting += 1;
+        let clock = book.clock;
+        let account = book.clients.entry(client.clone()).or_default();
+        if account.waiting.is_empty() && account.running == 0 {
+            account.served = account.served.max(clock);
+        }
+        account.waiting.push_back(ticket);
+        while !book.is_next(client, ticket) {
+            if cancel.is_cancelled() {
+                book.withdraw(client, ticket);
+                drop(book);
+                // The next in line may be behind this one.
+                self.freed.notify_all();
+                return None;
+            }
+            book = match self.freed.wait_timeout(book, CANCEL_POLL) {
+                Ok((b, _)) => b,
+                Err(e) => e.into_inner().0,
+            };
+        }
+        book.free -= 1;
+        book.waiting -= 1;
+        let account = book.clients.entry(client.clone()).or_default();
+        account.waiting.pop_front();
+        account.running += 1;
+        let start = account.served;
+        account.served = start.saturating_add(rows as u64);
+        book.clock = book.clock.max(start);
+        Some(Held {
+            cores: self,
+            client,
+        })
+    }
+
+    /// Cores free and wanted by nobody now.
+    fn idle(&self) -> usize {
+        let book = self.lock();
+        book.free.saturating_sub(book.waiting)
+    }
+}
+
+/// The cores as one frame of `client` sees them: its parts wait for the client's turn, and
+/// stop waiting once `cancel` fires (the stream ended).
+#[derive(Debug)]
+pub struct ClientCores<'a> {
+    pub cores: &'a FairCores,
+    pub client: Arc<str>,
+    pub cancel: CancellationToken,
+}
+
+impl Cores for ClientCores<'_> {
+    fn run(&self, rows: usize, work: &mut dyn FnMut()) -> Result<()> {
+        let Some(_held) = self.cores.take(&self.client, rows, &self.cancel) else {
+            return Err(Error::Cancelled("the stream ended".into()));
+        };
+        work();
+        Ok(())
+    }
+
+    fn idle(&self) -> usize {
+        self.cores.idle()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    #[test]
+    fn a_light_client_goes_before_a_heavy_one() {
+        // One core, held by the heavy client; it queues three more parts, then the light client
+        // one: the light one is served next, though it asked last.
+        let cores = Arc::new(FairCores::new(1));
+        let heavy: Arc<str> = "heavy".into();
+        let light: Arc<str> = "light".into();
+        let never = CancellationToken::new();
+        let held = cores.take(&heavy, 2048, &never);
+        assert!(held.is_some());
+        let order = Arc::new(Mutex::new(Vec::new()));
+        let mut threads = Vec::new();
+        for (i, who) in [&heavy, &heavy, &heavy, &light].into_iter().enumerate() {
+            let (shared, who, order) = (cores.clone(), who.clone(), order.clone());
+            threads.push(std::thread::spawn(move || {
+                let c = ClientCores {
+                    cores: &shared,
+                    client: who.clone(),
+                    cancel: CancellationToken::new(),
+                };
+                let r = c.run(2048, &mut || {
+                    if let Ok(mut o) = order.lock() {
+                        o.push(who.to_string());
+                    }
+                });
+                assert!(r.is_ok());
+            }));
+            // Each waits before the next asks.
+            while cores.lock().waiting < i + 1 {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
+        drop(held);
+        for t in threads {
+            assert!(t.join().is_ok());
+        }
+        let order = order.lock().map(|o| o.clone()).unwrap_or_default();
+        assert_eq!(
+            order.first().map(String::as_str),
+            Some("light"),
+            "{order:?}"
+        );
+        assert_eq!(order.len(), 4);
+    }
+
+    #[test]
+    fn a_cancelled_part_does_not_run_and_frees_its_place() {
+        let cores = Arc::new(FairCores::new(1));
+        let a: Arc<str> = "a".into();
+        let never = CancellationToken::new();
+        let held = cores.take(&a, 10, &never);
+        let cancel = CancellationToken::new();
+        let ran = Arc::new(AtomicUsize::new(0));
+        let t = {
+            let (shared, ran, cancel) = (cores.clone(), ran.clone(), cancel.clone());
+            std::thread::spawn(move || {
+                let c = ClientCores {
+                    cores: &shared,
+                    client: "b".into(),
+                    cancel,
+                };
+                c.run(10, &mut || {
+                    ran.fetch_add(1, Ordering::SeqCst);
+                })
+            })
+        };
+        while cores.lock().waiting == 0 {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        cancel.cancel();
+        let r = t.join().map(|r| r.is_err());
+        assert_eq!(r.ok(), Some(true), "a cancelled part reports it");
+        assert_eq!(ran.load(Ordering::SeqCst), 0);
+        drop(held);
+        assert_eq!(cores.idle(), 1, "nothing waits, the core is free");
+    }
+}
