@@ -6,6 +6,7 @@
 //! others instead of with the credit of its pause.
 
 use std::collections::{HashMap, VecDeque};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::Duration;
 
@@ -13,10 +14,10 @@ use tokio_util::sync::CancellationToken;
 use tpose_core::error::{Error, Result};
 use tpose_core::model::Cores;
 
-/// The most rows one turn on a core takes: about 0.2 ms of the one-layer default model on one
-/// core of an Intel Xeon (0.6 ms of the three-layer one), so that a worst-case frame of another
+/// The most rows one turn on a core takes: about 0.6 ms of the one-layer default model on one
+/// core of an AMD EPYC (2 ms of the three-layer one), so that a worst-case frame of another
 /// client holds a core that long at a time, where a well-behaved frame's step is 400 rows.
-pub const MAX_ROWS_PER_TURN: usize = 2048;
+pub const MAX_ROWS_PER_TURN: usize = 256;
 
 /// How often a part that waits for a core looks whether its stream has ended.
 const CANCEL_POLL: Duration = Duration::from_millis(10);
@@ -26,7 +27,10 @@ const CANCEL_POLL: Duration = Duration::from_millis(10);
 pub struct FairCores {
     cores: usize,
     book: Mutex<Book>,
-    freed: Condvar,
+    /// Frames in the model now: a frame splits its steps over idle cores only while fewer
+    /// frames than cores are in (under load every core already has a frame of its own, and
+    /// splitting would only add hand-overs).
+    frames: AtomicUsize,
 }
 
 #[derive(Debug, Default)]
@@ -45,29 +49,38 @@ struct Account {
     /// Rows served to this client (in the clock's terms).
     served: u64,
     running: usize,
-    waiting: VecDeque<u64>,
+    /// Tickets in order, each with what wakes its waiter: a core that comes free wakes the one
+    /// part it goes to, not every waiter (waking all cost more than the model under load).
+    waiting: VecDeque<(u64, Arc<Condvar>)>,
 }
 
 impl Book {
-    /// Whether `ticket` of `client` is the one a free core goes to now.
-    fn is_next(&self, client: &str, ticket: u64) -> bool {
-        let Some(mine) = self.clients.get(client) else {
-            return false;
-        };
-        if self.free == 0 || mine.waiting.front() != Some(&ticket) {
-            return false;
-        }
-        let key = |a: &Account| a.waiting.front().map(|&t| (a.served, t));
-        let me = key(mine);
+    /// The part a free core goes to next: the front ticket of the client served least.
+    fn next(&self) -> Option<(u64, &Arc<Condvar>)> {
         self.clients
             .values()
-            .filter_map(key)
-            .all(|other| me <= Some(other))
+            .filter_map(|a| a.waiting.front().map(|(t, cv)| ((a.served, *t), cv)))
+            .min_by_key(|(key, _)| *key)
+            .map(|((_, t), cv)| (t, cv))
+    }
+
+    /// Whether `ticket` is the one a free core goes to now.
+    fn is_next(&self, ticket: u64) -> bool {
+        self.free > 0 && self.next().is_some_and(|(t, _)| t == ticket)
+    }
+
+    /// Wakes the part a free core goes to, if a core is free.
+    fn wake_next(&self) {
+        if self.free > 0
+            && let Some((_, cv)) = self.next()
+        {
+            cv.notify_one();
+        }
     }
 
     fn withdraw(&mut self, client: &str, ticket: u64) {
         if let Some(a) = self.clients.get_mut(client) {
-            a.waiting.retain(|&t| t != ticket);
+            a.waiting.retain(|(t, _)| *t != ticket);
         }
         self.waiting = self.waiting.saturating_sub(1);
     }
@@ -86,8 +99,7 @@ impl Drop for Held<'_> {
         if let Some(a) = book.clients.get_mut(&**self.client) {
             a.running = a.running.saturating_sub(1);
         }
-        drop(book);
-        self.cores.freed.notify_all();
+        book.wake_next();
     }
 }
 
@@ -100,7 +112,17 @@ impl FairCores {
                 free: cores,
                 ..Book::default()
             }),
-            freed: Condvar::new(),
+            frames: AtomicUsize::new(0),
+        }
+    }
+
+    /// The cores as one frame of `client` sees them, counted in until it drops.
+    pub fn frame(&self, client: Arc<str>, cancel: CancellationToken) -> ClientCores<'_> {
+        self.frames.fetch_add(1, Ordering::AcqRel);
+        ClientCores {
+            cores: self,
+            client,
+            cancel,
         }
     }
 
@@ -126,20 +148,20 @@ impl FairCores {
         book.next_ticket += 1;
         book.waiting += 1;
         let clock = book.clock;
+        let woken = Arc::new(Condvar::new());
         let account = book.clients.entry(client.clone()).or_default();
         if account.waiting.is_empty() && account.running == 0 {
             account.served = account.served.max(clock);
         }
-        account.waiting.push_back(ticket);
-        while !book.is_next(client, ticket) {
+        account.waiting.push_back((ticket, woken.clone()));
+        while !book.is_next(ticket) {
             if cancel.is_cancelled() {
                 book.withdraw(client, ticket);
-                drop(book);
-                // The next in line may be behind this one.
-                self.freed.notify_all();
+                // The part behind this one may now be next.
+                book.wake_next();
                 return None;
             }
-            book = match self.freed.wait_timeout(book, CANCEL_POLL) {
+            book = match woken.wait_timeout(book, CANCEL_POLL) {
                 Ok((b, _)) => b,
                 Err(e) => e.into_inner().0,
             };
@@ -152,26 +174,34 @@ impl FairCores {
         let start = account.served;
         account.served = start.saturating_add(rows as u64);
         book.clock = book.clock.max(start);
+        // Another core may be free for the part behind this one.
+        book.wake_next();
         Some(Held {
             cores: self,
             client,
         })
     }
 
-    /// Cores free and wanted by nobody now.
+    /// Cores that no frame in the model has (the caller's own frame counted in).
     fn idle(&self) -> usize {
-        let book = self.lock();
-        book.free.saturating_sub(book.waiting)
+        self.cores
+            .saturating_sub(self.frames.load(Ordering::Acquire).max(1))
     }
 }
 
-/// The cores as one frame of `client` sees them: its parts wait for the client's turn, and
-/// stop waiting once `cancel` fires (the stream ended).
+/// The cores as one frame of `client` sees them ([`FairCores::frame`]): its parts wait for the
+/// client's turn, and stop waiting once `cancel` fires (the stream ended).
 #[derive(Debug)]
 pub struct ClientCores<'a> {
-    pub cores: &'a FairCores,
-    pub client: Arc<str>,
-    pub cancel: CancellationToken,
+    cores: &'a FairCores,
+    client: Arc<str>,
+    cancel: CancellationToken,
+}
+
+impl Drop for ClientCores<'_> {
+    fn drop(&mut self) {
+        self.cores.frames.fetch_sub(1, Ordering::AcqRel);
+    }
 }
 
 impl Cores for ClientCores<'_> {
@@ -208,11 +238,7 @@ mod tests {
         for (i, who) in [&heavy, &heavy, &heavy, &light].into_iter().enumerate() {
             let (shared, who, order) = (cores.clone(), who.clone(), order.clone());
             threads.push(std::thread::spawn(move || {
-                let c = ClientCores {
-                    cores: &shared,
-                    client: who.clone(),
-                    cancel: CancellationToken::new(),
-                };
+                let c = shared.frame(who.clone(), CancellationToken::new());
                 let r = c.run(2048, &mut || {
                     if let Ok(mut o) = order.lock() {
                         o.push(who.to_string());
@@ -249,11 +275,7 @@ mod tests {
         let t = {
             let (shared, ran, cancel) = (cores.clone(), ran.clone(), cancel.clone());
             std::thread::spawn(move || {
-                let c = ClientCores {
-                    cores: &shared,
-                    client: "b".into(),
-                    cancel,
-                };
+                let c = shared.frame("b".into(), cancel);
                 c.run(10, &mut || {
                     ran.fetch_add(1, Ordering::SeqCst);
                 })
@@ -267,6 +289,7 @@ mod tests {
         assert_eq!(r.ok(), Some(true), "a cancelled part reports it");
         assert_eq!(ran.load(Ordering::SeqCst), 0);
         drop(held);
-        assert_eq!(cores.idle(), 1, "nothing waits, the core is free");
+        assert_eq!(cores.lock().free, 1, "nothing waits, the core is free");
+        assert_eq!(cores.lock().waiting, 0);
     }
 }

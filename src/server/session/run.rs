@@ -5,7 +5,7 @@ use super::{Job, MIN_ROWS_PER_THREAD, Session, error, track_seed};
 use crate::server::answer::prediction;
 use crate::server::metrics::Timed;
 use crate::server::options::Options;
-use crate::server::schedule::{ClientCores, MAX_ROWS_PER_TURN};
+use crate::server::schedule::MAX_ROWS_PER_TURN;
 use tpose_api as api;
 use tpose_api::error::Code;
 use tpose_core::error::Error;
@@ -30,11 +30,10 @@ impl Session {
         };
         let meta = model.meta();
         // Every part of every step waits for this client's turn on a core.
-        let cores = ClientCores {
-            cores: &self.state.cores,
-            client: self.client.key.clone(),
-            cancel: self.cancel.clone(),
-        };
+        let cores = self
+            .state
+            .cores
+            .frame(self.client.key.clone(), self.cancel.clone());
         let layers = meta.layers.max(1);
         let timed = Timed {
             inner: &*model.step,
