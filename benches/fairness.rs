@@ -67,6 +67,7 @@ fn spec(
         dt: 0.4,
         hold_s: 0.0,
         token: Some(token.to_string()),
+        reconnect: false,
     }
 }
 

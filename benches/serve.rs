@@ -116,6 +116,7 @@ async fn main() {
         dt: 0.4,
         hold_s: 0.0,
         token: None,
+        reconnect: false,
     };
     let one = run(spec(1, 1, 0.0, 4.0), tracks.clone()).await;
     println!("| one track | frames | p50 (ms) | p99 (ms) |\n|---|---|---|---|");

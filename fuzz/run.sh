@@ -15,8 +15,10 @@ command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked
 # panic does not; without it the targets run about twice as fast. Debug assertions stay on,
 # so integer overflow is a finding.
 flags=(--release --debug-assertions --sanitizer none)
-cargo +nightly fuzz build "${flags[@]}" >&2 || exit 1
 py="$(CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-../target}" ../tests/py/venv.sh)"
+# The targets build in fuzz/target, apart from the project's builds.
+unset CARGO_TARGET_DIR
+cargo +nightly fuzz build "${flags[@]}" >&2 || exit 1
 "$py" seeds.py
 # The loaders read the real files as seeds, where they are (never copied into the corpus).
 data_seeds=()

@@ -280,6 +280,14 @@ async fn quotas_hold_per_client_and_name_themselves() {
         b2.iter()
             .all(|a| a.as_ref().is_ok_and(|a| a.frame_error.is_none()))
     );
+    // The metrics name the client and the quota (configured names only).
+    let m = &server.state.metrics;
+    let refused = |q: &str| m.client_refused.with_label_values(&["small", q]).get();
+    assert_eq!(refused("sessions"), 1);
+    assert!(refused("tracks") >= 1 && refused("frames_per_s") >= 10);
+    assert_eq!(refused("rows_per_s"), 0);
+    assert_eq!(m.client_sessions.with_label_values(&["small"]).get(), 1);
+    assert!(m.client_frames.with_label_values(&["big"]).get() >= 6);
     drop(tx);
     drop((small, big, first));
     server.stop().await;

@@ -1,6 +1,8 @@
-"""The soak's summary from its raw files (rss.tsv, load.jsonl): failed frames, RSS growth after
-the warm-up, the gauges after the clients left, the exit code. Writes summary.md beside them.
-Usage: summary.py OUT SESSIONS_AFTER TRACKS_AFTER EXIT_CODE SECONDS
+"""The soak's summary from its raw files (rss.tsv, load.jsonl, kill.jsonl, term.jsonl,
+faults.env): failed frames, RSS growth after the warm-up, the gauges after the clients left, the
+reconnects and re-warms after a SIGKILL, the exit after a SIGTERM under load. Writes summary.md
+beside them.
+Usage: summary.py OUT SESSIONS_AFTER TRACKS_AFTER SECONDS
 """
 import json
 import statistics
@@ -10,8 +12,12 @@ WARM_S, WINDOW_S = 60, 300
 
 
 def main():
-    out, sessions, tracks, code, secs = sys.argv[1:6]
-    code = int(code)
+    out, sessions, tracks, secs = sys.argv[1:5]
+    faults = dict(l.strip().split("=", 1) for l in open(f"{out}/faults.env") if "=" in l)
+    code = int(faults["term_exit_code"])
+    exit_s, grace = float(faults["term_exit_s"]), float(faults["grace_s"])
+    kill = [json.loads(l) for l in open(f"{out}/kill.jsonl") if l.strip()][0]
+    streams = int(kill["streams"])
     rows = [l.split("\t") for l in open(f"{out}/rss.tsv").read().split("\n")[1:] if l.strip()]
     rss = [(int(r[0]), int(r[1])) for r in rows if len(r) > 1 and r[1]]
     warm = [(t, k) for t, k in rss if t >= WARM_S] or rss
@@ -32,16 +38,27 @@ def main():
         ("RSS swing after warm-up (min to max sample)", f"{swing:.1f} %", "", True),
         ("active sessions, tracks after the clients left", f"{sessions}, {tracks}", "0, 0",
          sessions == "0" and tracks == "0"),
-        ("exit code after SIGTERM", str(code), "0", code == 0),
+        ("SIGKILL mid-load, restart: server up again after (s)", f"{float(faults['restart_s']):.1f}",
+         "", True),
+        ("… streams that reconnected, of those open", f"{kill['reconnects']} of {streams}",
+         f"{streams} of {streams}", int(kill["reconnects"]) >= streams),
+        ("… streams that failed for good", str(kill["stream_errors"]), "0",
+         int(kill["stream_errors"]) == 0),
+        ("… tracks that re-warmed but answered WARMING_UP", str(kill["tracks_lost"]), "0",
+         int(kill["tracks_lost"]) == 0),
+        ("SIGTERM mid-load: exit code", str(code), "0", code == 0),
+        ("… seconds to exit, against shutdown_grace_s", f"{exit_s:.2f} of {grace:.0f}",
+         f"< {grace + 1:.0f}", exit_s < grace + 1),
     ]
     ok = all(c[3] for c in checks)
     with open(f"{out}/summary.md", "w") as f:
-        f.write(f"# Soak: {secs} s (`benches/soak/run.sh {secs}`)\n\n")
+        f.write(f"# Soak and faults: {secs} s (`benches/soak/run.sh {secs}`)\n\n")
         f.write("| measure | value | bound | holds |\n|---|---|---|---|\n")
         for name, value, bound, held in checks:
             f.write(f"| {name} | {value} | {bound} | {'yes' if held else '**no**'} |\n")
         for r in load:
             f.write(f"\nload: `{json.dumps(r)}`\n")
+        f.write(f"\nSIGKILL phase load: `{json.dumps(kill)}`\n")
         f.write(f"\n{'PASS' if ok else 'FAIL'}\n")
     print(open(f"{out}/summary.md").read())
     sys.exit(0 if ok else 1)

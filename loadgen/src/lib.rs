@@ -34,6 +34,8 @@ pub struct LoadSpec {
     pub hold_s: f64,
     /// A bearer token to send (`authorization: bearer …`), for servers with `[auth]`.
     pub token: Option<String>,
+    /// Open a failed stream again and re-warm its tracks, instead of counting it failed.
+    pub reconnect: bool,
 }
 
 /// What the load achieved.
@@ -52,6 +54,11 @@ pub struct LoadReport {
     pub stream_errors: usize,
     /// In-band errors other than warming up.
     pub track_errors: usize,
+    /// Streams opened again after one failed (`reconnect`).
+    pub reconnects: usize,
+    /// Tracks answered WARMING_UP on the first frame after a reconnect although that frame
+    /// re-warmed them with their recent poses.
+    pub tracks_lost: usize,
 }
 
 /// The `p` quantile (0..=1) of `v` (sorted in place); NaN when empty.
@@ -69,10 +76,17 @@ struct StreamResult {
     predictions: usize,
     track_errors: usize,
     failed: bool,
+    reconnects: usize,
+    tracks_lost: usize,
 }
 
+/// The grid poses of a track a reconnecting client resends (the server's ring: 16 s).
+const REWARM_POSES: usize = 40;
+
 /// One stream: `people` tracks from `tracks[first..]`, each replaced by the next unused track
-/// when it ends (and named as ended), a frame per period, starting after `phase`.
+/// when it ends (and named as ended), a frame per period, starting after `phase`. With
+/// `spec.reconnect`, a stream that fails is opened again and its first frame re-warms every
+/// track with its recent poses, as a robot client does after a replica is lost.
 async fn one_stream(
     spec: Arc<LoadSpec>,
     tracks: Arc<Vec<Vec<Pose>>>,
@@ -82,12 +96,7 @@ async fn one_stream(
 ) -> StreamResult {
     let mut out = StreamResult::default();
     tokio::time::sleep(phase).await;
-    let Ok(mut client) = PredictorClient::connect(spec.addr.clone()).await else {
-        out.failed = true;
-        return out;
-    };
-    let (tx, rx) = mpsc::channel(2);
-    let mut unstarted = Some(rx);
+    let end = start + phase + Duration::from_secs_f64(spec.seconds);
     let m = spec.tracks_per_stream;
     let n = tracks.len().max(1);
     // (track index, next pose, generation) per slot.
@@ -97,63 +106,127 @@ async fn one_stream(
         t.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         t
     });
-    let end = start + phase + Duration::from_secs_f64(spec.seconds);
-    let mut inbound = None;
     let mut k = 0usize;
-    while Instant::now() < end {
-        if let Some(t) = tick.as_mut() {
-            t.tick().await;
-        }
-        let frame = next_frame(&spec, &tracks, &mut slots, k);
-        let sent = Instant::now();
-        if tx.send(frame).await.is_err() {
+    let mut rewarm = false;
+    'connection: while Instant::now() < end {
+        let Ok(mut client) = PredictorClient::connect(spec.addr.clone()).await else {
+            if spec.reconnect {
+                tokio::time::sleep(Duration::from_millis(100)).await;
+                continue;
+            }
             out.failed = true;
-            break;
-        }
-        // The call starts after its first frame is queued: some servers (grpcio) send the
-        // response headers only with the first answer.
-        if let Some(rx) = unstarted.take() {
-            let mut req = Request::new(ReceiverStream::new(rx));
-            if let Ok(key) = format!("load-{first}").parse() {
-                req.metadata_mut().insert("x-session-key", key);
-            }
-            if let Some(Ok(v)) = spec.token.as_ref().map(|t| format!("Bearer {t}").parse()) {
-                req.metadata_mut().insert("authorization", v);
-            }
-            match client.track(req).await {
-                Ok(r) => inbound = Some(r.into_inner()),
-                Err(_) => {
-                    out.failed = true;
-                    break;
-                }
-            }
-        }
-        let Some(stream) = inbound.as_mut() else {
-            break;
+            return out;
         };
-        match stream.message().await {
-            Ok(Some(r)) => {
-                out.latencies_ms.push(sent.elapsed().as_secs_f64() * 1e3);
-                for t in &r.results {
-                    match &t.result {
-                        Some(R::Prediction(_)) => out.predictions += 1,
-                        Some(R::Error(e)) if e.code == api::error::Code::WarmingUp as i32 => {}
-                        _ => out.track_errors += 1,
+        let (tx, rx) = mpsc::channel(2);
+        let mut unstarted = Some(rx);
+        let mut inbound = None;
+        while Instant::now() < end {
+            if let Some(t) = tick.as_mut() {
+                t.tick().await;
+            }
+            let mut frame = next_frame(&spec, &tracks, &mut slots, k);
+            // A new stream: the options again, and each track's recent poses.
+            let rewarmed = std::mem::take(&mut rewarm);
+            if rewarmed {
+                frame.options = first_options(&spec);
+                for (o, s) in frame.poses.iter_mut().zip(&slots) {
+                    let Some(t) = tracks.get(s.0) else { continue };
+                    let now = s.1.saturating_sub(1);
+                    o.history = t[now.saturating_sub(REWARM_POSES)..now]
+                        .iter()
+                        .map(|p| api::TimedPose {
+                            t: p.t,
+                            x: p.x,
+                            y: p.y,
+                            yaw: Some(p.yaw),
+                        })
+                        .collect();
+                }
+                // The replayed times of a slot restart with each track; the stamps go on.
+                for o in frame.poses.iter_mut() {
+                    let shift = frame.stamp - spec.dt * o.history.len() as f64;
+                    for (j, h) in o.history.iter_mut().enumerate() {
+                        h.t = shift + spec.dt * j as f64;
                     }
                 }
             }
-            _ => {
+            let long_history: Vec<bool> =
+                frame.poses.iter().map(|o| o.history.len() >= 3).collect();
+            let sent = Instant::now();
+            let failed = 'frame: {
+                if tx.send(frame).await.is_err() {
+                    break 'frame true;
+                }
+                // The call starts after its first frame is queued: some servers (grpcio) send
+                // the response headers only with the first answer.
+                if let Some(rx) = unstarted.take() {
+                    let mut req = Request::new(ReceiverStream::new(rx));
+                    if let Ok(key) = format!("load-{first}").parse() {
+                        req.metadata_mut().insert("x-session-key", key);
+                    }
+                    if let Some(Ok(v)) = spec.token.as_ref().map(|t| format!("Bearer {t}").parse())
+                    {
+                        req.metadata_mut().insert("authorization", v);
+                    }
+                    match client.track(req).await {
+                        Ok(r) => inbound = Some(r.into_inner()),
+                        Err(_) => break 'frame true,
+                    }
+                }
+                let Some(stream) = inbound.as_mut() else {
+                    break 'frame true;
+                };
+                match stream.message().await {
+                    Ok(Some(r)) => {
+                        out.latencies_ms.push(sent.elapsed().as_secs_f64() * 1e3);
+                        for (i, t) in r.results.iter().enumerate() {
+                            match &t.result {
+                                Some(R::Prediction(_)) => out.predictions += 1,
+                                Some(R::Error(e))
+                                    if e.code == api::error::Code::WarmingUp as i32 =>
+                                {
+                                    // Re-warmed with its recent poses, a track predicts at once.
+                                    if rewarmed && long_history.get(i).copied().unwrap_or(false) {
+                                        out.tracks_lost += 1;
+                                    }
+                                }
+                                _ => out.track_errors += 1,
+                            }
+                        }
+                        false
+                    }
+                    _ => true,
+                }
+            };
+            k += 1;
+            if failed {
+                if spec.reconnect && Instant::now() < end {
+                    out.reconnects += 1;
+                    rewarm = true;
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                    continue 'connection;
+                }
                 out.failed = true;
-                break;
+                return out;
             }
         }
-        k += 1;
+        if spec.hold_s > 0.0 {
+            tokio::time::sleep(Duration::from_secs_f64(spec.hold_s)).await;
+        }
+        drop(inbound);
+        break;
     }
-    if spec.hold_s > 0.0 && !out.failed {
-        tokio::time::sleep(Duration::from_secs_f64(spec.hold_s)).await;
-    }
-    drop(inbound);
     out
+}
+
+/// The options a stream's first frame carries.
+fn first_options(spec: &LoadSpec) -> Option<api::PredictionOptions> {
+    Some(api::PredictionOptions {
+        horizon_steps: Some(spec.horizon_steps),
+        samples: Some(spec.samples),
+        seed: Some(1),
+        ..Default::default()
+    })
 }
 
 /// The next frame of a stream: one pose per slot; a slot whose track ended takes the next
@@ -188,12 +261,7 @@ fn next_frame(
         });
     }
     api::TrackRequest {
-        options: (k == 0).then(|| api::PredictionOptions {
-            horizon_steps: Some(spec.horizon_steps),
-            samples: Some(spec.samples),
-            seed: Some(1),
-            ..Default::default()
-        }),
+        options: if k == 0 { first_options(spec) } else { None },
         stamp: spec.dt * k as f64,
         poses,
         ended_track_ids: ended,
@@ -238,6 +306,8 @@ pub async fn run(spec: LoadSpec, tracks: Arc<Vec<Vec<Pose>>>) -> LoadReport {
                 predictions += r.predictions;
                 report.track_errors += r.track_errors;
                 report.stream_errors += usize::from(r.failed);
+                report.reconnects += r.reconnects;
+                report.tracks_lost += r.tracks_lost;
             }
             Err(_) => report.stream_errors += 1,
         }

@@ -53,6 +53,10 @@ struct Cli {
     /// Bearer token for a server with `[auth]` (also `$TPOSE_LOAD_TOKEN`).
     #[arg(long, env = "TPOSE_LOAD_TOKEN")]
     token: Option<String>,
+    /// Open a stream that fails again and re-warm its tracks (reported as reconnects, and
+    /// tracks_lost: re-warmed tracks that still answered WARMING_UP).
+    #[arg(long)]
+    reconnect: bool,
 }
 
 fn row(label: &str, r: &LoadReport) -> String {
@@ -116,6 +120,7 @@ async fn main() -> ExitCode {
             dt: 0.4,
             hold_s: cli.hold,
             token: cli.token.clone(),
+            reconnect: cli.reconnect,
         };
         let r = run(spec, tracks.clone()).await;
         if cli.json {

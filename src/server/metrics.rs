@@ -1,8 +1,8 @@
 //! Prometheus metrics of the service (served as text by `http.rs`, on their own port).
 
 use prometheus::{
-    Encoder, Histogram, HistogramOpts, IntCounter, IntCounterVec, IntGauge, Opts, Registry,
-    TextEncoder,
+    Encoder, Histogram, HistogramOpts, IntCounter, IntCounterVec, IntGauge, IntGaugeVec, Opts,
+    Registry, TextEncoder,
 };
 use tpose_core::error::Result;
 use tpose_core::model::{BatchState, StepModel, StepOutput};
@@ -30,6 +30,13 @@ pub struct Metrics {
     pub streams_ended: IntCounterVec,
     pub step_seconds: Histogram,
     pub batch_size: Histogram,
+    /// Per client (configured names and `anonymous` only, so the labels stay few).
+    pub client_sessions: IntGaugeVec,
+    pub client_tracks: IntGaugeVec,
+    pub client_frames: IntCounterVec,
+    pub client_rows: IntCounterVec,
+    /// Refusals by client and the quota that refused.
+    pub client_refused: IntCounterVec,
 }
 
 fn must<T>(r: prometheus::Result<T>) -> T {
@@ -108,8 +115,42 @@ impl Metrics {
                 1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0, 5000.0,
             ]),
         ));
+        let client_sessions = must(IntGaugeVec::new(
+            Opts::new("tpose_client_sessions", "open Track streams by client"),
+            &["client"],
+        ));
+        let client_tracks = must(IntGaugeVec::new(
+            Opts::new("tpose_client_tracks", "tracks held by client"),
+            &["client"],
+        ));
+        let client_frames = must(IntCounterVec::new(
+            Opts::new(
+                "tpose_client_frames_total",
+                "Track frames and Predicts taken against the client's quota",
+            ),
+            &["client"],
+        ));
+        let client_rows = must(IntCounterVec::new(
+            Opts::new(
+                "tpose_client_rows_total",
+                "model rows taken against the client's quota",
+            ),
+            &["client"],
+        ));
+        let client_refused = must(IntCounterVec::new(
+            Opts::new(
+                "tpose_client_refused_total",
+                "streams, frames and tracks refused by the client's quota, by quota",
+            ),
+            &["client", "quota"],
+        ));
         for m in [
             Box::new(requests.clone()) as Box<dyn prometheus::core::Collector>,
+            Box::new(client_sessions.clone()),
+            Box::new(client_tracks.clone()),
+            Box::new(client_frames.clone()),
+            Box::new(client_rows.clone()),
+            Box::new(client_refused.clone()),
             Box::new(track_errors.clone()),
             Box::new(sessions.clone()),
             Box::new(tracks.clone()),
@@ -138,6 +179,11 @@ impl Metrics {
             streams_ended,
             step_seconds,
             batch_size,
+            client_sessions,
+            client_tracks,
+            client_frames,
+            client_rows,
+            client_refused,
         }
     }
 

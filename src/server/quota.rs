@@ -11,6 +11,8 @@ use std::time::Instant;
 
 use serde::Deserialize;
 
+use super::metrics::Metrics;
+
 /// One client's quota.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(default)]
@@ -98,6 +100,34 @@ impl Bucket {
     }
 }
 
+/// One client's metrics (`tpose_client_*{client="NAME"}`).
+#[derive(Debug, Clone)]
+pub struct ClientMetrics {
+    sessions: prometheus::IntGauge,
+    tracks: prometheus::IntGauge,
+    frames: prometheus::IntCounter,
+    rows: prometheus::IntCounter,
+    refused: prometheus::IntCounterVec,
+    name: String,
+}
+
+impl ClientMetrics {
+    pub fn new(m: &Metrics, name: &str) -> Self {
+        ClientMetrics {
+            sessions: m.client_sessions.with_label_values(&[name]),
+            tracks: m.client_tracks.with_label_values(&[name]),
+            frames: m.client_frames.with_label_values(&[name]),
+            rows: m.client_rows.with_label_values(&[name]),
+            refused: m.client_refused.clone(),
+            name: name.to_string(),
+        }
+    }
+
+    fn refused(&self, quota: &str) {
+        self.refused.with_label_values(&[&self.name, quota]).inc();
+    }
+}
+
 /// What one client holds now, against its quota.
 #[derive(Debug)]
 pub struct ClientUsage {
@@ -111,6 +141,7 @@ pub struct ClientUsage {
     pub frames: Arc<tokio::sync::Semaphore>,
     /// The name as the cores' scheduler keys it.
     pub key: Arc<str>,
+    metrics: ClientMetrics,
 }
 
 /// A session counted against its client's quota; the count is given back on drop.
@@ -120,12 +151,14 @@ pub struct SessionGuard(Arc<ClientUsage>);
 impl Drop for SessionGuard {
     fn drop(&mut self) {
         self.0.sessions.fetch_sub(1, Ordering::AcqRel);
+        self.0.metrics.sessions.dec();
     }
 }
 
 impl ClientUsage {
-    fn new(name: &str, quota: Quota) -> Self {
+    fn new(name: &str, quota: Quota, metrics: ClientMetrics) -> Self {
         ClientUsage {
+            metrics,
             name: name.into(),
             buckets: Mutex::new((
                 Bucket::new(quota.frames_per_s),
@@ -148,12 +181,24 @@ impl ClientUsage {
                 (n < max).then_some(n + 1)
             });
         match ok {
-            Ok(_) => Ok(SessionGuard(self.clone())),
-            Err(_) => Err(format!(
-                "quota sessions = {max} of client `{}` reached: no more Track streams",
-                self.name
+            Ok(_) => {
+                self.metrics.sessions.inc();
+                Ok(SessionGuard(self.clone()))
+            }
+            Err(_) => Err(self.refuse(
+                "sessions",
+                format!(
+                    "quota sessions = {max} of client `{}` reached: no more Track streams",
+                    self.name
+                ),
             )),
         }
+    }
+
+    /// Counts a refusal by `quota`; gives back its message.
+    pub fn refuse(&self, quota: &str, message: String) -> String {
+        self.metrics.refused(quota);
+        message
     }
 
     /// Takes one frame of `rows` model rows from the rate quotas, or says which is exhausted
@@ -166,20 +211,28 @@ impl ClientUsage {
         b.0.refill(now);
         b.1.refill(now);
         if b.0.level < 1.0 {
-            return Err(format!(
-                "quota frames_per_s = {} of client `{}` exhausted: send fewer frames",
-                self.quota.frames_per_s, self.name
+            return Err(self.refuse(
+                "frames_per_s",
+                format!(
+                    "quota frames_per_s = {} of client `{}` exhausted: send fewer frames",
+                    self.quota.frames_per_s, self.name
+                ),
             ));
         }
         if b.1.level < rows as f64 {
-            return Err(format!(
-                "quota rows_per_s = {} of client `{}` exhausted by a frame of {rows} model rows: \
-                 ask fewer tracks, samples or steps per second",
-                self.quota.rows_per_s, self.name
+            return Err(self.refuse(
+                "rows_per_s",
+                format!(
+                    "quota rows_per_s = {} of client `{}` exhausted by a frame of {rows} model \
+                     rows: ask fewer tracks, samples or steps per second",
+                    self.quota.rows_per_s, self.name
+                ),
             ));
         }
         b.0.level -= 1.0;
         b.1.level -= rows as f64;
+        self.metrics.frames.inc();
+        self.metrics.rows.inc_by(rows as u64);
         Ok(())
     }
 
@@ -190,6 +243,7 @@ impl ClientUsage {
 
     /// A session's track count changed by `delta`.
     pub fn add_tracks(&self, delta: i64) {
+        self.metrics.tracks.add(delta);
         if delta >= 0 {
             self.tracks.fetch_add(delta as usize, Ordering::AcqRel);
         } else {
@@ -204,23 +258,31 @@ impl ClientUsage {
 }
 
 /// Every client's usage, made on its first call.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct QuotaBook {
     quotas: Quotas,
     clients: Mutex<HashMap<String, Arc<ClientUsage>>>,
+    metrics: Arc<Metrics>,
 }
 
 impl QuotaBook {
-    pub fn new(quotas: Quotas) -> Self {
+    pub fn new(quotas: Quotas, metrics: Arc<Metrics>) -> Self {
         QuotaBook {
             quotas,
             clients: Mutex::new(HashMap::new()),
+            metrics,
         }
     }
 
     /// The usage of client `name` (bounded: only configured names and `anonymous` reach here).
     pub fn client(&self, name: &str) -> Arc<ClientUsage> {
-        let usage = || Arc::new(ClientUsage::new(name, self.quota_of(name).clone()));
+        let usage = || {
+            Arc::new(ClientUsage::new(
+                name,
+                self.quota_of(name).clone(),
+                ClientMetrics::new(&self.metrics, name),
+            ))
+        };
         match self.clients.lock() {
             Ok(mut m) => m.entry(name.to_string()).or_insert_with(usage).clone(),
             Err(_) => usage(),
@@ -248,13 +310,14 @@ mod tests {
             rows_per_s: 100.0,
             frames_in_flight: 1,
         };
-        let u = Arc::new(ClientUsage::new("r", q));
+        let m = Metrics::new();
+        let u = Arc::new(ClientUsage::new("r", q, ClientMetrics::new(&m, "r")));
         for _ in 0..3 {
             assert!(u.charge(10).is_ok());
         }
         let e = u.charge(10).err().unwrap_or_default();
         assert!(e.contains("frames_per_s = 3"), "{e}");
-        let e = ClientUsage::new("r", u.quota.clone())
+        let e = ClientUsage::new("r", u.quota.clone(), ClientMetrics::new(&m, "r"))
             .charge(101)
             .err()
             .unwrap_or_default();
@@ -272,5 +335,16 @@ mod tests {
         u.add_tracks(4);
         u.add_tracks(-6);
         assert_eq!(u.tracks(), 0);
+        let refused = |q: &str| m.client_refused.with_label_values(&["r", q]).get();
+        assert_eq!(
+            (
+                refused("frames_per_s"),
+                refused("rows_per_s"),
+                refused("sessions")
+            ),
+            (1, 1, 1)
+        );
+        assert_eq!(m.client_frames.with_label_values(&["r"]).get(), 3);
+        assert_eq!(m.client_rows.with_label_values(&["r"]).get(), 30);
     }
 }

@@ -143,6 +143,10 @@ impl FairCores {
         rows: usize,
         cancel: &CancellationToken,
     ) -> Option<Held<'a>> {
+        // A part of a frame that nobody waits for does not start, core free or not.
+        if cancel.is_cancelled() {
+            return None;
+        }
         let mut book = self.lock();
         let ticket = book.next_ticket;
         book.next_ticket += 1;

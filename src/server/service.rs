@@ -7,6 +7,7 @@ use std::sync::Arc;
 use tokio_stream::Stream;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
+use tracing::Instrument;
 
 use super::session::Session;
 use super::state::AppState;
@@ -122,8 +123,11 @@ impl api::predictor_server::Predictor for PredictorService {
         if let Err(e) = session.check(&frame) {
             return Err(frame_status(e, code));
         }
+        // Its log lines name the client, as a stream's do.
         let (_, mut answers) =
-            stream::run_frames(&state, session, vec![(tokio::time::Instant::now(), frame)]).await?;
+            stream::run_frames(&state, session, vec![(tokio::time::Instant::now(), frame)])
+                .instrument(tracing::info_span!("predict", client = %client))
+                .await?;
         let Some(resp) = answers.pop() else {
             code("Internal");
             return Err(Status::internal("no answer"));

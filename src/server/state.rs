@@ -53,14 +53,15 @@ impl AppState {
             .build()
             .map_err(|e| Error::InvalidArgument(format!("inference threads: {e}")))?;
         let tokens = Arc::new(cfg.auth.tokens()?);
+        let metrics = Arc::new(Metrics::new());
         Ok(Arc::new(AppState {
             tokens,
-            quotas: QuotaBook::new(cfg.quotas.clone()),
+            quotas: QuotaBook::new(cfg.quotas.clone(), metrics.clone()),
             pool,
             sessions: Arc::new(Semaphore::new(cfg.limits.max_sessions)),
             cores: FairCores::new(cfg.inference_threads),
             predicts: Arc::new(Semaphore::new(cfg.limits.max_predicts_in_flight)),
-            metrics: Arc::new(Metrics::new()),
+            metrics,
             shutdown: CancellationToken::new(),
             abandon: CancellationToken::new(),
             replica,

@@ -102,9 +102,12 @@ impl Session {
                         fail(
                             results,
                             Code::LimitExceeded,
-                            format!(
-                                "quota tracks = {quota} of client `{}` reached",
-                                self.client.name
+                            self.client.refuse(
+                                "tracks",
+                                format!(
+                                    "quota tracks = {quota} of client `{}` reached",
+                                    self.client.name
+                                ),
                             ),
                         );
                         continue;
