@@ -29,7 +29,7 @@ out=results.md
 {
   echo "# Fuzzing results"
   echo
-  echo "\`fuzz/run.sh $runs\` on $(date -u +%Y-%m-%d), $(rustc +nightly --version), cargo-fuzz $(cargo fuzz --version | awk '{print $2}'), libFuzzer, ${flags[*]}; $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)."
+  echo "\`fuzz/run.sh $runs\` at commit $(git rev-parse --short HEAD) on $(date -u +%Y-%m-%d), $(rustc +nightly --version), cargo-fuzz $(cargo fuzz --version | awk '{print $2}'), libFuzzer, ${flags[*]}; $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)."
   echo
   echo "| target | executions | seconds | exec/s | corpus | crashes |"
   echo "|---|---|---|---|---|---|"
@@ -46,7 +46,7 @@ for t in "${targets[@]}"; do
     > "$log" 2>&1
   rc=$?
   secs=$(( $(date +%s) - t0 ))
-  execs=$(awk -F: '/stat::number_of_executed_units/ {gsub(/ /,"",$2); print $2}' "$log" | tail -1)
+  execs=$(awk '/stat::number_of_executed_units/ {print $NF}' "$log" | tail -1)
   crashes=$(find "artifacts/$t" -type f \( -name 'crash-*' -o -name 'timeout-*' -o -name 'oom-*' \) | wc -l)
   corpus=$(find "corpus/$t" -type f | wc -l)
   rate=$(awk -v e="${execs:-0}" -v s="$secs" 'BEGIN { printf "%.0f", (s > 0 ? e / s : 0) }')

@@ -131,6 +131,8 @@ pub struct ServerConfig {
     /// another core costs about what half a step does (a VM whose idle vCPUs sleep in the
     /// host), it only adds hand-overs: turn it off there.
     pub split_steps: bool,
+    /// Roll out the frames of one client that are ready together in one batch (`batch.rs`).
+    pub batch_rollouts: bool,
     /// Answer with gzip clients that accept it (requests in gzip are always understood).
     pub compress_answers: bool,
     /// Grace period for in-flight frames at shutdown (s).
@@ -167,6 +169,7 @@ impl Default for ServerConfig {
             // limited to 2 CPUs gets 2 on a larger host).
             inference_threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
             split_steps: true,
+            batch_rollouts: true,
             compress_answers: false,
             shutdown_grace_s: 5.0,
             log_format: "pretty".into(),

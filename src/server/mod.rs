@@ -5,6 +5,7 @@
 
 pub mod answer;
 pub mod auth;
+pub mod batch;
 pub mod builtin;
 pub mod config;
 mod http;

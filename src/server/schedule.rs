@@ -202,6 +202,29 @@ pub struct ClientCores<'a> {
     cancel: CancellationToken,
 }
 
+impl ClientCores<'_> {
+    /// Counts this frame out of the frames in the model until the guard drops (while it waits
+    /// for another frame's work).
+    pub fn aside(&self) -> Aside<'_> {
+        self.cores.frames.fetch_sub(1, Ordering::AcqRel);
+        Aside(self.cores)
+    }
+
+    pub fn is_cancelled(&self) -> bool {
+        self.cancel.is_cancelled()
+    }
+}
+
+/// A frame counted out of the frames in the model ([`ClientCores::aside`]).
+#[derive(Debug)]
+pub struct Aside<'a>(&'a FairCores);
+
+impl Drop for Aside<'_> {
+    fn drop(&mut self) {
+        self.0.frames.fetch_add(1, Ordering::AcqRel);
+    }
+}
+
 impl Drop for ClientCores<'_> {
     fn drop(&mut self) {
         self.cores.frames.fetch_sub(1, Ordering::AcqRel);

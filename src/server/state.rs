@@ -7,6 +7,7 @@ use tokio::sync::Semaphore;
 use tokio_util::sync::CancellationToken;
 
 use super::auth::Tokens;
+use super::batch::Batcher;
 use super::config::ServerConfig;
 use super::metrics::Metrics;
 use super::quota::QuotaBook;
@@ -26,6 +27,8 @@ pub struct AppState {
     pub predicts: Arc<Semaphore>,
     /// The `inference_threads` cores, shared fairly between clients part by part.
     pub cores: FairCores,
+    /// The rollouts of a client's frames that are ready together, batched.
+    pub batcher: Batcher,
     /// The threads besides a frame's own that take parts of its steps while others are idle.
     pub pool: rayon::ThreadPool,
     /// Cancelled at shutdown: streams end with UNAVAILABLE after their in-flight frame.
@@ -60,6 +63,7 @@ impl AppState {
             pool,
             sessions: Arc::new(Semaphore::new(cfg.limits.max_sessions)),
             cores: FairCores::new(cfg.inference_threads),
+            batcher: Batcher::default(),
             predicts: Arc::new(Semaphore::new(cfg.limits.max_predicts_in_flight)),
             metrics,
             shutdown: CancellationToken::new(),

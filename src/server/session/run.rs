@@ -3,6 +3,7 @@
 
 use super::{Job, MIN_ROWS_PER_THREAD, Session, error, track_seed};
 use crate::server::answer::prediction;
+use crate::server::batch::BatchKey;
 use crate::server::metrics::Timed;
 use crate::server::options::Options;
 use crate::server::schedule::MAX_ROWS_PER_TURN;
@@ -129,7 +130,33 @@ impl Session {
         } else if warm.is_empty() {
             Ok(Vec::new())
         } else {
-            rollout_full(&split, &meta.features, &warm, &seeds, &ro)
+            // With the client's other frames that are ready now; alone again if the batch was
+            // cancelled with its leader's stream while this one goes on.
+            let key = BatchKey {
+                client: self.client.key.clone(),
+                model: model.name.clone(),
+                horizon: ro.horizon,
+                mode: ro.mode,
+            };
+            let batched = if self.state.cfg.batch_rollouts {
+                self.state.batcher.rollout(
+                    key,
+                    &split,
+                    &cores,
+                    &meta.features,
+                    warm.clone(),
+                    seeds.clone(),
+                    &ro,
+                )
+            } else {
+                rollout_full(&split, &meta.features, &warm, &seeds, &ro)
+            };
+            match batched {
+                Err(Error::Cancelled(_)) if !cores.is_cancelled() => {
+                    rollout_full(&split, &meta.features, &warm, &seeds, &ro)
+                }
+                r => r,
+            }
         };
         match rolled {
             Ok(rolled) => {

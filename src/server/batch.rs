@@ -1,0 +1,160 @@
+//! Rollouts of several frames of one client in one batch, as Triton's dynamic batcher does: a
+//! frame that is ready to roll out joins the client's open batch of the same model and options,
+//! if one is waiting for a core, or opens one. The batch's first frame (its leader) waits for
+//! the client's turn on a core; whatever joined by then is rolled out with it, one model call
+//! per step instead of one per frame, and each frame takes its tracks' rollouts back. An idle
+//! server batches nothing (the turn comes at once); many small streams, which would otherwise
+//! pay the per-call cost of the model frame by frame, share it. Every track keeps its own random
+//! stream, so a track's rollout does not depend on the frames beside it.
+
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+
+use tpose_core::error::{Error, Result};
+use tpose_core::features::FeatureSpec;
+use tpose_core::model::{Cores, StepModel};
+
+use super::schedule::ClientCores;
+use tpose_core::rollout::{RolloutMode, RolloutOptions, TrackRollout, WarmState, rollout_full};
+
+/// What frames must share to be rolled out together.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BatchKey {
+    pub client: Arc<str>,
+    pub model: String,
+    pub horizon: usize,
+    pub mode: RolloutMode,
+}
+
+/// The open batches (a few: one per client, model and options waiting for a core).
+#[derive(Debug, Default)]
+pub struct Batcher {
+    open: Mutex<Vec<(BatchKey, Arc<Batch>)>>,
+}
+
+#[derive(Debug, Default)]
+struct Batch {
+    inner: Mutex<Inner>,
+    done: Condvar,
+}
+
+#[derive(Debug, Default)]
+struct Inner {
+    warm: Vec<WarmState>,
+    seeds: Vec<u64>,
+    /// The rollouts, one per track in the order they joined; each frame takes its own.
+    result: Option<std::result::Result<Vec<Option<TrackRollout>>, Failed>>,
+}
+
+/// Why a batch has no rollouts: cancelled (its leader's stream ended), or an error.
+#[derive(Debug, Clone)]
+enum Failed {
+    Cancelled,
+    Error(String),
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Ends the batch on drop if its leader did not (a panic in the rollout): the frames that
+/// joined are answered with an error instead of waiting for ever.
+struct Finish<'a>(&'a Batch);
+
+impl Drop for Finish<'_> {
+    fn drop(&mut self) {
+        let mut inner = lock(&self.0.inner);
+        if inner.result.is_none() {
+            inner.result = Some(Err(Failed::Error(
+                "the frame that led this batch failed".into(),
+            )));
+        }
+        drop(inner);
+        self.0.done.notify_all();
+    }
+}
+
+impl Batcher {
+    /// The rollouts of `warm` (seeded by `seeds`), batched with other frames of `key` that are
+    /// ready at the same time; `model` runs on `cores`, the caller's (its client's turns, its
+    /// cancellation). A frame whose batch was cancelled with its leader's stream gets
+    /// [`Error::Cancelled`] and rolls out again by itself.
+    #[allow(clippy::too_many_arguments)]
+    pub fn rollout(
+        &self,
+        key: BatchKey,
+        model: &dyn StepModel,
+        cores: &ClientCores<'_>,
+        spec: &FeatureSpec,
+        warm: Vec<WarmState>,
+        seeds: Vec<u64>,
+        o: &RolloutOptions,
+    ) -> Result<Vec<TrackRollout>> {
+        let n = warm.len();
+        let (batch, first, leader) = {
+            let mut open = lock(&self.open);
+            match open.iter().find(|(k, _)| *k == key) {
+                Some((_, b)) => {
+                    let b = b.clone();
+                    let mut inner = lock(&b.inner);
+                    let first = inner.warm.len();
+                    inner.warm.extend(warm);
+                    inner.seeds.extend(seeds);
+                    drop(inner);
+                    (b, first, false)
+                }
+                None => {
+                    let b = Arc::new(Batch {
+                        inner: Mutex::new(Inner {
+                            warm,
+                            seeds,
+                            result: None,
+                        }),
+                        done: Condvar::new(),
+                    });
+                    open.push((key.clone(), b.clone()));
+                    (b, 0, true)
+                }
+            }
+        };
+        if leader {
+            let finish = Finish(&batch);
+            // Others join while this frame waits for its client's turn on a core.
+            let turn = cores.run(0, &mut || {});
+            lock(&self.open).retain(|(_, b)| !Arc::ptr_eq(b, &batch));
+            let (warm, seeds) = {
+                let mut inner = lock(&batch.inner);
+                (
+                    std::mem::take(&mut inner.warm),
+                    std::mem::take(&mut inner.seeds),
+                )
+            };
+            let rolled = turn.and_then(|()| rollout_full(model, spec, &warm, &seeds, o));
+            let mut inner = lock(&batch.inner);
+            inner.result = Some(match rolled {
+                Ok(r) => Ok(r.into_iter().map(Some).collect()),
+                Err(Error::Cancelled(_)) => Err(Failed::Cancelled),
+                Err(e) => Err(Failed::Error(e.to_string())),
+            });
+            drop(inner);
+            drop(finish);
+        }
+        // A frame that waits for its batch's leader takes no core: the leader may split its
+        // steps over the one this frame would count as taken.
+        let _aside = (!leader).then(|| cores.aside());
+        let mut inner = lock(&batch.inner);
+        while inner.result.is_none() {
+            inner = batch.done.wait(inner).unwrap_or_else(|e| e.into_inner());
+        }
+        match inner.result.as_mut() {
+            Some(Ok(all)) => Ok(all
+                .iter_mut()
+                .skip(first)
+                .take(n)
+                .map(|r| r.take().unwrap_or_default())
+                .collect()),
+            Some(Err(Failed::Cancelled)) => Err(Error::Cancelled("the batch's leader left".into())),
+            Some(Err(Failed::Error(m))) => Err(Error::Inference(m.clone())),
+            None => Err(Error::Inference("the batch ended without an answer".into())),
+        }
+    }
+}
