@@ -292,3 +292,66 @@ async fn quotas_hold_per_client_and_name_themselves() {
     drop((small, big, first));
     server.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_binary_takes_tokens_from_the_environment_and_requires_one() {
+    use std::process::{Command, Stdio};
+    let bin = env!("CARGO_BIN_EXE_tpose-server");
+    let port = common::free_port();
+    let addr = format!("127.0.0.1:{port}");
+    let args = |extra: &[&str]| {
+        let mut c = Command::new(bin);
+        c.args(["--listen", &addr, "--metrics-listen", ""])
+            .args([
+                "--set",
+                "auth.tokens_env=ROBOT_TOKENS",
+                "--set",
+                "auth.required=true",
+            ])
+            .args(extra)
+            .env_remove("ROBOT_TOKENS");
+        c
+    };
+    // Required, and the variable it names is not set: refused before anything binds.
+    let out = args(&[]).output().unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("ROBOT_TOKENS"), "{err}");
+    let pairs = format!(
+        "robot-7:{}, planner:{}",
+        sha256_hex("s3cret"),
+        sha256_hex("other")
+    );
+    let child = args(&[])
+        .env("ROBOT_TOKENS", pairs)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let _server = common::Killer(child);
+    let url = format!("http://{addr}");
+    let t0 = std::time::Instant::now();
+    let ch = loop {
+        if let Ok(c) = Channel::from_shared(url.clone())
+            .unwrap_or_else(|e| panic!("{e}"))
+            .connect()
+            .await
+        {
+            break c;
+        }
+        assert!(t0.elapsed().as_secs() < 60, "the server never came up");
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    };
+    assert_eq!(
+        predict_with(ch.clone(), None).await,
+        tonic::Code::Unauthenticated
+    );
+    assert_eq!(
+        predict_with(ch.clone(), Some("Bearer other")).await,
+        tonic::Code::Ok
+    );
+    assert_eq!(
+        predict_with(ch, Some("Bearer s3cret")).await,
+        tonic::Code::Ok
+    );
+}

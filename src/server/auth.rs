@@ -28,6 +28,9 @@ pub struct Auth {
     pub clients: Vec<ClientToken>,
     /// A TOML file of more `[[clients]]` (`name`, `sha256`); empty: none.
     pub tokens_file: String,
+    /// The name of an environment variable holding more clients as `name:sha256` pairs,
+    /// separated by commas or white space (a Secret mapped into the environment); empty: none.
+    pub tokens_env: String,
     /// Server reflection (what grpcurl needs without a .proto); behind the tokens when they are
     /// on, and `false` takes it away.
     pub reflection: bool,
@@ -45,6 +48,7 @@ impl Default for Auth {
         Auth {
             clients: Vec::new(),
             tokens_file: String::new(),
+            tokens_env: String::new(),
             reflection: true,
             certificate_clients: Vec::new(),
             required: false,
@@ -112,6 +116,29 @@ impl Auth {
             })?;
             all.extend(file.clients);
         }
+        if !self.tokens_env.is_empty() {
+            let text = std::env::var(&self.tokens_env).map_err(|_| {
+                Error::InvalidArgument(format!(
+                    "configuration: auth.tokens_env names `{}`, which is not set (or not UTF-8)",
+                    self.tokens_env
+                ))
+            })?;
+            for pair in text.split(|c: char| c == ',' || c.is_whitespace()) {
+                if pair.is_empty() {
+                    continue;
+                }
+                let Some((name, sha256)) = pair.split_once(':') else {
+                    return Err(Error::InvalidArgument(format!(
+                        "configuration: auth.tokens_env `{}`: `name:sha256` pairs expected",
+                        self.tokens_env
+                    )));
+                };
+                all.push(ClientToken {
+                    name: name.into(),
+                    sha256: sha256.into(),
+                });
+            }
+        }
         let mut entries = Vec::with_capacity(all.len());
         for c in &all {
             if c.name.is_empty() || c.name.len() > 64 {
@@ -142,9 +169,9 @@ impl Auth {
         if self.required && tokens.is_empty() {
             return Err(Error::InvalidArgument(format!(
                 "configuration: auth.required is set and no client is configured (auth.clients, \
-                 auth.tokens_file `{}`, auth.certificate_clients): add a token \
-                 (tpose-server hash-token)",
-                self.tokens_file
+                 auth.tokens_file `{}`, auth.tokens_env `{}`, auth.certificate_clients): add a \
+                 token (tpose-server hash-token)",
+                self.tokens_file, self.tokens_env
             )));
         }
         Ok(tokens)
