@@ -121,14 +121,7 @@ async fn main() {
         Ok(t) if !t.is_empty() => Arc::new(t),
         _ => return eprintln!("no data at {}", eth.display()),
     };
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-        })
-        .unwrap_or_default();
+    let cpu = tpose_load::cpu_model();
     println!(
         "machine: {cpu}, {} cores; tpose-server, default model, inference_threads = 2\n",
         std::thread::available_parallelism().map_or(0, |n| n.get()),

@@ -64,14 +64,7 @@ async fn main() {
         _ => return eprintln!("no data at {}", eth.display()),
     };
     let tracks = Arc::new(tracks);
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-        })
-        .unwrap_or_default();
+    let cpu = tpose_load::cpu_model();
     println!(
         "machine: {cpu}, {} cores; model {}, 20 samples × 12 steps\n",
         std::thread::available_parallelism().map_or(0, |n| n.get()),

@@ -329,19 +329,12 @@ async fn the_binary_takes_tokens_from_the_environment_and_requires_one() {
         .spawn()
         .unwrap_or_else(|e| panic!("{e}"));
     let _server = common::Killer(child);
-    let url = format!("http://{addr}");
-    let t0 = std::time::Instant::now();
-    let ch = loop {
-        if let Ok(c) = Channel::from_shared(url.clone())
-            .unwrap_or_else(|e| panic!("{e}"))
-            .connect()
-            .await
-        {
-            break c;
-        }
-        assert!(t0.elapsed().as_secs() < 60, "the server never came up");
-        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
-    };
+    common::wait_serving(&addr);
+    let ch = Channel::from_shared(format!("http://{addr}"))
+        .unwrap_or_else(|e| panic!("{e}"))
+        .connect()
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(
         predict_with(ch.clone(), None).await,
         tonic::Code::Unauthenticated

@@ -12,19 +12,8 @@ use tpose::server::config::ServerConfig;
 use tpose_api as api;
 use tpose_core::pose::Pose;
 
+use common::eventually;
 use common::server::*;
-
-/// Waits up to `secs` for `ok`.
-async fn eventually(secs: f64, mut ok: impl FnMut() -> bool) -> bool {
-    let t0 = Instant::now();
-    while t0.elapsed().as_secs_f64() < secs {
-        if ok() {
-            return true;
-        }
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
-    ok()
-}
 
 /// One inference thread and room for a frame of several seconds of work.
 fn slow_config() -> ServerConfig {

@@ -5,7 +5,7 @@
 
 mod common;
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
@@ -13,19 +13,8 @@ use tokio_stream::wrappers::ReceiverStream;
 use tpose_api::{self as api, error::Code, track_result::Result as R};
 use tpose_core::pose::Pose;
 
+use common::eventually;
 use common::server::*;
-
-/// Waits up to `secs` for `ok`.
-async fn eventually(secs: f64, mut ok: impl FnMut() -> bool) -> bool {
-    let t0 = Instant::now();
-    while t0.elapsed().as_secs_f64() < secs {
-        if ok() {
-            return true;
-        }
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
-    ok()
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn silent_streams_are_ended_and_a_new_client_is_admitted() {

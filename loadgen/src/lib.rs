@@ -61,6 +61,18 @@ pub struct LoadReport {
     pub tracks_lost: usize,
 }
 
+/// The CPU's model name, for the benchmarks' reports (empty where /proc/cpuinfo has none).
+pub fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_default()
+}
+
 /// The `p` quantile (0..=1) of `v` (sorted in place); NaN when empty.
 pub fn quantile(v: &mut [f64], p: f64) -> f64 {
     v.sort_by(f64::total_cmp);

@@ -15,6 +15,18 @@ pub use tpose_testkit::{
 /// `tests/server.rs` (max 1.4 mm on zara1), held by failover through nginx (`tests/deploy.rs`).
 pub const REWARM_TOLERANCE_M: f64 = 0.05;
 
+/// Waits up to `secs` for `ok`, looking every 20 ms.
+pub async fn eventually(secs: f64, mut ok: impl FnMut() -> bool) -> bool {
+    let t0 = std::time::Instant::now();
+    while t0.elapsed().as_secs_f64() < secs {
+        if ok() {
+            return true;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
+    ok()
+}
+
 /// Waits until the `tpose-server` at `addr` reports SERVING (its own `healthcheck` subcommand).
 pub fn wait_serving(addr: &str) {
     let t0 = std::time::Instant::now();
