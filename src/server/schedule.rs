@@ -126,10 +126,6 @@ impl FairCores {
         }
     }
 
-    pub fn cores(&self) -> usize {
-        self.cores
-    }
-
     /// The work runs outside the lock and never panics while holding it, so a poisoned lock
     /// still holds a consistent book.
     fn lock(&self) -> MutexGuard<'_, Book> {
