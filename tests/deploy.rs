@@ -43,6 +43,10 @@ fn replica(id: &str, port: u16, metrics_port: Option<u16>) -> Killer {
         .arg(format!("127.0.0.1:{port}"))
         .arg(format!("--metrics-listen={metrics}"))
         .args(["--set", &format!("replica_id={id}")])
+        // The streams here wait between frames while nginx and the other replica are checked,
+        // which on a loaded machine took over a minute: not an idle client to reap (that is
+        // tests/server_streams.rs's).
+        .args(["--set", "session_idle_s=600"])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
