@@ -76,8 +76,8 @@ impl Drop for Finish<'_> {
 impl Batcher {
     /// The rollouts of `warm` (seeded by `seeds`), batched with other frames of `key` that are
     /// ready at the same time; `model` runs on `cores`, the caller's (its client's turns, its
-    /// cancellation). A frame whose batch was cancelled with its leader's stream gets
-    /// [`Error::Cancelled`] and rolls out again by itself.
+    /// cancellation). A frame whose batch was cancelled with its leader's stream, while its
+    /// own goes on, rolls out again by itself.
     #[allow(clippy::too_many_arguments)]
     pub fn rollout(
         &self,
@@ -85,8 +85,8 @@ impl Batcher {
         model: &dyn StepModel,
         cores: &ClientCores<'_>,
         spec: &FeatureSpec,
-        warm: Vec<WarmState>,
-        seeds: Vec<u64>,
+        warm: &[WarmState],
+        seeds: &[u64],
         o: &RolloutOptions,
     ) -> Result<Vec<TrackRollout>> {
         let n = warm.len();
@@ -97,16 +97,16 @@ impl Batcher {
                     let b = b.clone();
                     let mut inner = lock(&b.inner);
                     let first = inner.warm.len();
-                    inner.warm.extend(warm);
-                    inner.seeds.extend(seeds);
+                    inner.warm.extend_from_slice(warm);
+                    inner.seeds.extend_from_slice(seeds);
                     drop(inner);
                     (b, first, false)
                 }
                 None => {
                     let b = Arc::new(Batch {
                         inner: Mutex::new(Inner {
-                            warm,
-                            seeds,
+                            warm: warm.to_vec(),
+                            seeds: seeds.to_vec(),
                             result: None,
                         }),
                         done: Condvar::new(),
@@ -152,7 +152,13 @@ impl Batcher {
                 .take(n)
                 .map(|r| r.take().unwrap_or_default())
                 .collect()),
-            Some(Err(Failed::Cancelled)) => Err(Error::Cancelled("the batch's leader left".into())),
+            Some(Err(Failed::Cancelled)) if cores.is_cancelled() => {
+                Err(Error::Cancelled("the stream ended".into()))
+            }
+            Some(Err(Failed::Cancelled)) => {
+                drop(inner);
+                rollout_full(model, spec, warm, seeds, o)
+            }
             Some(Err(Failed::Error(m))) => Err(Error::Inference(m.clone())),
             None => Err(Error::Inference("the batch ended without an answer".into())),
         }

@@ -131,7 +131,8 @@ impl ClientMetrics {
 /// What one client holds now, against its quota.
 #[derive(Debug)]
 pub struct ClientUsage {
-    pub name: String,
+    /// Also the key of its turns on the cores and of its batches.
+    pub name: Arc<str>,
     pub quota: Quota,
     sessions: AtomicUsize,
     tracks: AtomicUsize,
@@ -139,8 +140,6 @@ pub struct ClientUsage {
     buckets: Mutex<(Bucket, Bucket)>,
     /// One permit per frame in the model (`frames_in_flight`).
     pub frames: Arc<tokio::sync::Semaphore>,
-    /// The name as the cores' scheduler keys it.
-    pub key: Arc<str>,
     metrics: ClientMetrics,
 }
 
@@ -165,7 +164,6 @@ impl ClientUsage {
                 Bucket::new(quota.rows_per_s),
             )),
             frames: Arc::new(tokio::sync::Semaphore::new(quota.frames_in_flight)),
-            key: name.into(),
             quota,
             sessions: AtomicUsize::new(0),
             tracks: AtomicUsize::new(0),

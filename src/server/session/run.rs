@@ -34,7 +34,7 @@ impl Session {
         let cores = self
             .state
             .cores
-            .frame(self.client.key.clone(), self.cancel.clone());
+            .frame(self.client.name.clone(), self.cancel.clone());
         let layers = meta.layers.max(1);
         let timed = Timed {
             inner: &*model.step,
@@ -129,34 +129,19 @@ impl Session {
             Ok(Vec::new())
         } else if warm.is_empty() {
             Ok(Vec::new())
-        } else {
-            // With the client's other frames that are ready now; alone again if the batch was
-            // cancelled with its leader's stream while this one goes on.
+        } else if self.state.cfg.batch_rollouts {
+            // With the client's other frames that are ready now.
             let key = BatchKey {
-                client: self.client.key.clone(),
+                client: self.client.name.clone(),
                 model: model.name.clone(),
                 horizon: ro.horizon,
                 mode: ro.mode,
             };
-            let batched = if self.state.cfg.batch_rollouts {
-                self.state.batcher.rollout(
-                    key,
-                    &split,
-                    &cores,
-                    &meta.features,
-                    warm.clone(),
-                    seeds.clone(),
-                    &ro,
-                )
-            } else {
-                rollout_full(&split, &meta.features, &warm, &seeds, &ro)
-            };
-            match batched {
-                Err(Error::Cancelled(_)) if !cores.is_cancelled() => {
-                    rollout_full(&split, &meta.features, &warm, &seeds, &ro)
-                }
-                r => r,
-            }
+            self.state
+                .batcher
+                .rollout(key, &split, &cores, &meta.features, &warm, &seeds, &ro)
+        } else {
+            rollout_full(&split, &meta.features, &warm, &seeds, &ro)
         };
         match rolled {
             Ok(rolled) => {
