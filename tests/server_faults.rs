@@ -65,11 +65,7 @@ async fn a_nan_or_a_panic_in_the_step_fails_its_frame_not_the_stream() {
     let path = common::repo_root().join("models/default.onnx");
     let tract = TractModel::load(&path).unwrap_or_else(|e| panic!("{e}"));
     let meta = tract.meta.clone();
-    let served = ServedModel {
-        name: "default".into(),
-        meta,
-        step: Arc::new(Faulty(tract)),
-    };
+    let served = ServedModel::custom("default", meta, Arc::new(Faulty(tract)));
     let registry = Registry::from_models(vec![served], "default").unwrap_or_else(|e| panic!("{e}"));
     let state = AppState::new(config(), registry).unwrap_or_else(|e| panic!("{e}"));
     let server = start_with(state).await;

@@ -243,6 +243,9 @@ async fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    // SIGHUP reloads the model files (as ReloadModels does).
+    #[cfg(unix)]
+    tokio::spawn(tpose::server::reload_on_sighup(state.clone()));
     match tpose::server::serve(listener, state, shutdown_signal()).await {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -3,9 +3,9 @@
 //! and the samples when asked.
 
 use super::options::Options;
+use super::registry::{ServedModel, VERSION_HEX};
 use tpose_api as api;
 use tpose_core::forecast::summarize;
-use tpose_core::model::ModelMeta;
 use tpose_core::pose::Pose;
 use tpose_core::region::RegionRadii;
 use tpose_core::rollout::{RolloutMode, TrackRollout};
@@ -18,6 +18,8 @@ const SAMPLE_POSE_BYTES: usize = 4 * 9 + 2;
 /// Encoded bytes of a result besides its id, model name, steps and samples, at most: the
 /// message headers, `dt`, `observed_steps`, or an error's code and message instead.
 const RESULT_BYTES: usize = 384;
+/// Encoded bytes of a prediction's model version: the hex digits, tag and length.
+const VERSION_BYTES: usize = VERSION_HEX + 2;
 
 /// An upper bound on the encoded size of the answer to `req` under `opts`, known before any of
 /// it is computed, so that a frame whose answer no client could decode is refused whole.
@@ -28,7 +30,7 @@ pub(crate) fn response_bound(req: &api::TrackRequest, opts: &Options) -> usize {
     } else {
         0
     };
-    let per_track = RESULT_BYTES + opts.model.len() + h * STEP_BYTES + samples;
+    let per_track = RESULT_BYTES + opts.model.len() + VERSION_BYTES + h * STEP_BYTES + samples;
     let ids: usize = req.poses.iter().map(|o| o.track_id.len()).sum();
     64 + req.frame_id.len() + ids + req.poses.len() * per_track
 }
@@ -36,13 +38,13 @@ pub(crate) fn response_bound(req: &api::TrackRequest, opts: &Options) -> usize {
 /// The API form of one track's rollout; `speed` is the track's last observed speed (m/s) and
 /// `smoothed` whether the jitter gate smoothed its history, which pick the class of its regions.
 pub(crate) fn prediction(
-    model: &str,
-    meta: &ModelMeta,
+    model: &ServedModel,
     steps_seen: u32,
     (speed, smoothed): (f64, bool),
     r: TrackRollout,
     opts: &Options,
 ) -> api::Prediction {
+    let meta = &model.meta;
     let steps: Vec<api::PredictedStep> = match opts.mode {
         RolloutMode::Sampled { .. } => summarize(&r.trajectories)
             .into_iter()
@@ -100,7 +102,8 @@ pub(crate) fn prediction(
         Vec::new()
     };
     api::Prediction {
-        model: model.into(),
+        model: model.name.clone(),
+        model_version: model.version.to_string(),
         dt: meta.dt,
         steps,
         samples,
@@ -167,6 +170,7 @@ mod tests {
                     100
                 ],
                 observed_steps: u32::MAX,
+                model_version: "f".repeat(VERSION_HEX),
             })),
         };
         let poses: Vec<api::Observation> = (0..3)

@@ -41,6 +41,8 @@ pub struct Auth {
     /// Refuse to start without a client configured, so that a deployment whose Secret is still
     /// empty never serves everyone.
     pub required: bool,
+    /// Clients allowed to call `ReloadModels` (with no client configured: loopback callers).
+    pub admin_clients: Vec<String>,
 }
 
 impl Default for Auth {
@@ -52,6 +54,7 @@ impl Default for Auth {
             reflection: true,
             certificate_clients: Vec::new(),
             required: false,
+            admin_clients: Vec::new(),
         }
     }
 }
@@ -193,6 +196,11 @@ fn same(a: &[u8; 32], b: &[u8]) -> bool {
 
 impl Tokens {
     /// No token and no certificate name: authentication is off.
+    /// Whether `name` is a configured client (by token or certificate).
+    pub fn knows(&self, name: &str) -> bool {
+        self.entries.iter().any(|(_, n)| n == name) || self.certified.iter().any(|n| n == name)
+    }
+
     pub fn is_empty(&self) -> bool {
         self.entries.is_empty() && self.certified.is_empty()
     }

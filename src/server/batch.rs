@@ -21,6 +21,8 @@ use tpose_core::rollout::{RolloutMode, RolloutOptions, TrackRollout, WarmState, 
 pub struct BatchKey {
     pub client: Arc<str>,
     pub model: String,
+    /// Frames of two versions of a model (a reload between them) never share a batch.
+    pub version: Arc<str>,
     pub horizon: usize,
     pub mode: RolloutMode,
 }

@@ -137,6 +137,9 @@ pub struct ServerConfig {
     pub compress_answers: bool,
     /// Grace period for in-flight frames at shutdown (s).
     pub shutdown_grace_s: f64,
+    /// Poll the model files this often (s) and reload those that changed (a Kubernetes volume
+    /// or ConfigMap update); 0: no poll (SIGHUP and `ReloadModels` still reload).
+    pub models_watch_s: f64,
     /// pretty | json.
     pub log_format: String,
     /// tract's kernels: auto | native | avx2 (`tpose_core::model::kernels`).
@@ -172,6 +175,7 @@ impl Default for ServerConfig {
             batch_rollouts: true,
             compress_answers: false,
             shutdown_grace_s: 5.0,
+            models_watch_s: 0.0,
             log_format: "pretty".into(),
             kernels: "auto".into(),
         }
@@ -308,9 +312,20 @@ impl ServerConfig {
                 return bad(format!("{k} must be a positive number of seconds, got {v}"));
             }
         }
+        let w = self.models_watch_s;
+        if !(w.is_finite() && w >= 0.0) || std::time::Duration::try_from_secs_f64(w).is_err() {
+            return bad(format!(
+                "models_watch_s must be 0 (off) or a number of seconds, got {w}"
+            ));
+        }
         // Reads and parses the files, so a bad certificate is named before anything binds.
         self.tls.apply(tonic::transport::Server::builder())?;
-        self.auth.tokens()?;
+        let tokens = self.auth.tokens()?;
+        if let Some(a) = self.auth.admin_clients.iter().find(|a| !tokens.knows(a)) {
+            return bad(format!(
+                "auth.admin_clients names `{a}`, which is no configured client"
+            ));
+        }
         if !self.auth.certificate_clients.is_empty() && self.tls.client_ca.is_empty() {
             return Err(Error::InvalidArgument(
                 "configuration: auth.certificate_clients needs mutual TLS (tls.client_ca)".into(),

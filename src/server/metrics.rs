@@ -37,6 +37,10 @@ pub struct Metrics {
     pub client_rows: IntCounterVec,
     /// Refusals by client and the quota that refused.
     pub client_refused: IntCounterVec,
+    /// Model files a reload looked at and changed, by model and result (`loaded`, `rejected`).
+    pub model_reloads: IntCounterVec,
+    /// 1 for the version of each model that serves now.
+    pub model_version: IntGaugeVec,
 }
 
 fn must<T>(r: prometheus::Result<T>) -> T {
@@ -144,8 +148,24 @@ impl Metrics {
             ),
             &["client", "quota"],
         ));
+        let model_reloads = must(IntCounterVec::new(
+            Opts::new(
+                "tpose_model_reloads_total",
+                "model files a reload found changed, by model and result (loaded, rejected)",
+            ),
+            &["model", "result"],
+        ));
+        let model_version = must(IntGaugeVec::new(
+            Opts::new(
+                "tpose_model_version",
+                "1 for the version (short sha256) of each model serving now",
+            ),
+            &["model", "version"],
+        ));
         for m in [
             Box::new(requests.clone()) as Box<dyn prometheus::core::Collector>,
+            Box::new(model_reloads.clone()),
+            Box::new(model_version.clone()),
             Box::new(client_sessions.clone()),
             Box::new(client_tracks.clone()),
             Box::new(client_frames.clone()),
@@ -184,6 +204,8 @@ impl Metrics {
             client_frames,
             client_rows,
             client_refused,
+            model_reloads,
+            model_version,
         }
     }
 

@@ -13,6 +13,7 @@ pub mod metrics;
 pub mod options;
 pub mod quota;
 pub mod registry;
+pub mod reload;
 pub mod schedule;
 pub mod service;
 pub mod session;
@@ -56,6 +57,43 @@ async fn set_health(
         .set(i64::from(status == tonic_health::ServingStatus::Serving));
 }
 
+/// Reloads the model files every `models_watch_s` until shutdown (aborted with the HTTP port
+/// when `serve` returns).
+async fn watch_models(state: Arc<AppState>) {
+    let mut tick = tokio::time::interval(Duration::from_secs_f64(state.cfg.models_watch_s));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    tick.tick().await;
+    loop {
+        tokio::select! {
+            _ = tick.tick() => {}
+            _ = state.shutdown.cancelled() => return,
+        }
+        let s = state.clone();
+        let _ = tokio::task::spawn_blocking(move || s.reload_models("watch")).await;
+    }
+}
+
+/// Reloads the model files at every SIGHUP, until shutdown (the binary runs it).
+#[cfg(unix)]
+pub async fn reload_on_sighup(state: Arc<AppState>) {
+    use tokio::signal::unix::{SignalKind, signal};
+    let mut hup = match signal(SignalKind::hangup()) {
+        Ok(h) => h,
+        Err(e) => {
+            tracing::warn!(error = %e, "no SIGHUP handler: reload with ReloadModels");
+            return;
+        }
+    };
+    loop {
+        tokio::select! {
+            r = hup.recv() => if r.is_none() { return },
+            _ = state.shutdown.cancelled() => return,
+        }
+        let s = state.clone();
+        let _ = tokio::task::spawn_blocking(move || s.reload_models("SIGHUP")).await;
+    }
+}
+
 /// The predictor service, answering in gzip clients that accept it when `on`.
 fn compression<T: api::predictor_server::Predictor>(
     svc: api::predictor_server::PredictorServer<T>,
@@ -95,12 +133,8 @@ pub async fn serve(
         .map_err(refl)?;
     // Warm-up: one prediction through every model before reporting SERVING, from as many poses
     // as its first prediction needs.
-    for m in state.registry.all() {
-        let (spec, dt) = (&m.meta().features, m.meta().dt);
-        let walk: Vec<tpose_core::pose::Pose> = (0..spec.min_history())
-            .map(|i| tpose_core::pose::Pose::new(i as f64 * dt, 0.1 * i as f64, 0.0, 0.0))
-            .collect();
-        tpose_core::rollout::advance(&*m.step, spec, vec![None], &[&walk])?;
+    for m in state.registry().all() {
+        m.test_step().map_err(Error::Inference)?;
     }
     // Tests bind the gRPC port themselves; the HTTP port comes from the configuration. It is
     // aborted when `serve` returns, so that a server that stopped answers no probe as alive.
@@ -121,6 +155,9 @@ pub async fn serve(
     )
     .await;
     tracing::info!(addr = ?listener.local_addr().ok(), replica = %state.replica, "serving");
+    if state.cfg.models_watch_s > 0.0 {
+        http_port.spawn(watch_models(state.clone()));
+    }
 
     let svc = service::PredictorService {
         state: state.clone(),

@@ -174,8 +174,8 @@ impl api::predictor_server::Predictor for PredictorService {
             .requests
             .with_label_values(&["GetModelInfo", "Ok"])
             .inc();
-        let models = s
-            .registry
+        let registry = s.registry();
+        let models = registry
             .all()
             .map(|m| {
                 let meta = m.meta();
@@ -216,6 +216,16 @@ impl api::predictor_server::Predictor for PredictorService {
                     base_window: meta.features.base_window as u32,
                     min_history: meta.features.min_history() as u32,
                     base_gate: meta.features.base_gate,
+                    version: m.version.to_string(),
+                    loaded_at_unix_s: m
+                        .loaded_at
+                        .duration_since(std::time::UNIX_EPOCH)
+                        .map_or(0.0, |d| d.as_secs_f64()),
+                    path: m
+                        .path
+                        .as_ref()
+                        .map(|p| p.display().to_string())
+                        .unwrap_or_default(),
                 }
             })
             .collect();
@@ -223,9 +233,73 @@ impl api::predictor_server::Predictor for PredictorService {
             s,
             api::GetModelInfoResponse {
                 models,
-                default_model: s.registry.default_name().into(),
+                default_model: registry.default_name().into(),
                 replica: s.replica.clone(),
             },
         ))
+    }
+
+    async fn reload_models(
+        &self,
+        req: Request<api::ReloadModelsRequest>,
+    ) -> Result<Response<api::ReloadModelsResponse>, Status> {
+        let s = self.state.clone();
+        let code = |c: &str| {
+            s.metrics
+                .requests
+                .with_label_values(&["ReloadModels", c])
+                .inc()
+        };
+        if let Err(m) = admin_allowed(&s, &req) {
+            code("PermissionDenied");
+            return Err(Status::permission_denied(m));
+        }
+        let client = client_of(&req);
+        let worker = s.clone();
+        let report =
+            tokio::task::spawn_blocking(move || worker.reload_models(&format!("rpc by {client}")))
+                .await
+                .map_err(|e| {
+                    code("Internal");
+                    Status::internal(format!("the reload failed: {e}"))
+                })?;
+        code("Ok");
+        Ok(with_replica(
+            &s,
+            api::ReloadModelsResponse {
+                models: report
+                    .into_iter()
+                    .map(|r| api::ModelReload {
+                        model: r.model,
+                        result: r.outcome.name().into(),
+                        version: r.version,
+                        message: r.message,
+                    })
+                    .collect(),
+            },
+        ))
+    }
+}
+
+/// Whether the caller may reload models: a client of `auth.admin_clients` when clients are
+/// configured, else a caller on loopback.
+fn admin_allowed<T>(state: &AppState, req: &Request<T>) -> Result<(), String> {
+    if !state.tokens.is_empty() {
+        let client = client_of(req);
+        return if state.cfg.auth.admin_clients.contains(&client) {
+            Ok(())
+        } else {
+            Err(format!(
+                "client `{client}` may not reload models: only those of auth.admin_clients"
+            ))
+        };
+    }
+    match req.remote_addr() {
+        Some(a) if a.ip().is_loopback() => Ok(()),
+        a => Err(format!(
+            "with no client identity configured, models are reloaded from loopback only \
+             (this call came from {})",
+            a.map_or_else(|| "an unknown address".to_string(), |a| a.ip().to_string())
+        )),
     }
 }

@@ -12,6 +12,7 @@ use super::config::ServerConfig;
 use super::metrics::Metrics;
 use super::quota::QuotaBook;
 use super::registry::Registry;
+use super::reload::Models;
 use super::schedule::FairCores;
 use tpose_core::error::{Error, Result};
 
@@ -19,7 +20,8 @@ use tpose_core::error::{Error, Result};
 #[derive(Debug)]
 pub struct AppState {
     pub cfg: ServerConfig,
-    pub registry: Registry,
+    /// The models serving now (a reload swaps them; a frame keeps the ones it started with).
+    pub models: Models,
     pub metrics: Arc<Metrics>,
     /// One permit per open Track stream (`limits.max_sessions`); the permit lives in the stream.
     pub sessions: Arc<Semaphore>,
@@ -44,6 +46,16 @@ pub struct AppState {
 }
 
 impl AppState {
+    /// The registry serving now.
+    pub fn registry(&self) -> Arc<Registry> {
+        self.models.current()
+    }
+
+    /// Reloads the configured model files (blocking: see [`Models::reload`]).
+    pub fn reload_models(&self, trigger: &str) -> Vec<super::reload::ModelReload> {
+        self.models.reload(&self.cfg.models, &self.metrics, trigger)
+    }
+
     pub fn new(cfg: ServerConfig, registry: Registry) -> Result<Arc<AppState>> {
         let replica = if cfg.replica_id.is_empty() {
             format!("tpose-{}", std::process::id())
@@ -57,7 +69,9 @@ impl AppState {
             .map_err(|e| Error::InvalidArgument(format!("inference threads: {e}")))?;
         let tokens = Arc::new(cfg.auth.tokens()?);
         let metrics = Arc::new(Metrics::new());
+        let models = Models::new(registry, &metrics);
         Ok(Arc::new(AppState {
+            models,
             tokens,
             quotas: QuotaBook::new(cfg.quotas.clone(), metrics.clone()),
             pool,
@@ -70,7 +84,6 @@ impl AppState {
             abandon: CancellationToken::new(),
             replica,
             cfg,
-            registry,
         }))
     }
 }

@@ -13,8 +13,9 @@ use tpose_core::track::Observation;
 /// A track as the server holds it.
 #[derive(Debug, Clone)]
 pub struct TrackState {
-    /// The model whose state `warm` is.
+    /// The model whose state `warm` is, and its version.
     pub model: String,
+    pub version: std::sync::Arc<str>,
     /// The latest raw observation (stream time).
     pub last_obs: Observation,
     /// The LSTM state after the latest grid pose (once two grid poses were seen).
@@ -59,9 +60,10 @@ pub fn new_grid_poses(
 }
 
 impl TrackState {
-    pub fn new(model: &str, obs: Observation, now: Instant) -> Self {
+    pub fn new(model: &str, version: &std::sync::Arc<str>, obs: Observation, now: Instant) -> Self {
         TrackState {
             model: model.into(),
+            version: version.clone(),
             last_obs: obs,
             warm: None,
             ring: VecDeque::new(),

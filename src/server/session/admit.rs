@@ -8,6 +8,7 @@ use tokio::time::Instant;
 
 use super::{Job, MAX_TRACK_ID_BYTES, Session, error};
 use crate::server::options::Options;
+use crate::server::registry::ServedModel;
 use crate::server::track::{TrackState, new_grid_poses};
 use crate::server::validate::{bad_pose, rewarm_history};
 use tpose_api as api;
@@ -21,13 +22,11 @@ impl Session {
         &mut self,
         req: &api::TrackRequest,
         opts: &Options,
+        model: &ServedModel,
         now: Instant,
         results: &mut [api::TrackResult],
     ) -> Vec<Job> {
         let cfg = &self.state.cfg;
-        let Some(model) = self.state.registry.get(Some(&opts.model)) else {
-            return Vec::new();
-        };
         let dt = model.meta().dt;
         let min_step = 0.2 * dt;
         let mut seen = HashSet::new();
@@ -133,7 +132,7 @@ impl Session {
                         feed.extend(g);
                         last = Some(*h);
                     }
-                    let track = TrackState::new(&opts.model, obs, now);
+                    let track = TrackState::new(&opts.model, &model.version, obs, now);
                     jobs.push(Job {
                         index: i,
                         id: o.track_id.clone(),
@@ -154,9 +153,12 @@ impl Session {
             );
             track.last_obs = obs;
             track.seen = now;
-            // A state of another model is rebuilt from the ring of grid poses.
-            let (start, feed) = if track.model != opts.model || track.warm.is_none() {
+            // A state of another model, or of another version of it (a reload), is rebuilt from
+            // the ring of grid poses: what a fresh stream given that history would hold.
+            let other = track.model != opts.model || track.version != model.version;
+            let (start, feed) = if other || track.warm.is_none() {
                 track.model = opts.model.clone();
+                track.version = model.version.clone();
                 track.warm = None;
                 let mut all: Vec<Pose> = track.ring.iter().copied().collect();
                 track.ring.clear();

@@ -13,6 +13,7 @@ use tokio::time::Instant;
 use super::answer::response_bound;
 use super::options::Options;
 use super::quota::ClientUsage;
+use super::registry::Registry;
 use super::state::AppState;
 use super::track::TrackState;
 use super::validate::bad_time;
@@ -96,7 +97,7 @@ impl Session {
 
     /// A session counted against `client`'s quotas.
     pub fn for_client(state: Arc<AppState>, client: Arc<ClientUsage>) -> Self {
-        let defaults = Options::defaults(&state.cfg, &state.registry);
+        let defaults = Options::defaults(&state.cfg, &state.registry());
         let cancel = state.abandon.child_token();
         Session {
             client,
@@ -161,10 +162,19 @@ impl Session {
     /// The frame's options and the checks of the whole frame, before any work: its options,
     /// stamp, frame id, pose count, answer size and model rows. The error is the frame's.
     pub fn check(&self, req: &api::TrackRequest) -> Result<Options, api::Error> {
+        self.check_on(req, &self.state.registry())
+    }
+
+    /// As [`Session::check`], against the models of `registry`.
+    fn check_on(
+        &self,
+        req: &api::TrackRequest,
+        registry: &Registry,
+    ) -> Result<Options, api::Error> {
         let cfg = &self.state.cfg;
         let opts = self
             .defaults
-            .overlay(req.options.as_ref(), cfg, &self.state.registry)
+            .overlay(req.options.as_ref(), cfg, registry)
             .map_err(|m| error(Code::InvalidOptions, m))?;
         if req.frame_id.len() > MAX_FRAME_ID_BYTES {
             return Err(error(
@@ -230,12 +240,18 @@ impl Session {
             results: Vec::new(),
             frame_error: None,
         };
-        let opts = match self.check(&req) {
+        // The models of this frame, to its end: a reload meanwhile serves the next frame.
+        let registry = self.state.registry();
+        let opts = match self.check_on(&req, &registry) {
             Ok(o) => o,
             Err(e) => {
                 resp.frame_error = Some(e);
                 return resp;
             }
+        };
+        let Some(model) = registry.get(Some(&opts.model)).cloned() else {
+            resp.frame_error = Some(error(Code::InvalidOptions, "no such model"));
+            return resp;
         };
         let rows = if predict {
             frame_rows(&req, &opts)
@@ -261,8 +277,8 @@ impl Session {
                 result: None,
             })
             .collect();
-        let jobs = self.admit(&req, &opts, now, &mut resp.results);
-        self.run(jobs, &opts, predict, &mut resp.results);
+        let jobs = self.admit(&req, &opts, &model, now, &mut resp.results);
+        self.run(jobs, &opts, &model, predict, &mut resp.results);
         for r in &resp.results {
             if let Some(api::track_result::Result::Error(e)) = &r.result {
                 let code = Code::try_from(e.code).map_or("unknown", |c| c.as_str_name());

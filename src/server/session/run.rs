@@ -6,6 +6,7 @@ use crate::server::answer::prediction;
 use crate::server::batch::BatchKey;
 use crate::server::metrics::Timed;
 use crate::server::options::Options;
+use crate::server::registry::ServedModel;
 use crate::server::schedule::MAX_ROWS_PER_TURN;
 use tpose_api as api;
 use tpose_api::error::Code;
@@ -23,12 +24,10 @@ impl Session {
         &mut self,
         mut jobs: Vec<Job>,
         opts: &Options,
+        model: &ServedModel,
         predict: bool,
         results: &mut [api::TrackResult],
     ) {
-        let Some(model) = self.state.registry.get(Some(&opts.model)).cloned() else {
-            return;
-        };
         let meta = model.meta();
         // Every part of every step waits for this client's turn on a core.
         let cores = self
@@ -134,6 +133,7 @@ impl Session {
             let key = BatchKey {
                 client: self.client.name.clone(),
                 model: model.name.clone(),
+                version: model.version.clone(),
                 horizon: ro.horizon,
                 mode: ro.mode,
             };
@@ -148,7 +148,7 @@ impl Session {
                 for ((&j, r), w) in ready.iter().zip(rolled).zip(&warm) {
                     let speed = last_speed(w.recent.as_slice());
                     let class = (speed, w.smooth);
-                    let p = prediction(&model.name, meta, jobs[j].track.grid_steps, class, r, opts);
+                    let p = prediction(model, jobs[j].track.grid_steps, class, r, opts);
                     results[jobs[j].index].result = Some(if finite_prediction(&p) {
                         api::track_result::Result::Prediction(p)
                     } else {
