@@ -1,4 +1,4 @@
-//! Compiles the repository's `proto/tpose/v1/tpose.proto` with the vendored protoc (no system protoc needed) and
+//! Compiles the repository's `proto/tpose/v1/tpose.proto` and `log.proto` with the vendored protoc (no system protoc needed) and
 //! keeps the file descriptor set for server reflection.
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -7,7 +7,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = std::path::PathBuf::from(std::env::var("OUT_DIR")?);
     tonic_prost_build::configure()
         .file_descriptor_set_path(out.join("tpose_descriptor.bin"))
-        .compile_with_config(config, &["../proto/tpose/v1/tpose.proto"], &["../proto"])?;
+        .compile_with_config(
+            config,
+            &[
+                "../proto/tpose/v1/tpose.proto",
+                "../proto/tpose/v1/log.proto",
+            ],
+            &["../proto"],
+        )?;
     println!("cargo:rerun-if-changed=../proto/tpose/v1/tpose.proto");
+    println!("cargo:rerun-if-changed=../proto/tpose/v1/log.proto");
     Ok(())
 }

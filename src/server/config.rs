@@ -108,6 +108,8 @@ pub struct ServerConfig {
     pub auth: Auth,
     /// Per-client quotas (`[quotas]`: default, clients.NAME).
     pub quotas: Quotas,
+    /// The deployment log (`[log]`: dir, rotation, disk bound, retention); off by default.
+    pub log: tpose_deploylog::LogConfig,
     /// Default prediction options.
     pub horizon_steps: usize,
     pub samples: usize,
@@ -161,10 +163,11 @@ impl Default for ServerConfig {
             tls: Tls::default(),
             auth: Auth::default(),
             quotas: Quotas::default(),
+            log: tpose_deploylog::LogConfig::default(),
             horizon_steps: 12,
             samples: 20,
             track_ttl_s: 10.0,
-            max_gap_s: 2.0,
+            max_gap_s: tpose_core::data::MAX_GAP_S,
             session_idle_s: 60.0,
             send_timeout_s: 10.0,
             ring_len: 40,
@@ -332,6 +335,9 @@ impl ServerConfig {
             ));
         }
         if let Err(m) = self.quotas.validate() {
+            return bad(m);
+        }
+        if let Err(m) = self.log.validate() {
             return bad(m);
         }
         if let Err(e) = tpose_core::model::kernels::Kernels::parse(&self.kernels) {

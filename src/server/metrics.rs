@@ -41,6 +41,10 @@ pub struct Metrics {
     pub model_reloads: IntCounterVec,
     /// 1 for the version of each model that serves now.
     pub model_version: IntGaugeVec,
+    /// Frames of the deployment log by result (`written`, `dropped`: queue full, `failed`).
+    pub log_frames: IntCounterVec,
+    /// Deployment log files deleted for the disk bound or the retention.
+    pub log_files_deleted: IntCounter,
 }
 
 fn must<T>(r: prometheus::Result<T>) -> T {
@@ -162,8 +166,21 @@ impl Metrics {
             ),
             &["model", "version"],
         ));
+        let log_frames = must(IntCounterVec::new(
+            Opts::new(
+                "tpose_log_frames_total",
+                "frames of the deployment log by result (written, dropped: queue full, failed)",
+            ),
+            &["result"],
+        ));
+        let log_files_deleted = must(IntCounter::new(
+            "tpose_log_files_deleted_total",
+            "deployment log files deleted for the disk bound or the retention",
+        ));
         for m in [
             Box::new(requests.clone()) as Box<dyn prometheus::core::Collector>,
+            Box::new(log_frames.clone()),
+            Box::new(log_files_deleted.clone()),
             Box::new(model_reloads.clone()),
             Box::new(model_version.clone()),
             Box::new(client_sessions.clone()),
@@ -206,6 +223,18 @@ impl Metrics {
             client_refused,
             model_reloads,
             model_version,
+            log_frames,
+            log_files_deleted,
+        }
+    }
+
+    /// The deployment log's counters, as these metrics.
+    pub fn log_counters(&self) -> tpose_deploylog::LogCounters {
+        tpose_deploylog::LogCounters {
+            written: self.log_frames.with_label_values(&["written"]),
+            dropped: self.log_frames.with_label_values(&["dropped"]),
+            failed: self.log_frames.with_label_values(&["failed"]),
+            deleted: self.log_files_deleted.clone(),
         }
     }
 

@@ -217,7 +217,7 @@ pub async fn serve(
         );
     let cancelled = state.shutdown.clone();
     tokio::pin!(server);
-    tokio::select! {
+    let served = tokio::select! {
         r = &mut server => r.map_err(|e| Error::Inference(format!("server: {e}"))),
         _ = async { cancelled.cancelled().await; tokio::time::sleep(grace).await } => {
             tracing::warn!("grace period over: stopping with streams still open");
@@ -225,5 +225,16 @@ pub async fn serve(
             state.abandon.cancel();
             Ok(())
         }
+    };
+    // The log's queued frames are written and its file closed with its summary.
+    if state.log.is_some() {
+        let s = state.clone();
+        let _ = tokio::task::spawn_blocking(move || {
+            if let Some(log) = &s.log {
+                log.close();
+            }
+        })
+        .await;
     }
+    served
 }

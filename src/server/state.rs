@@ -43,6 +43,8 @@ pub struct AppState {
     pub tokens: Arc<Tokens>,
     /// What each client holds against its quota.
     pub quotas: QuotaBook,
+    /// The deployment log (`log.dir`), when on.
+    pub log: Option<tpose_deploylog::DeployLog>,
 }
 
 impl AppState {
@@ -70,7 +72,15 @@ impl AppState {
         let tokens = Arc::new(cfg.auth.tokens()?);
         let metrics = Arc::new(Metrics::new());
         let models = Models::new(registry, &metrics);
+        let log = if cfg.log.enabled() {
+            let log = tpose_deploylog::DeployLog::start(&cfg.log, &replica, metrics.log_counters())
+                .map_err(|e| Error::InvalidArgument(format!("log.dir: {e}")))?;
+            Some(log)
+        } else {
+            None
+        };
         Ok(Arc::new(AppState {
+            log,
             models,
             tokens,
             quotas: QuotaBook::new(cfg.quotas.clone(), metrics.clone()),

@@ -13,6 +13,7 @@ mod balance;
 mod batch;
 mod checkpoint;
 mod config;
+pub mod data;
 mod loss;
 mod net;
 pub mod plot;
@@ -75,6 +76,9 @@ pub struct TrainJob<'a> {
     pub data_files: Vec<tpose_core::model::DataFile>,
     pub checkpoint: Option<PathBuf>,
     pub resume: bool,
+    /// Fine-tune: start from these weights (instead of a random init) with this feature spec
+    /// (the init model's, with its normalisation kept or refitted on `train`).
+    pub init: Option<(LstmWeights, FeatureSpec)>,
 }
 
 /// A progress report.
@@ -141,11 +145,14 @@ pub fn train(
     cfg.validate(job.train.absolute_time)?;
     let augment = cfg.augment(LoadOptions::default().standstill_speed * job.train.dt);
     let dt = job.train.dt;
-    let mut spec = FeatureSpec::new(cfg.variant, cfg.position_mode, cfg.utc_offset_s)
-        .with_base_window(cfg.base_window)
-        .with_base_gate(cfg.base_gate)
-        .fit(&job.train.tracks);
-    if cfg.isotropic_norm {
+    let mut spec = match &job.init {
+        Some((_, spec)) => spec.clone(),
+        None => FeatureSpec::new(cfg.variant, cfg.position_mode, cfg.utc_offset_s)
+            .with_base_window(cfg.base_window)
+            .with_base_gate(cfg.base_gate)
+            .fit(&job.train.tracks),
+    };
+    if cfg.isotropic_norm && job.init.is_none() {
         spec = spec.isotropic();
     }
     let m = spec.min_history();
@@ -189,7 +196,10 @@ pub fn train(
                 .unwrap_or_else(|| WeightAverage::new(cfg.weight_average)),
         ),
         None => {
-            let w = init_weights(spec.dim(), cfg.hidden, cfg.layers, cfg.seed);
+            let w = match &job.init {
+                Some((w, _)) => w.clone(),
+                None => init_weights(spec.dim(), cfg.hidden, cfg.layers, cfg.seed),
+            };
             let average = WeightAverage::new(cfg.weight_average);
             (w.clone(), w, 0, f64::INFINITY, Vec::new(), average)
         }

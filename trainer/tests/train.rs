@@ -51,6 +51,7 @@ fn job<'a>(train_ds: &'a Dataset, val: &'a Dataset) -> TrainJob<'a> {
         data_files: Vec::new(),
         checkpoint: None,
         resume: false,
+        init: None,
     }
 }
 

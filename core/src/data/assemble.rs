@@ -57,7 +57,7 @@ pub(crate) fn assemble(
         g.push((row.line, row.obs));
     }
 
-    let max_gap = opts.max_gap_steps * dt * (1.0 + 1e-6);
+    let max_gap = opts.max_gap_s * (1.0 + 1e-6);
     let min_step = opts.standstill_speed * dt;
     for key in order {
         let obs: Vec<Observation> = groups

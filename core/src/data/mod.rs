@@ -3,7 +3,7 @@
 //!
 //! The pipeline is the same for every format: a reader turns lines into raw observations keyed by
 //! person ([`rows::FileRows`]); [`assemble`] groups them per person, refuses time going backwards,
-//! splits at gaps longer than `max_gap_steps`·Δt, resamples onto the grid and derives the heading
+//! splits at gaps longer than `max_gap_s` (the server's rule, in seconds), resamples onto the grid and derives the heading
 //! from motion where the format has none.
 
 mod assemble;
@@ -20,7 +20,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
-use crate::track::Track;
+use crate::track::{Observation, Track};
 
 /// The file formats tpose reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -83,6 +83,10 @@ impl fmt::Display for Format {
     }
 }
 
+/// The gap (seconds) past which a track restarts: the loaders' default and the server's
+/// `max_gap_s` default, one rule for training, evaluation and serving.
+pub const MAX_GAP_S: f64 = 2.0;
+
 /// How raw files become tracks.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LoadOptions {
@@ -92,8 +96,9 @@ pub struct LoadOptions {
     pub fps: Option<f64>,
     /// Below this speed (m/s) a person counts as standing and keeps the last heading.
     pub standstill_speed: f64,
-    /// A gap longer than this many steps splits a track.
-    pub max_gap_steps: f64,
+    /// A gap longer than this (seconds) splits a track: the server's `max_gap_s`, so that
+    /// training, evaluation and serving cut tracks at the same gaps whatever the step.
+    pub max_gap_s: f64,
 }
 
 impl Default for LoadOptions {
@@ -102,7 +107,7 @@ impl Default for LoadOptions {
             dt: None,
             fps: None,
             standstill_speed: 0.2,
-            max_gap_steps: 2.0,
+            max_gap_s: MAX_GAP_S,
         }
     }
 }
@@ -114,7 +119,7 @@ pub struct LoadReport {
     pub rows: usize,
     /// Rows skipped, by reason.
     pub skipped_rows: BTreeMap<String, usize>,
-    /// Tracks cut in two at a gap longer than `max_gap_steps`.
+    /// Tracks cut in two at a gap longer than `max_gap_s`.
     pub gap_splits: usize,
     /// Track pieces dropped because they cover fewer than two grid points.
     pub short_pieces: usize,
@@ -203,6 +208,31 @@ pub fn read_text(
     report.files += 1;
     assemble::assemble(rows, dt, opts, report, tracks)?;
     Ok(absolute_time)
+}
+
+/// Tracks from observations that another reader decoded (the deployment log's MCAP files):
+/// `rows` are `(person key, observation)` in time order per person, `skipped` what that reader
+/// dropped and why. They go through the same grouping, gap, resampling and heading rules as
+/// every file format; ids are `<stem of path>#<key>`.
+pub fn assemble_observations(
+    path: &Path,
+    rows: impl IntoIterator<Item = (String, Observation)>,
+    skipped: &BTreeMap<String, usize>,
+    dt: f64,
+    opts: &LoadOptions,
+    report: &mut LoadReport,
+    tracks: &mut Vec<Track>,
+) -> Result<()> {
+    let mut file = rows::FileRows::new(path, true);
+    for (line, (key, obs)) in rows.into_iter().enumerate() {
+        file.push(key, line + 1, obs);
+    }
+    for (why, n) in skipped {
+        *file.skipped.entry(why.clone()).or_insert(0) += n;
+        file.lines += n;
+    }
+    report.files += 1;
+    assemble::assemble(file, dt, opts, report, tracks)
 }
 
 fn dataset_name(path: &Path) -> String {

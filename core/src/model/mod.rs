@@ -7,6 +7,7 @@
 //! `(μx, μy, σx = exp(·), σy = exp(·), ρ = tanh(·), qz, qw)`. Gate order i, f, g, o.
 
 mod export;
+mod import;
 pub mod kernels;
 mod meta;
 mod plans;
@@ -16,6 +17,7 @@ mod tract_step;
 mod weights;
 
 pub use export::{export_onnx, onnx_bytes, rewrite_meta};
+pub use import::import_onnx;
 pub use meta::{DataFile, META_VERSION, ModelMeta, ValidationMetrics};
 pub use plans::{EXACT_BATCHES, PlanChoice, Products, WHOLE_PRODUCTS_BELOW};
 pub use split::{Cores, SplitStep, Unscheduled};

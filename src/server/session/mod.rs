@@ -13,7 +13,7 @@ use tokio::time::Instant;
 use super::answer::response_bound;
 use super::options::Options;
 use super::quota::ClientUsage;
-use super::registry::Registry;
+use super::registry::{Registry, ServedModel};
 use super::state::AppState;
 use super::track::TrackState;
 use super::validate::bad_time;
@@ -68,6 +68,9 @@ fn error(code: Code, message: impl Into<String>) -> api::Error {
 #[derive(Debug)]
 pub struct Session {
     state: Arc<AppState>,
+    /// An opaque id of this stream in the deployment log: random, so it says nothing of the
+    /// client or its address.
+    id: String,
     /// The client whose quotas this session counts against.
     client: Arc<ClientUsage>,
     tracks: HashMap<String, TrackState>,
@@ -100,6 +103,7 @@ impl Session {
         let defaults = Options::defaults(&state.cfg, &state.registry());
         let cancel = state.abandon.child_token();
         Session {
+            id: format!("{:032x}", rand::random::<u128>()),
             client,
             state,
             tracks: HashMap::new(),
@@ -140,10 +144,12 @@ impl Session {
     ) -> api::TrackResponse {
         let before = self.tracks.len();
         let (frame_id, stamp) = (req.frame_id.clone(), req.stamp);
+        let received = std::time::SystemTime::now();
+        let mut answered_by = None;
         // A panic inside inference ends this frame, not the stream: the tracks it took out of
         // the session are not put back, the others keep their state from before the frame.
         let resp = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            self.process_inner(req, now, predict)
+            self.process_inner(&req, now, predict, &mut answered_by)
         }))
         .unwrap_or_else(|_| api::TrackResponse {
             frame_id: echoed(&frame_id),
@@ -156,6 +162,22 @@ impl Session {
         });
         self.set_tracks_gauge(before);
         log_errors(&resp);
+        if let Some(log) = &self.state.log {
+            let (model, model_version) = answered_by
+                .map(|m: Arc<ServedModel>| (m.name.clone(), m.version.to_string()))
+                .unwrap_or_default();
+            log.record(api::LoggedFrame {
+                session: self.id.clone(),
+                client: self.client.name.to_string(),
+                received_unix_s: received
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(0.0, |d| d.as_secs_f64()),
+                replica: self.state.replica.clone(),
+                model,
+                model_version,
+                frame: Some(req),
+            });
+        }
         resp
     }
 
@@ -228,9 +250,10 @@ impl Session {
 
     fn process_inner(
         &mut self,
-        req: api::TrackRequest,
+        req: &api::TrackRequest,
         now: Instant,
         predict: bool,
+        answered_by: &mut Option<Arc<ServedModel>>,
     ) -> api::TrackResponse {
         let first = self.frames == 0;
         self.frames += 1;
@@ -242,7 +265,7 @@ impl Session {
         };
         // The models of this frame, to its end: a reload meanwhile serves the next frame.
         let registry = self.state.registry();
-        let opts = match self.check_on(&req, &registry) {
+        let opts = match self.check_on(req, &registry) {
             Ok(o) => o,
             Err(e) => {
                 resp.frame_error = Some(e);
@@ -253,10 +276,11 @@ impl Session {
             resp.frame_error = Some(error(Code::InvalidOptions, "no such model"));
             return resp;
         };
+        *answered_by = Some(model.clone());
         let rows = if predict {
-            frame_rows(&req, &opts)
+            frame_rows(req, &opts)
         } else {
-            fed_rows(&req)
+            fed_rows(req)
         };
         if let Err(m) = self.client.charge(rows) {
             resp.frame_error = Some(error(Code::LimitExceeded, m));
@@ -277,7 +301,7 @@ impl Session {
                 result: None,
             })
             .collect();
-        let jobs = self.admit(&req, &opts, &model, now, &mut resp.results);
+        let jobs = self.admit(req, &opts, &model, now, &mut resp.results);
         self.run(jobs, &opts, &model, predict, &mut resp.results);
         for r in &resp.results {
             if let Some(api::track_result::Result::Error(e)) = &r.result {

@@ -5,10 +5,11 @@ use std::path::PathBuf;
 
 use clap::Args;
 use tpose_core::Result;
+use tpose_core::data::LoadOptions;
 use tpose_core::data::split::{Part, split_by_person};
-use tpose_core::data::{Format, LoadOptions};
 use tpose_core::eval::{EvalOptions, evaluate};
 use tpose_core::predictor::LstmPredictor;
+use tpose_train::data::{DataFormat, LogPart, load_all};
 
 use crate::json;
 
@@ -19,9 +20,9 @@ pub struct CalibrateArgs {
     /// Validation data: files or folders (repeatable). Never the test scenes.
     #[arg(long, required = true)]
     data: Vec<PathBuf>,
-    /// eth-ucy | atc | trajnet | lcas-csv | csv; detected when left out.
-    #[arg(long, value_parser = Format::parse)]
-    format: Option<Format>,
+    /// eth-ucy | atc | trajnet | lcas-csv | csv | mcap (a deployment log); detected when left out.
+    #[arg(long, value_parser = DataFormat::parse)]
+    format: Option<DataFormat>,
     /// Keep only the held-out persons of a split by person (as `train --val-fraction` makes it).
     #[arg(long)]
     val_fraction: Option<f64>,
@@ -43,7 +44,7 @@ pub fn run_calibrate(a: &CalibrateArgs) -> Result<()> {
         dt: Some(meta.dt),
         ..LoadOptions::default()
     };
-    let mut ds = tpose_core::data::load_all(&a.data, a.format, &load_opts)?;
+    let mut ds = load_all(&a.data, a.format, &load_opts, LogPart::Older)?;
     if let Some(f) = a.val_fraction {
         ds.tracks = split_by_person(ds.tracks, f, Part::Val);
     }

@@ -4,11 +4,12 @@
 use std::path::PathBuf;
 
 use clap::Args;
+use tpose_core::data::LoadOptions;
 use tpose_core::data::split::{Part, split_by_person};
-use tpose_core::data::{Format, LoadOptions};
 use tpose_core::eval::{EvalOptions, benchmark_eth_ucy, evaluate};
 use tpose_core::predictor;
 use tpose_core::{Error, Result, data_root};
+use tpose_train::data::{DataFormat, LogPart, load_all};
 
 use crate::json;
 
@@ -18,9 +19,9 @@ pub struct EvalArgs {
     /// --benchmark eth-ucy: the eth-ucy folder (default $TPOSE_DATA/eth-ucy).
     #[arg(long)]
     data: Vec<PathBuf>,
-    /// eth-ucy | atc | trajnet | lcas-csv | csv; detected from the files when left out.
-    #[arg(long, value_parser = Format::parse)]
-    format: Option<Format>,
+    /// eth-ucy | atc | trajnet | lcas-csv | csv | mcap (a deployment log); detected from the files when left out.
+    #[arg(long, value_parser = DataFormat::parse)]
+    format: Option<DataFormat>,
     /// Observed steps per window.
     #[arg(long, default_value_t = 8)]
     obs: usize,
@@ -115,7 +116,7 @@ pub fn run_eval(a: &EvalArgs) -> Result<()> {
                     "--data is required (or --benchmark eth-ucy)".into(),
                 ));
             }
-            let mut ds = tpose_core::data::load_all(&a.data, a.format, &load_opts)?;
+            let mut ds = load_all(&a.data, a.format, &load_opts, LogPart::All)?;
             if let Some(f) = a.val_fraction {
                 let part = if a.part == "train" {
                     Part::Train

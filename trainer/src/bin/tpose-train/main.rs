@@ -1,9 +1,11 @@
 //! `tpose-train`: the offline program. `eval` scores a predictor on real trajectories, `train`
 //! learns and exports a model, `calibrate` fits a model's probability regions on validation,
-//! `relabel` rewrites what a model records of its data, `info` prints a model's metadata.
+//! `relabel` rewrites what a model records of its data, `compare` and `promote` decide on and
+//! install a model trained from a deployment log, `info` prints a model's metadata.
 //! One file per command: its arguments and what it runs.
 
 mod calibrate;
+mod compare;
 mod eval;
 mod relabel;
 mod train;
@@ -16,6 +18,7 @@ use tpose_core::predictor::LstmPredictor;
 use tpose_core::{Error, Result};
 
 use calibrate::CalibrateArgs;
+use compare::CompareArgs;
 use eval::EvalArgs;
 use train::TrainArgs;
 
@@ -48,6 +51,16 @@ enum Command {
         #[arg(required = true)]
         models: Vec<PathBuf>,
     },
+    /// Score a candidate model against the current one on the most recent part of a
+    /// deployment log and say whether it may replace it (exit 0: it may; 3: keep the current).
+    Compare(CompareArgs),
+    /// Replace a served model file atomically with a candidate (after checking it loads).
+    Promote {
+        /// The new model.
+        candidate: PathBuf,
+        /// The file the server serves (its watch or SIGHUP picks the new one up).
+        target: PathBuf,
+    },
     /// Print a model file's metadata as JSON (after checking it loads in tract).
     Info {
         /// The ONNX model.
@@ -72,6 +85,12 @@ fn main() -> ExitCode {
         Command::Train(a) => train::run_train(a),
         Command::Calibrate(a) => calibrate::run_calibrate(a),
         Command::Relabel { models } => relabel::run_relabel(models),
+        Command::Compare(a) => match compare::run_compare(a) {
+            Ok(true) => Ok(()),
+            Ok(false) => return ExitCode::from(3),
+            Err(e) => Err(e),
+        },
+        Command::Promote { candidate, target } => compare::run_promote(candidate, target),
         Command::Info { model } => LstmPredictor::load(model)
             .and_then(|p| json(p.meta()))
             .map(|j| println!("{j}")),

@@ -5,10 +5,11 @@ use std::path::PathBuf;
 
 use clap::Args;
 use tpose_core::data::split::{Part, split_by_person};
-use tpose_core::data::{Format, LoadOptions, load};
+use tpose_core::data::{LoadOptions, load};
 use tpose_core::features::{PositionMode, Variant};
 use tpose_core::model::export_onnx;
 use tpose_core::{Result, data_root};
+use tpose_train::data::{DataFormat, LogPart, load_all};
 use tpose_train::provenance::{describe, digests};
 use tpose_train::{Progress, TrainConfig, TrainJob};
 
@@ -19,9 +20,18 @@ pub struct TrainArgs {
     /// Training data: files or folders (repeat the flag to join several).
     #[arg(long, required = true)]
     data: Vec<PathBuf>,
-    /// eth-ucy | atc | trajnet | lcas-csv | csv; detected when left out.
-    #[arg(long, value_parser = Format::parse)]
-    format: Option<Format>,
+    /// eth-ucy | atc | trajnet | lcas-csv | csv | mcap (a deployment log: all but its most
+    /// recent 20 % by time); detected when left out.
+    #[arg(long, value_parser = DataFormat::parse)]
+    format: Option<DataFormat>,
+    /// Fine-tune this model (its weights, layers, feature spec) instead of starting from
+    /// random weights.
+    #[arg(long)]
+    init: Option<PathBuf>,
+    /// With --init: refit the input normalisation on --data (default: keep the model's, which
+    /// its weights were trained with).
+    #[arg(long)]
+    refit_norm: bool,
     /// Validation data (repeatable); without it, --val-fraction of the persons of --data.
     #[arg(long)]
     val: Vec<PathBuf>,
@@ -150,7 +160,16 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
         fps: a.fps,
         ..LoadOptions::default()
     };
-    let data = tpose_core::data::load_all(&a.data, a.format, &load_opts)?;
+    let init = match &a.init {
+        Some(p) => Some(tpose_core::model::import_onnx(p)?),
+        None => None,
+    };
+    // A fine-tuned model keeps its model's step.
+    let load_opts = LoadOptions {
+        dt: init.as_ref().map(|(_, m)| m.dt).or(a.dt),
+        ..load_opts
+    };
+    let data = load_all(&a.data, a.format, &load_opts, LogPart::Older)?;
     let root = data_root();
     let (train, val, split) = if a.val.is_empty() {
         let split = format!(
@@ -163,13 +182,14 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
         va.tracks = split_by_person(va.tracks, a.val_fraction, Part::Val);
         (tr, va, split)
     } else {
-        let val = tpose_core::data::load_all(
+        let val = load_all(
             &a.val,
             a.format,
             &LoadOptions {
                 dt: Some(data.dt),
                 ..load_opts
             },
+            LogPart::Older,
         )?;
         let split = format!("validation: {}", describe(&a.val, &root));
         (data, val, split)
@@ -193,7 +213,7 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
         &[a.data.clone(), a.extra_train.clone(), a.val.clone()].concat(),
         &root,
     )?;
-    let cfg = TrainConfig {
+    let mut cfg = TrainConfig {
         variant: a.variant,
         position_mode: a.position_mode,
         utc_offset_s: (a.utc_offset_hours * 3600.0).round() as i32,
@@ -228,6 +248,24 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
         weight_average: a.weight_average,
         ..TrainConfig::default()
     };
+    // Fine-tuning: the init model's architecture and features, its normalisation kept (its
+    // weights were trained on inputs scaled so) unless --refit-norm.
+    let init = init.map(|(w, meta)| {
+        let f = &meta.features;
+        cfg.variant = f.variant;
+        cfg.position_mode = f.position_mode;
+        cfg.utc_offset_s = f.utc_offset_s;
+        cfg.base_window = f.base_window;
+        cfg.base_gate = f.base_gate;
+        cfg.layers = w.layers;
+        cfg.hidden = w.hidden;
+        let spec = if a.refit_norm {
+            f.clone().fit(&train.tracks)
+        } else {
+            f.clone()
+        };
+        (w, spec)
+    });
     let checkpoint = a
         .checkpoint
         .clone()
@@ -249,6 +287,7 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
         data_files,
         checkpoint: Some(checkpoint),
         resume: a.resume,
+        init,
     };
     let bar = indicatif::ProgressBar::new(0);
     if a.quiet {
