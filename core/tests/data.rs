@@ -13,7 +13,9 @@ use tpose_core::windows::windows;
 /// An independent count of (tracks, 8+12 windows) for frame-numbered data: per person, frames in
 /// file order, pieces split where consecutive frames are more than `2 * step` apart, each piece
 /// covering (last − first) / step + 1 grid points.
-fn count_frames(groups: BTreeMap<String, Vec<i64>>, step: i64) -> (usize, usize) {
+/// Tracks and 8 → 12 windows of frame-numbered groups at `step` frames per grid step, split
+/// where two frames are more than `max_gap` frames apart (the loaders' 2 s).
+fn count_frames(groups: BTreeMap<String, Vec<i64>>, step: i64, max_gap: i64) -> (usize, usize) {
     let (mut tracks, mut wins) = (0, 0);
     for frames in groups.values() {
         let mut start = frames[0];
@@ -26,7 +28,7 @@ fn count_frames(groups: BTreeMap<String, Vec<i64>>, step: i64) -> (usize, usize)
             }
         };
         for &f in &frames[1..] {
-            if f - prev > 2 * step {
+            if f - prev > max_gap {
                 close(start, prev);
                 start = f;
             }
@@ -57,7 +59,7 @@ fn every_eth_ucy_file_loads_with_the_independent_counts() {
     for file in files {
         let ds = load(&file, None, &LoadOptions::default()).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(ds.format, Format::EthUcy);
-        let (tracks, wins) = count_frames(eth_groups(&file), 10);
+        let (tracks, wins) = count_frames(eth_groups(&file), 10, 50);
         assert_eq!(ds.tracks.len(), tracks, "{}", file.display());
         assert_eq!(windows(&ds.tracks, 8, 12).len(), wins, "{}", file.display());
         assert!(
@@ -149,7 +151,7 @@ fn lcas_trajnet_loads_with_the_independent_counts() {
         }
     }
     assert_eq!(scenes, 589);
-    let (tracks, wins) = count_frames(g, 1);
+    let (tracks, wins) = count_frames(g, 1, 5);
     let ds = load(&path, None, &LoadOptions::default()).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(ds.format, Format::Trajnet);
     assert!((ds.dt - 0.4).abs() < 1e-12);
@@ -289,7 +291,8 @@ fn bad_input_names_the_file_and_line_or_is_counted() {
     let p = write(
         dir.path(),
         "nan.txt",
-        "0\t1\t0.0\t0.0\n10\t1\tnan\t0.0\n20\t1\t0.8\tinf\n30\t1\t1.2\t0.0\n40\t1\t1.6\t0.0\n",
+        "0\t1\t0.0\t0.0\n10\t1\tnan\t0.0\n20\t1\t0.8\tinf\n30\t1\t1.2\t0.0\n40\t1\t1.6\t0.0\n\
+         80\t1\t3.2\t0.0\n160\t1\t6.4\t0.0\n170\t1\t6.8\t0.0\n",
     );
     let ds = load(&p, None, &LoadOptions::default()).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(
@@ -301,9 +304,11 @@ fn bad_input_names_the_file_and_line_or_is_counted() {
             .to_string()
             .contains("skipped 2 rows: NaN or infinite value")
     );
-    // Frames 0 → 30 are 3 steps apart: a split, a one-point piece dropped (counted), frames 30-40 kept.
+    // The gap rule is in seconds (2 s, the server's): frames 0 → 30 (1.2 s) and 40 → 80 (1.6 s)
+    // are bridged, 0-80 is one track of 9 grid points; 80 → 160 (3.2 s) splits, 160-170 is a
+    // second track.
     assert_eq!(ds.report.gap_splits, 1);
-    assert_eq!(ds.report.short_pieces, 1);
-    assert_eq!(ds.tracks.len(), 1);
-    assert_eq!(ds.tracks[0].len(), 2);
+    assert_eq!(ds.report.short_pieces, 0);
+    assert_eq!(ds.tracks.len(), 2);
+    assert_eq!((ds.tracks[0].len(), ds.tracks[1].len()), (9, 2));
 }

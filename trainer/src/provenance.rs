@@ -48,7 +48,12 @@ pub fn describe(paths: &[PathBuf], root: &Path) -> String {
 pub fn digests(paths: &[PathBuf], root: &Path) -> Result<Vec<DataFile>> {
     let mut out = Vec::new();
     for p in paths {
-        for f in data_files(p)? {
+        // A deployment log's MCAP files, else the text formats' data files.
+        let files = match tpose_deploylog::read::log_files(p) {
+            Ok(logs) if data_files(p).is_err() => logs,
+            _ => data_files(p)?,
+        };
+        for f in files {
             out.push(DataFile {
                 path: relative_name(&f, root),
                 sha256: sha256_file(&f)?,
