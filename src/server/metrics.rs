@@ -1,8 +1,8 @@
 //! Prometheus metrics of the service (served as text by `http.rs`, on their own port).
 
 use prometheus::{
-    Encoder, Histogram, HistogramOpts, IntCounter, IntCounterVec, IntGauge, IntGaugeVec, Opts,
-    Registry, TextEncoder,
+    Encoder, Histogram, HistogramOpts, HistogramVec, IntCounter, IntCounterVec, IntGauge,
+    IntGaugeVec, Opts, Registry, TextEncoder,
 };
 use tpose_core::error::Result;
 use tpose_core::model::{BatchState, StepModel, StepOutput};
@@ -45,6 +45,13 @@ pub struct Metrics {
     pub log_frames: IntCounterVec,
     /// Deployment log files deleted for the disk bound or the retention.
     pub log_files_deleted: IntCounter,
+    /// Live accuracy (`accuracy`): the realized error of the mean prediction (m) by model,
+    /// version and horizon (s), constant velocity's from the same history, and the truths that
+    /// fell inside the answered regions (`region`: 1sigma, 2sigma; the share is this over the
+    /// histogram's count).
+    pub realized_error: HistogramVec,
+    pub realized_error_cv: HistogramVec,
+    pub realized_inside: IntCounterVec,
 }
 
 fn must<T>(r: prometheus::Result<T>) -> T {
@@ -177,8 +184,33 @@ impl Metrics {
             "tpose_log_files_deleted_total",
             "deployment log files deleted for the disk bound or the retention",
         ));
+        let metres = vec![0.05, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 5.0];
+        let realized = |name: &str, help: &str| {
+            must(HistogramVec::new(
+                HistogramOpts::new(name, help).buckets(metres.clone()),
+                &["model", "version", "horizon"],
+            ))
+        };
+        let realized_error = realized(
+            "tpose_realized_error_m",
+            "distance of the mean prediction from where the person then was, by horizon (s)",
+        );
+        let realized_error_cv = realized(
+            "tpose_realized_error_cv_m",
+            "the same for constant velocity from the same history",
+        );
+        let realized_inside = must(IntCounterVec::new(
+            Opts::new(
+                "tpose_realized_inside_total",
+                "realized positions inside the answered 1sigma / 2sigma region",
+            ),
+            &["model", "version", "horizon", "region"],
+        ));
         for m in [
             Box::new(requests.clone()) as Box<dyn prometheus::core::Collector>,
+            Box::new(realized_error.clone()),
+            Box::new(realized_error_cv.clone()),
+            Box::new(realized_inside.clone()),
             Box::new(log_frames.clone()),
             Box::new(log_files_deleted.clone()),
             Box::new(model_reloads.clone()),
@@ -225,6 +257,9 @@ impl Metrics {
             model_version,
             log_frames,
             log_files_deleted,
+            realized_error,
+            realized_error_cv,
+            realized_inside,
         }
     }
 

@@ -3,6 +3,7 @@
 //! resolves, then drains: health NOT_SERVING, streams end with UNAVAILABLE after their in-flight
 //! frame, and the server stops within the grace period.
 
+pub mod accuracy;
 pub mod answer;
 pub mod auth;
 pub mod batch;

@@ -26,6 +26,8 @@ pub struct TrackState {
     pub grid_steps: u32,
     /// Wall time of the latest observation (for the idle TTL).
     pub seen: Instant,
+    /// Its predictions whose horizons are still open (live accuracy).
+    pub scores: super::accuracy::Scorebook,
 }
 
 /// Grid poses a new observation adds: the grid points in (last observation, new], interpolated
@@ -69,6 +71,7 @@ impl TrackState {
             ring: VecDeque::new(),
             grid_steps: 0,
             seen: now,
+            scores: Default::default(),
         }
     }
 

@@ -2,6 +2,7 @@
 //! every warm track's rollout in one batched call per step, and the states committed.
 
 use super::{Job, MIN_ROWS_PER_THREAD, Session, error, track_seed};
+use crate::server::accuracy;
 use crate::server::answer::prediction;
 use crate::server::batch::BatchKey;
 use crate::server::metrics::Timed;
@@ -98,6 +99,7 @@ impl Session {
         for job in &mut jobs {
             let feed = std::mem::take(&mut job.feed);
             job.track.push_grid(&feed, ring_len);
+            accuracy::score(&mut job.track, &self.state.metrics);
         }
         let ready: Vec<usize> = (0..jobs.len())
             .filter(|&j| !failed[j] && jobs[j].track.warm.is_some())
@@ -150,6 +152,7 @@ impl Session {
                     let class = (speed, w.smooth);
                     let p = prediction(model, jobs[j].track.grid_steps, class, r, opts);
                     results[jobs[j].index].result = Some(if finite_prediction(&p) {
+                        accuracy::record(&mut jobs[j].track, &p);
                         api::track_result::Result::Prediction(p)
                     } else {
                         api::track_result::Result::Error(error(
