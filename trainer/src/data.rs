@@ -53,6 +53,18 @@ pub fn load_all(
     opts: &LoadOptions,
     part: LogPart,
 ) -> Result<Dataset> {
+    load_hours(paths, format, opts, part, None)
+}
+
+/// As [`load_all`], keeping of a log only the tracks that begin in its first `hours` (by the
+/// frames' stamps): the learning curve's "hours of logged data".
+pub fn load_hours(
+    paths: &[PathBuf],
+    format: Option<DataFormat>,
+    opts: &LoadOptions,
+    part: LogPart,
+    hours: Option<f64>,
+) -> Result<Dataset> {
     let mcap = match format {
         Some(DataFormat::Mcap) => true,
         Some(DataFormat::Text(_)) => false,
@@ -96,6 +108,16 @@ pub fn load_all(
             },
             100.0 * LOG_RECENT_FRACTION
         );
+    }
+    if let Some(h) = hours {
+        let first = ds
+            .tracks
+            .iter()
+            .filter_map(|t| t.poses.first().map(|p| p.t))
+            .fold(f64::INFINITY, f64::min);
+        ds.tracks
+            .retain(|t| t.poses.first().is_some_and(|p| p.t < first + h * 3600.0));
+        ds.name = format!("{} (its first {h} h)", ds.name);
     }
     Ok(ds)
 }

@@ -9,7 +9,7 @@ use tpose_core::data::{LoadOptions, load};
 use tpose_core::features::{PositionMode, Variant};
 use tpose_core::model::export_onnx;
 use tpose_core::{Result, data_root};
-use tpose_train::data::{DataFormat, LogPart, load_all};
+use tpose_train::data::{DataFormat, LogPart, load_all, load_hours};
 use tpose_train::provenance::{describe, digests};
 use tpose_train::{Progress, TrainConfig, TrainJob};
 
@@ -32,6 +32,9 @@ pub struct TrainArgs {
     /// its weights were trained with).
     #[arg(long)]
     refit_norm: bool,
+    /// Of a deployment log, only the tracks that begin in its first H hours (a learning curve).
+    #[arg(long, value_name = "H")]
+    log_hours: Option<f64>,
     /// Validation data (repeatable); without it, --val-fraction of the persons of --data.
     #[arg(long)]
     val: Vec<PathBuf>,
@@ -169,7 +172,7 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
         dt: init.as_ref().map(|(_, m)| m.dt).or(a.dt),
         ..load_opts
     };
-    let data = load_all(&a.data, a.format, &load_opts, LogPart::Older)?;
+    let data = load_hours(&a.data, a.format, &load_opts, LogPart::Older, a.log_hours)?;
     let root = data_root();
     let (train, val, split) = if a.val.is_empty() {
         let split = format!(

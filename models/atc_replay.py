@@ -1,0 +1,112 @@
+"""Replays ATC hours through a running tpose server as a robot's tracker would stream them.
+
+Usage: atc_replay.py HOST:PORT ATC_FILE... [--hold-out 0.2] [--pace X]
+
+One Track stream per file (hour), each frame sent after the answer to the one before (the wall
+clock compressed; the frames keep ATC's own unix stamps). ATC's rows are 1 Hz per person but not
+aligned between persons: rows are grouped into frames of 0.1 s (a pose's time moves by at most
+0.05 s). Yaw is ATC's motion angle. A person's track is ended (`ended_track_ids`) in the frame
+after their last row. `--pace X`: frames at X times ATC's own rate instead of as fast as
+answered (a stream that stays open while a model is promoted). The persons held out (by the loaders' hash of `<file stem>#<person>`, the
+split of `tpose_core::data::split`) are not replayed. Prints one JSON line per file.
+"""
+import json
+import os
+import sys
+import time
+
+import grpc
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests", "py"))
+from tpose_stubs import pb, rpc  # noqa: E402
+
+
+def fnv1a(s):
+    h = 0xcbf29ce484222325
+    for b in s.encode():
+        h = ((h ^ b) * 0x100000001b3) & 0xFFFFFFFFFFFFFFFF
+    return h
+
+
+def frames(path, hold_out):
+    stem = os.path.splitext(os.path.basename(path))[0]
+    rows, last = {}, {}
+    cut = int(hold_out * 10000)
+    with open(path) as f:
+        for line in f:
+            v = line.strip().split(",")
+            if len(v) != 6:
+                continue
+            t, person, x, y, _speed, angle = float(v[0]), v[1], float(v[2]), float(v[3]), v[4], float(v[5])
+            tid = f"{stem}#{person}"
+            if fnv1a(tid) % 10000 < cut:
+                continue
+            b = round(t * 10)
+            per = rows.setdefault(b, {})
+            if tid not in per:  # one pose per person per frame
+                per[tid] = (x, y, angle)
+            last[tid] = b
+    ends = {}
+    for tid, b in last.items():
+        ends.setdefault(b + 1, []).append(tid)
+    keys = sorted(set(rows) | set(ends))
+    return [(k / 10.0, rows.get(k, {}), ends.get(k, [])) for k in keys]
+
+
+def replay(stub, path, hold_out, pace):
+    fr = frames(path, hold_out)
+    got = {"file": os.path.basename(path), "frames": len(fr), "poses": 0, "predicted": 0,
+           "errors": 0, "versions": set()}
+    import threading
+    answered = threading.Event()
+
+    def requests():
+        start = time.time()
+        for i, (stamp, poses, ended) in enumerate(fr):
+            if pace:
+                time.sleep(max(0.0, start + (stamp - fr[0][0]) / pace - time.time()))
+            req = pb.TrackRequest(stamp=stamp, ended_track_ids=ended)
+            if i == 0:
+                req.options.horizon_steps = 12
+                req.options.samples = 1
+                req.options.mode = pb.ROLLOUT_MODE_MEAN
+            for tid, (x, y, a) in poses.items():
+                req.poses.add(track_id=tid, x=x, y=y, yaw=a)
+            got["poses"] += len(poses)
+            yield req
+            answered.wait()
+            answered.clear()
+
+    t0 = time.time()
+    for resp in stub.Track(requests(), metadata=[("x-session-key", "atc-replay")]):
+        for r in resp.results:
+            kind = r.WhichOneof("result")
+            if kind == "prediction":
+                got["predicted"] += 1
+                got["versions"].add(r.prediction.model_version)
+            elif r.error.code not in (pb.Error.CODE_WARMING_UP, pb.Error.CODE_SKIPPED):
+                got["errors"] += 1
+        if resp.HasField("frame_error"):
+            got["errors"] += 1
+        answered.set()
+    got["seconds"] = round(time.time() - t0, 1)
+    got["versions"] = sorted(got["versions"])
+    return got
+
+
+def main():
+    args = sys.argv[1:]
+    opt = {"--hold-out": 0.2, "--pace": 0.0}
+    for k in opt:
+        if k in args:
+            i = args.index(k)
+            opt[k] = float(args[i + 1])
+            del args[i:i + 2]
+    addr, files = args[0], args[1:]
+    stub = rpc.PredictorStub(grpc.insecure_channel(addr))
+    for f in files:
+        print(json.dumps(replay(stub, f, opt["--hold-out"], opt["--pace"])), flush=True)
+
+
+if __name__ == "__main__":
+    main()
