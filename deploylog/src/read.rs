@@ -97,10 +97,14 @@ pub fn read_file(path: &Path) -> Result<FileFrames> {
 
 /// Every frame at `path` (a file or folder), in file order, and how many files ended early.
 pub fn read_frames(path: &Path) -> Result<(Vec<LoggedFrame>, usize)> {
+    read_files(&log_files(path)?)
+}
+
+fn read_files(files: &[PathBuf]) -> Result<(Vec<LoggedFrame>, usize)> {
     let mut frames = Vec::new();
     let mut truncated = 0;
-    for f in log_files(path)? {
-        let ff = read_file(&f)?;
+    for f in files {
+        let ff = read_file(f)?;
         truncated += usize::from(ff.truncated);
         frames.extend(ff.frames);
     }
@@ -143,7 +147,8 @@ pub fn observations(
 /// loaders' rules (`tpose_core::data`). The data set's format is reported as `csv` (times in
 /// seconds, yaw where the client sent it); its times are absolute when every stamp is.
 pub fn load(path: &Path, opts: &LoadOptions) -> Result<Dataset> {
-    let (frames, truncated) = read_frames(path)?;
+    let files = log_files(path)?;
+    let (frames, truncated) = read_files(&files)?;
     // Stamps after 2001 are taken for unix time (time-of-day features mean something).
     let absolute_time = !frames.is_empty()
         && frames
@@ -161,7 +166,7 @@ pub fn load(path: &Path, opts: &LoadOptions) -> Result<Dataset> {
     let mut tracks = Vec::new();
     assemble_observations(path, rows, &skipped, dt, opts, &mut report, &mut tracks)
         .map_err(|e| Error::Invalid(e.to_string()))?;
-    report.files = log_files(path)?.len();
+    report.files = files.len();
     Ok(Dataset {
         name: path
             .file_stem()

@@ -32,6 +32,7 @@ pub struct LogCounters {
     pub deleted: prometheus::IntCounter,
 }
 
+#[derive(Debug)]
 enum Msg {
     Frame(Box<LoggedFrame>),
     Close,
@@ -43,15 +44,6 @@ pub struct DeployLog {
     tx: SyncSender<Msg>,
     counters: LogCounters,
     thread: Mutex<Option<JoinHandle<()>>>,
-}
-
-impl std::fmt::Debug for Msg {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Msg::Frame(_) => "Frame",
-            Msg::Close => "Close",
-        })
-    }
 }
 
 impl DeployLog {
