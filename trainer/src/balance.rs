@@ -2,7 +2,9 @@
 //! scenes of the training set differ in size. ETH/UCY's students files hold about 60 % of most
 //! folds' slices, so an epoch of every slice once teaches mostly one scene's habits; here each
 //! scene's share of an epoch is proportional to `n^power` (1: as many as it has, the default;
-//! 0: every scene alike, small scenes' slices repeated, large ones' subsampled).
+//! 0: every scene alike, small scenes' slices repeated, large ones' subsampled). An epoch may
+//! also be given a length: sites of very different sizes trained together (ATC's 1 Hz day
+//! against ETH/UCY's minutes) then cost what a smaller set costs per epoch.
 
 use std::collections::BTreeMap;
 
@@ -14,16 +16,24 @@ use rand::seq::SliceRandom;
 pub struct SceneBalance {
     scenes: Vec<(Vec<usize>, usize)>,
     power: f64,
+    resized: bool,
 }
 
 impl SceneBalance {
-    /// `slice_scenes[i]`: the scene of slice `i`; `power` in [0, 1].
-    pub fn new<'a>(slice_scenes: impl IntoIterator<Item = &'a str>, power: f64) -> SceneBalance {
+    /// `slice_scenes[i]`: the scene of slice `i`; `power` in [0, 1]; `epoch_slices`: an epoch's
+    /// length (0: as many as there are slices).
+    pub fn new<'a>(
+        slice_scenes: impl IntoIterator<Item = &'a str>,
+        power: f64,
+        epoch_slices: usize,
+    ) -> SceneBalance {
         let mut by_scene: BTreeMap<&str, Vec<usize>> = BTreeMap::new();
         for (i, s) in slice_scenes.into_iter().enumerate() {
             by_scene.entry(s).or_default().push(i);
         }
-        let total: usize = by_scene.values().map(Vec::len).sum();
+        let all: usize = by_scene.values().map(Vec::len).sum();
+        let resized = epoch_slices > 0 && epoch_slices != all;
+        let total = if resized { epoch_slices } else { all };
         let weight = |n: usize| (n as f64).powf(power);
         let sum: f64 = by_scene.values().map(|v| weight(v.len())).sum();
         let scenes = by_scene
@@ -34,12 +44,16 @@ impl SceneBalance {
                 (v, quota)
             })
             .collect();
-        SceneBalance { scenes, power }
+        SceneBalance {
+            scenes,
+            power,
+            resized,
+        }
     }
 
     /// Whether the epochs differ from "every slice once".
     pub fn is_active(&self) -> bool {
-        self.power != 1.0
+        self.power != 1.0 || self.resized
     }
 
     /// How many slices each scene contributes to an epoch.
@@ -82,7 +96,7 @@ mod tests {
     #[test]
     fn power_one_visits_every_slice_once() {
         let s = scenes(&[("a", 90), ("b", 10)]);
-        let b = SceneBalance::new(s.iter().copied(), 1.0);
+        let b = SceneBalance::new(s.iter().copied(), 1.0, 0);
         assert!(!b.is_active());
         let mut e = b.epoch(&mut StdRng::seed_from_u64(0));
         e.sort_unstable();
@@ -92,7 +106,7 @@ mod tests {
     #[test]
     fn power_zero_gives_every_scene_the_same_share() {
         let s = scenes(&[("a", 90), ("b", 10)]);
-        let b = SceneBalance::new(s.iter().copied(), 0.0);
+        let b = SceneBalance::new(s.iter().copied(), 0.0, 0);
         assert!(b.is_active());
         assert_eq!(b.quotas(), vec![50, 50]);
         let e = b.epoch(&mut StdRng::seed_from_u64(0));
@@ -113,8 +127,21 @@ mod tests {
     #[test]
     fn square_root_lies_between() {
         let s = scenes(&[("a", 90), ("b", 10)]);
-        let q = SceneBalance::new(s.iter().copied(), 0.5).quotas();
+        let q = SceneBalance::new(s.iter().copied(), 0.5, 0).quotas();
         // 100 · √90 / (√90 + √10) = 75.
         assert_eq!(q, vec![75, 25]);
+    }
+
+    #[test]
+    fn an_epoch_length_keeps_the_shares() {
+        let s = scenes(&[("a", 90), ("b", 10)]);
+        let b = SceneBalance::new(s.iter().copied(), 1.0, 20);
+        assert!(b.is_active());
+        assert_eq!(b.quotas(), vec![18, 2]);
+        let e = b.epoch(&mut StdRng::seed_from_u64(0));
+        assert_eq!(e.len(), 20);
+        assert_eq!(e.iter().filter(|&&i| i >= 90).count(), 2);
+        // The length of the set itself changes nothing.
+        assert!(!SceneBalance::new(s.iter().copied(), 1.0, 100).is_active());
     }
 }

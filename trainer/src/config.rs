@@ -81,6 +81,9 @@ pub struct TrainConfig {
     /// ([`super::SceneBalance`]); 1: every slice once.
     #[serde(default = "default_scene_balance")]
     pub scene_balance: f64,
+    /// Slices an epoch visits, drawn by the scene balance (0: every slice once).
+    #[serde(default)]
+    pub epoch_slices: usize,
 }
 
 fn default_scene_balance() -> f64 {
@@ -197,6 +200,7 @@ impl Default for TrainConfig {
             rollout_weight: 0.0,
             weight_average: 0.0,
             scene_balance: 1.0,
+            epoch_slices: 0,
         }
     }
 }

@@ -162,6 +162,7 @@ pub fn train(
             .iter()
             .map(|&(t, _)| scene_of(&job.train.tracks[t].id)),
         cfg.scene_balance,
+        cfg.epoch_slices,
     );
     let seqs: Vec<&[tpose_core::pose::Pose]> = slices.into_iter().map(|(_, s)| s).collect();
     if seqs.is_empty() {

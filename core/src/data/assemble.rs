@@ -69,7 +69,11 @@ pub(crate) fn assemble(
         let pieces: Vec<&[Observation]> = obs.chunk_by(|a, b| b.t - a.t <= max_gap).collect();
         report.gap_splits += pieces.len().saturating_sub(1);
         for (n, piece) in pieces.into_iter().enumerate() {
-            let grid = resample(piece, dt);
+            let grid = match opts.coarsen_s {
+                // As a slower tracker would have seen the person, then onto the grid.
+                Some(c) => resample(&resample(piece, c), dt),
+                None => resample(piece, dt),
+            };
             if grid.len() < 2 {
                 report.short_pieces += 1;
                 continue;

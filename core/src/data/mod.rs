@@ -11,6 +11,7 @@ mod atc;
 mod eth_ucy;
 mod lcas_csv;
 mod rows;
+pub mod site;
 pub mod split;
 mod trajnet;
 mod user_csv;
@@ -99,6 +100,9 @@ pub struct LoadOptions {
     /// A gap longer than this (seconds) splits a track: the server's `max_gap_s`, so that
     /// training, evaluation and serving cut tracks at the same gaps whatever the step.
     pub max_gap_s: f64,
+    /// Resample every track to this step first, then to `dt`: a data set seen as a slower
+    /// tracker would see it (ETH/UCY at 1 s: what ATC's 1 Hz does to a 0.4 s model).
+    pub coarsen_s: Option<f64>,
 }
 
 impl Default for LoadOptions {
@@ -108,6 +112,7 @@ impl Default for LoadOptions {
             fps: None,
             standstill_speed: 0.2,
             max_gap_s: MAX_GAP_S,
+            coarsen_s: None,
         }
     }
 }

@@ -29,12 +29,22 @@ pub fn scene_of(track_id: &str) -> &str {
 
 /// The tracks on `part` of a split that puts a `val_fraction` of persons on the validation side.
 pub fn split_by_person(tracks: Vec<Track>, val_fraction: f64, part: Part) -> Vec<Track> {
-    let cut = (val_fraction.clamp(0.0, 1.0) * 10_000.0) as u64;
+    match part {
+        Part::Val => band_by_person(tracks, 0.0, val_fraction),
+        Part::Train => band_by_person(tracks, val_fraction, 1.0),
+    }
+}
+
+/// The tracks whose person's hash, as a share in [0, 1), lies in `[lo, hi)`: bands of one hash
+/// nest, so a split's training side can be cut again (the sites' test, val and train bands).
+pub fn band_by_person(tracks: Vec<Track>, lo: f64, hi: f64) -> Vec<Track> {
+    let at = |f: f64| (f.clamp(0.0, 1.0) * 10_000.0) as u64;
+    let (lo, hi) = (at(lo), if hi >= 1.0 { u64::MAX } else { at(hi) });
     tracks
         .into_iter()
         .filter(|t| {
-            let val = fnv1a(person_of(&t.id)) % 10_000 < cut;
-            val == (part == Part::Val)
+            let h = fnv1a(person_of(&t.id)) % 10_000;
+            lo <= h && h < hi
         })
         .collect()
 }

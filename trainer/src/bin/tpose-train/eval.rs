@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 use tpose_core::data::LoadOptions;
+use tpose_core::data::site::{SitePart, load_site};
 use tpose_core::data::split::{Part, split_by_person};
 use tpose_core::eval::{EvalOptions, benchmark_eth_ucy, evaluate};
 use tpose_core::predictor;
@@ -34,6 +35,10 @@ pub struct EvalArgs {
     /// Frame rate of frame-numbered formats (trajnet without scene fps, lcas-csv).
     #[arg(long)]
     fps: Option<f64>,
+    /// Resample every track to this step (s) first, then to --dt: the data as a slower tracker
+    /// would have seen them (e.g. 1: ETH/UCY as ATC's 1 Hz tracker sees people).
+    #[arg(long, value_name = "S")]
+    coarsen: Option<f64>,
     /// Speed (m/s) below which a person counts as standing and keeps its heading.
     #[arg(long, default_value_t = 0.2)]
     standstill: f64,
@@ -54,6 +59,14 @@ pub struct EvalArgs {
     /// Run a standard benchmark instead: eth-ucy (5 folds, each fold's test scene).
     #[arg(long)]
     benchmark: Option<String>,
+    /// Instead of --data: one part of a site of the cross-site benchmark (eth-ucy | atc | lcas;
+    /// tpose_core::data::site; needs --dt). eth-ucy's test part is the five folds' test
+    /// scenes, scored as --benchmark eth-ucy ({fold} in --predictor names each fold's model).
+    #[arg(long, value_parser = tpose_core::data::site::parse_site, conflicts_with_all = ["data", "benchmark", "val_fraction"])]
+    site: Option<String>,
+    /// …and which part: test, val or train.
+    #[arg(long, default_value = "test", value_parser = SitePart::parse)]
+    site_part: SitePart,
     /// Print one JSON object on stdout instead of the table.
     #[arg(long)]
     json: bool,
@@ -71,9 +84,17 @@ pub struct EvalArgs {
 }
 
 pub fn run_eval(a: &EvalArgs) -> Result<()> {
+    if let Some(c) = a.coarsen
+        && !(c.is_finite() && c > 0.0)
+    {
+        return Err(Error::InvalidArgument(format!(
+            "--coarsen must be > 0 s, got {c}"
+        )));
+    }
     let load_opts = LoadOptions {
         dt: a.dt,
         fps: a.fps,
+        coarsen_s: a.coarsen,
         standstill_speed: a.standstill,
         ..LoadOptions::default()
     };
@@ -85,6 +106,28 @@ pub fn run_eval(a: &EvalArgs) -> Result<()> {
         paper_samples: a.paper_samples,
         ..EvalOptions::default()
     };
+    if let Some(site) = &a.site {
+        if site == "eth-ucy" && a.site_part == SitePart::Test {
+            let template = a.predictor.clone();
+            let per_fold = move |fold: &str| predictor::by_name(&template.replace("{fold}", fold));
+            let r = benchmark_eth_ucy(&data_root().join("eth-ucy"), &per_fold, &opts, &load_opts)?;
+            if a.json {
+                println!("{}", json(&r)?);
+            } else {
+                print!("{}", r.table());
+            }
+            return Ok(());
+        }
+        let ds = load_site(&data_root(), site, a.site_part, &load_opts)?;
+        let p = predictor::by_name(&a.predictor)?;
+        let r = evaluate(&ds, p.as_ref(), &opts)?;
+        if a.json {
+            println!("{}", json(&r)?);
+        } else {
+            print!("{}", r.table());
+        }
+        return Ok(());
+    }
     match a.benchmark.as_deref() {
         Some("eth-ucy") => {
             let root = match a.data.as_slice() {

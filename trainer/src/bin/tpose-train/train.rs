@@ -4,6 +4,7 @@
 use std::path::PathBuf;
 
 use clap::Args;
+use tpose_core::data::site::{self, SitePart, load_sites};
 use tpose_core::data::split::{Part, split_by_person};
 use tpose_core::data::{LoadOptions, load};
 use tpose_core::features::{PositionMode, Variant};
@@ -18,8 +19,12 @@ use crate::json;
 #[derive(Args, Debug)]
 pub struct TrainArgs {
     /// Training data: files or folders (repeat the flag to join several).
-    #[arg(long, required = true)]
+    #[arg(long, required_unless_present = "site")]
     data: Vec<PathBuf>,
+    /// Instead of --data: train on these sites' training parts and validate on their
+    /// validation parts (eth-ucy | atc | lcas, repeatable; tpose_core::data::site; needs --dt).
+    #[arg(long, value_parser = site::parse_site, conflicts_with_all = ["data", "val", "init"])]
+    site: Vec<String>,
     /// eth-ucy | atc | trajnet | lcas-csv | csv | mcap (a deployment log: all but its most
     /// recent 20 % by time); detected when left out.
     #[arg(long, value_parser = DataFormat::parse)]
@@ -121,6 +126,9 @@ pub struct TrainArgs {
     /// 1 every slice once, 0 every scene alike.
     #[arg(long, default_value_t = 1.0)]
     scene_balance: f64,
+    /// Slices per epoch, drawn by the scene balance (0: every slice once).
+    #[arg(long, default_value_t = 0)]
+    epoch_slices: usize,
     /// Base of the model's correction: the mean of the last K displacements (1: constant
     /// velocity; more for data whose positions jitter, e.g. 6 for L-CAS).
     #[arg(long, default_value_t = 1)]
@@ -172,9 +180,18 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
         dt: init.as_ref().map(|(_, m)| m.dt).or(a.dt),
         ..load_opts
     };
-    let data = load_hours(&a.data, a.format, &load_opts, LogPart::Older, a.log_hours)?;
     let root = data_root();
-    let (train, val, split) = if a.val.is_empty() {
+    let (train, val, split) = if !a.site.is_empty() {
+        let train = load_sites(&root, &a.site, SitePart::Train, &load_opts)?;
+        let val = load_sites(&root, &a.site, SitePart::Val, &load_opts)?;
+        let split = format!(
+            "validation: the sites' val parts (tpose_core::data::site: {} % of persons by hash after the test {} %; eth-ucy's val halves)",
+            100.0 * site::VAL_FRACTION,
+            100.0 * site::TEST_FRACTION
+        );
+        (train, val, split)
+    } else if a.val.is_empty() {
+        let data = load_hours(&a.data, a.format, &load_opts, LogPart::Older, a.log_hours)?;
         let split = format!(
             "{:.0} % of persons held out by hash (tpose_core::data::split)",
             100.0 * a.val_fraction
@@ -185,6 +202,7 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
         va.tracks = split_by_person(va.tracks, a.val_fraction, Part::Val);
         (tr, va, split)
     } else {
+        let data = load_hours(&a.data, a.format, &load_opts, LogPart::Older, a.log_hours)?;
         let val = load_all(
             &a.val,
             a.format,
@@ -211,9 +229,38 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
         train.name = format!("{} + {}", train.name, p.display());
     }
     // What the model records: paths relative to the data root, and every file's digest.
-    let data_desc = describe(&[a.data.clone(), a.extra_train.clone()].concat(), &root);
+    let site_paths: Vec<PathBuf> = a
+        .site
+        .iter()
+        .flat_map(|s| match s.as_str() {
+            "eth-ucy" => site::eth_ucy_paths(&root, SitePart::Train)
+                .into_iter()
+                .chain(site::eth_ucy_paths(&root, SitePart::Val))
+                .collect(),
+            other => vec![root.join(other)],
+        })
+        .collect();
+    let data_desc = if a.site.is_empty() {
+        describe(&[a.data.clone(), a.extra_train.clone()].concat(), &root)
+    } else {
+        format!(
+            "sites {} (train parts){}",
+            a.site.join(", "),
+            if a.extra_train.is_empty() {
+                String::new()
+            } else {
+                format!(" + {}", describe(&a.extra_train, &root))
+            }
+        )
+    };
     let data_files = digests(
-        &[a.data.clone(), a.extra_train.clone(), a.val.clone()].concat(),
+        &[
+            a.data.clone(),
+            site_paths,
+            a.extra_train.clone(),
+            a.val.clone(),
+        ]
+        .concat(),
         &root,
     )?;
     let mut cfg = TrainConfig {
@@ -243,6 +290,7 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
         speed_jitter: a.speed_jitter,
         position_noise: a.position_noise,
         scene_balance: a.scene_balance,
+        epoch_slices: a.epoch_slices,
         base_window: a.base_window,
         base_gate: a.base_gate,
         isotropic_norm: a.isotropic_norm,
