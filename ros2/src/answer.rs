@@ -1,0 +1,283 @@
+//! From the server's answer to what ROS 2 planners and viewers read: `PredictedObjects` (each
+//! person a pedestrian with the mean path and, when asked, every sample as a path),
+//! `PredictedPoses` (each step's pose with its covariance) and a `MarkerArray` (mean paths and
+//! the fitted 1σ / 2σ regions as ellipses). Every output carries the input's stamp and frame.
+
+use sha2::{Digest, Sha256};
+use tpose_api::{self as api, track_result::Result as R};
+
+use crate::msg::output::{
+    ADD, CYLINDER, DELETEALL, LINE_STRIP, Marker, MarkerArray, ObjectClassification, PEDESTRIAN,
+    PredictedObject, PredictedObjectKinematics, PredictedObjects, PredictedPath, PredictedPoses,
+    Shape, Uuid,
+};
+use crate::msg::{
+    ColorRgba, Covariance, Duration, Header, Point, Pose, PoseWithCovariance,
+    PoseWithCovarianceStamped, Quaternion, Time, TwistStamped, Vector3,
+};
+use crate::session::InputFrame;
+
+/// A pedestrian's shape for planners: a cylinder 0.5 m across, 1.7 m tall.
+const PERSON_DIAMETER_M: f64 = 0.5;
+const PERSON_HEIGHT_M: f64 = 1.7;
+/// Points on each region ellipse.
+const ELLIPSE_POINTS: usize = 24;
+
+/// The three outputs of one answered frame.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Outputs {
+    pub objects: PredictedObjects,
+    pub poses: Vec<PredictedPoses>,
+    pub markers: MarkerArray,
+}
+
+/// A stable UUID for a track id (the first 16 bytes of its SHA-256).
+pub fn track_uuid(track_id: &str) -> Uuid {
+    let d = Sha256::digest(track_id.as_bytes());
+    let mut uuid = [0u8; 16];
+    uuid.copy_from_slice(&d[..16]);
+    Uuid { uuid }
+}
+
+/// CoHAN's `int32 id`: the tracker's number when it fits, else 31 bits of the UUID.
+pub fn track_number(track_id: &str) -> i32 {
+    track_id.parse::<i32>().unwrap_or_else(|_| {
+        let u = track_uuid(track_id).uuid;
+        i32::from_le_bytes([u[0], u[1], u[2], u[3] & 0x7f])
+    })
+}
+
+fn pose(x: f64, y: f64, yaw: f64) -> Pose {
+    Pose {
+        position: Point { x, y, z: 0.0 },
+        orientation: Quaternion::from_yaw(yaw),
+    }
+}
+
+/// A step's covariance as ROS's 6×6 (x, y, z, roll, pitch, yaw), row-major.
+fn covariance(s: &api::PredictedStep) -> Covariance {
+    let mut c = [0.0; 36];
+    c[0] = s.cov_xx;
+    c[1] = s.cov_xy;
+    c[6] = s.cov_xy;
+    c[7] = s.cov_yy;
+    c[35] = s.yaw_spread * s.yaw_spread;
+    Covariance(c)
+}
+
+fn duration(s: f64) -> Duration {
+    Time::from_secs(s).unwrap_or_default()
+}
+
+/// The outputs for `frame` answered by `answer`; tracks answered with an error are left out.
+pub fn outputs(frame: &InputFrame, answer: &api::TrackResponse, samples_as_paths: bool) -> Outputs {
+    let header = Header {
+        stamp: Time::from_secs(frame.stamp).unwrap_or_default(),
+        frame_id: frame.frame_id.clone(),
+    };
+    let mut out = Outputs {
+        objects: PredictedObjects {
+            header: header.clone(),
+            objects: Vec::new(),
+        },
+        poses: Vec::new(),
+        markers: MarkerArray {
+            markers: vec![Marker {
+                header: header.clone(),
+                action: DELETEALL,
+                ..Marker::default()
+            }],
+        },
+    };
+    for r in &answer.results {
+        let Some(R::Prediction(p)) = &r.result else {
+            continue;
+        };
+        let Some(now) = frame.persons.iter().find(|q| q.id == r.track_id) else {
+            continue;
+        };
+        let yaw0 = now
+            .yaw
+            .or_else(|| p.steps.first().map(|s| s.yaw))
+            .unwrap_or(0.0);
+        let start = pose(now.x, now.y, yaw0);
+        let velocity = p.steps.first().map_or(Vector3::default(), |s| Vector3 {
+            x: (s.x - now.x) / p.dt,
+            y: (s.y - now.y) / p.dt,
+            z: 0.0,
+        });
+        // Paths begin at the observed pose, one step of dt apart, as Autoware's do.
+        let path = |steps: &mut dyn Iterator<Item = Pose>| -> Vec<Pose> {
+            std::iter::once(start).chain(steps).collect()
+        };
+        let mut paths = vec![PredictedPath {
+            path: path(&mut p.steps.iter().map(|s| pose(s.x, s.y, s.yaw))),
+            time_step: duration(p.dt),
+            confidence: 1.0,
+        }];
+        if samples_as_paths && !p.samples.is_empty() {
+            let c = 1.0 / p.samples.len() as f32;
+            paths.extend(p.samples.iter().map(|s| PredictedPath {
+                path: path(&mut s.poses.iter().map(|q| pose(q.x, q.y, q.yaw.unwrap_or(0.0)))),
+                time_step: duration(p.dt),
+                confidence: c,
+            }));
+        }
+        out.objects.objects.push(PredictedObject {
+            object_id: track_uuid(&r.track_id),
+            existence_probability: 1.0,
+            classification: vec![ObjectClassification {
+                label: PEDESTRIAN,
+                probability: 1.0,
+            }],
+            kinematics: PredictedObjectKinematics {
+                initial_pose_with_covariance: PoseWithCovariance {
+                    pose: start,
+                    covariance: Covariance::default(),
+                },
+                initial_twist_with_covariance: crate::msg::TwistWithCovariance {
+                    twist: crate::msg::Twist {
+                        linear: velocity,
+                        angular: Vector3::default(),
+                    },
+                    covariance: Covariance::default(),
+                },
+                predicted_paths: paths,
+                ..PredictedObjectKinematics::default()
+            },
+            shape: Shape {
+                r#type: CYLINDER,
+                footprint: Default::default(),
+                dimensions: Vector3 {
+                    x: PERSON_DIAMETER_M,
+                    y: PERSON_DIAMETER_M,
+                    z: PERSON_HEIGHT_M,
+                },
+            },
+        });
+        out.poses.push(PredictedPoses {
+            id: track_number(&r.track_id),
+            poses: p
+                .steps
+                .iter()
+                .map(|s| PoseWithCovarianceStamped {
+                    header: Header {
+                        stamp: Time::from_secs(s.t).unwrap_or_default(),
+                        frame_id: frame.frame_id.clone(),
+                    },
+                    pose: PoseWithCovariance {
+                        pose: pose(s.x, s.y, s.yaw),
+                        covariance: covariance(s),
+                    },
+                })
+                .collect(),
+            start_velocity: TwistStamped {
+                header: header.clone(),
+                twist: crate::msg::Twist {
+                    linear: velocity,
+                    angular: Vector3::default(),
+                },
+            },
+        });
+        markers(&mut out.markers, &header, &r.track_id, start, p);
+    }
+    out
+}
+
+/// The mean path as a line, and each step's 1σ and 2σ region as an ellipse.
+fn markers(m: &mut MarkerArray, header: &Header, track_id: &str, start: Pose, p: &api::Prediction) {
+    let id = track_number(track_id);
+    let line = |ns: &str, id: i32, points: Vec<Point>, color: ColorRgba, width: f64| Marker {
+        header: header.clone(),
+        ns: ns.into(),
+        id,
+        r#type: LINE_STRIP,
+        action: ADD,
+        pose: Pose::default(),
+        scale: Vector3 {
+            x: width,
+            y: 0.0,
+            z: 0.0,
+        },
+        color,
+        points,
+        ..Marker::default()
+    };
+    let mean: Vec<Point> = std::iter::once(start.position)
+        .chain(p.steps.iter().map(|s| Point {
+            x: s.x,
+            y: s.y,
+            z: 0.0,
+        }))
+        .collect();
+    let blue = |a: f32| ColorRgba {
+        r: 0.1,
+        g: 0.4,
+        b: 1.0,
+        a,
+    };
+    m.markers.push(line("tpose/mean", id, mean, blue(1.0), 0.05));
+    let steps = p.steps.len() as i32;
+    for (k, s) in p.steps.iter().enumerate() {
+        for (ns, r, a) in [
+            ("tpose/1sigma", s.region_radius_1sigma, 0.6),
+            ("tpose/2sigma", s.region_radius_2sigma, 0.3),
+        ] {
+            let pts = ellipse(s, r);
+            m.markers
+                .push(line(ns, id.wrapping_mul(steps).wrapping_add(k as i32), pts, blue(a), 0.02));
+        }
+    }
+}
+
+/// The ellipse `(p − mean)ᵀ cov⁻¹ (p − mean) = r²`, closed.
+pub fn ellipse(s: &api::PredictedStep, r: f64) -> Vec<Point> {
+    let (a, b, c) = (s.cov_xx, s.cov_xy, s.cov_yy);
+    let mid = (a + c) / 2.0;
+    let d = (((a - c) / 2.0).powi(2) + b * b).sqrt();
+    let (l1, l2) = ((mid + d).max(0.0), (mid - d).max(0.0));
+    let theta = 0.5 * (2.0 * b).atan2(a - c);
+    let (st, ct) = theta.sin_cos();
+    (0..=ELLIPSE_POINTS)
+        .map(|i| {
+            let phi = std::f64::consts::TAU * i as f64 / ELLIPSE_POINTS as f64;
+            let (u, v) = (r * l1.sqrt() * phi.cos(), r * l2.sqrt() * phi.sin());
+            Point {
+                x: s.x + ct * u - st * v,
+                y: s.y + st * u + ct * v,
+                z: 0.0,
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ellipse_points_lie_at_the_stated_mahalanobis_radius() {
+        let s = api::PredictedStep {
+            x: 1.0,
+            y: -2.0,
+            cov_xx: 0.3,
+            cov_xy: 0.1,
+            cov_yy: 0.05,
+            ..Default::default()
+        };
+        let det = s.cov_xx * s.cov_yy - s.cov_xy * s.cov_xy;
+        for p in ellipse(&s, 2.0) {
+            let (dx, dy) = (p.x - s.x, p.y - s.y);
+            let m2 = (s.cov_yy * dx * dx - 2.0 * s.cov_xy * dx * dy + s.cov_xx * dy * dy) / det;
+            assert!((m2.sqrt() - 2.0).abs() < 1e-9, "{}", m2.sqrt());
+        }
+    }
+
+    #[test]
+    fn ids_are_stable_and_numbers_kept_when_they_fit() {
+        assert_eq!(track_uuid("7"), track_uuid("7"));
+        assert_ne!(track_uuid("7"), track_uuid("8"));
+        assert_eq!(track_number("42"), 42);
+        assert!(track_number("alice") >= 0);
+    }
+}

@@ -1,0 +1,162 @@
+//! The bridge's typed configuration, layered as the server's is: defaults < `tpose-ros2.toml`
+//! < `TPOSE_ROS2__*` environment < `--set key=value`, validated before anything starts.
+
+use std::path::Path;
+
+use serde::Deserialize;
+
+use crate::{Error, Result};
+
+/// Which tracker message the input topic carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InputType {
+    /// `spencer_tracking_msgs/TrackedPersons`.
+    TrackedPersons,
+    /// `people_msgs/People`.
+    People,
+}
+
+/// DDS reliability of a topic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Reliability {
+    BestEffort,
+    Reliable,
+}
+
+/// Prediction options sent with every frame (the server's defaults where left out).
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Options {
+    pub model: Option<String>,
+    pub horizon_s: Option<f64>,
+    pub samples: Option<u32>,
+    /// sampled | mean | paper.
+    pub mode: Option<String>,
+    pub seed: Option<u64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BridgeConfig {
+    /// The tpose server, `http://host:port`.
+    pub server: String,
+    /// Sent as `x-session-key` (a session-sticky proxy keeps the robot on one replica) and the
+    /// node's name: the robot's name.
+    pub robot: String,
+    /// A bearer token for servers with `[auth]`.
+    pub token: Option<String>,
+    pub domain_id: u16,
+    pub input_type: InputType,
+    pub input_topic: String,
+    /// Trackers publish best-effort as a rule; a best-effort reader also hears reliable writers.
+    pub input_reliability: Reliability,
+    pub objects_topic: String,
+    pub poses_topic: String,
+    pub markers_topic: String,
+    /// Also put each sample into PredictedObjects as a path (confidence 1/K each).
+    pub samples_as_paths: bool,
+    /// Occluded SPENCER tracks carry the tracker's own extrapolation, not an observation: leave
+    /// them out (the server keeps their state across the gap).
+    pub skip_occluded: bool,
+    /// Seconds between attempts to reach the server again.
+    pub reconnect_s: f64,
+    /// Poses kept per track to re-warm it on a new stream after a reconnect.
+    pub rewarm_poses: usize,
+    pub options: Options,
+}
+
+impl Default for BridgeConfig {
+    fn default() -> Self {
+        BridgeConfig {
+            server: "http://127.0.0.1:50051".into(),
+            robot: "robot".into(),
+            token: None,
+            domain_id: 0,
+            input_type: InputType::TrackedPersons,
+            input_topic: "/spencer/perception/tracked_persons".into(),
+            input_reliability: Reliability::BestEffort,
+            objects_topic: "/tpose/predicted_objects".into(),
+            poses_topic: "/tpose/predicted_poses".into(),
+            markers_topic: "/tpose/markers".into(),
+            samples_as_paths: false,
+            skip_occluded: true,
+            reconnect_s: 1.0,
+            rewarm_poses: 20,
+            options: Options::default(),
+        }
+    }
+}
+
+impl BridgeConfig {
+    pub fn load(file: Option<&Path>, overrides: &[(String, String)]) -> Result<BridgeConfig> {
+        let bad = |e: config::ConfigError| Error::Config(e.to_string());
+        let mut b = config::Config::builder();
+        b = match file {
+            Some(f) if !f.exists() => {
+                return Err(Error::Config(format!("{} does not exist", f.display())));
+            }
+            Some(f) => b.add_source(config::File::from(f).format(config::FileFormat::Toml)),
+            None => b.add_source(
+                config::File::with_name("tpose-ros2.toml")
+                    .format(config::FileFormat::Toml)
+                    .required(false),
+            ),
+        };
+        b = b.add_source(
+            config::Environment::with_prefix("TPOSE_ROS2")
+                .prefix_separator("__")
+                .separator("__")
+                .try_parsing(true),
+        );
+        for (k, v) in overrides {
+            b = b.set_override(k.as_str(), v.as_str()).map_err(bad)?;
+        }
+        let c: BridgeConfig = b.build().map_err(bad)?.try_deserialize().map_err(bad)?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Checks every value; the message names the key.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(Error::Config(m));
+        if !(self.server.starts_with("http://") || self.server.starts_with("https://")) {
+            return bad(format!("server `{}` is not an http(s):// address", self.server));
+        }
+        if self.robot.is_empty()
+            || !self
+                .robot
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_')
+        {
+            return bad(format!(
+                "robot `{}`: a ROS node name (letters, digits, _)",
+                self.robot
+            ));
+        }
+        if self.domain_id > 232 {
+            return bad(format!("domain_id {} is above 232", self.domain_id));
+        }
+        for (key, t) in [
+            ("input_topic", &self.input_topic),
+            ("objects_topic", &self.objects_topic),
+            ("poses_topic", &self.poses_topic),
+            ("markers_topic", &self.markers_topic),
+        ] {
+            crate::names::topic(t).map_err(|e| Error::Config(format!("{key}: {e}")))?;
+        }
+        if !(self.reconnect_s.is_finite() && self.reconnect_s > 0.0) {
+            return bad(format!("reconnect_s {} must be > 0", self.reconnect_s));
+        }
+        if !(1..=200).contains(&self.rewarm_poses) {
+            return bad(format!("rewarm_poses {} is outside 1-200", self.rewarm_poses));
+        }
+        if let Some(m) = &self.options.mode
+            && !["sampled", "mean", "paper"].contains(&m.as_str())
+        {
+            return bad(format!("options.mode `{m}`: sampled, mean or paper"));
+        }
+        Ok(())
+    }
+}

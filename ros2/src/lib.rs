@@ -1,0 +1,39 @@
+//! `tpose-ros2`: a ROS 2 bridge to a tpose server, so that a robot's tracker and planner use tpose
+//! unchanged. It is a gRPC client like any other; the ROS 2 side is DDS through `ros2-client`,
+//! with ROS 2's own type names and topic mangling.
+//!
+//! Data flow, one way: tracker message ([`msg::input`]) → [`session`] (a `Track` frame; ended
+//! tracks; re-warm rings) → [`stream`] (the server) → [`answer`] (PredictedObjects,
+//! PredictedPoses, MarkerArray: [`msg::output`]) → publishers ([`bridge`], feature `dds`) or a
+//! bag ([`bag`], [`replay`]).
+//!
+//! - [`config`]: typed configuration, layered as the server's.
+//! - [`names`]: ROS 2 topic names and their DDS mangling.
+
+#![forbid(unsafe_code)]
+
+pub mod answer;
+pub mod bag;
+#[cfg(feature = "dds")]
+pub mod bridge;
+pub mod config;
+pub mod msg;
+pub mod names;
+pub mod replay;
+pub mod session;
+pub mod stream;
+
+/// What can go wrong, by where.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error("configuration: {0}")]
+    Config(String),
+    #[error("DDS: {0}")]
+    Dds(String),
+    #[error("server: {0}")]
+    Server(String),
+    #[error("bag: {0}")]
+    Bag(String),
+}
+
+pub type Result<T> = std::result::Result<T, Error>;
