@@ -17,7 +17,10 @@ fn at(dt: f64) -> LoadOptions {
 }
 
 fn persons(ds: &tpose_core::data::Dataset) -> BTreeSet<String> {
-    ds.tracks.iter().map(|t| person_of(&t.id).to_string()).collect()
+    ds.tracks
+        .iter()
+        .map(|t| person_of(&t.id).to_string())
+        .collect()
 }
 
 #[test]
@@ -38,7 +41,10 @@ fn lcas_parts_partition_its_persons_in_bands_of_one_hash() {
     // 20 % / 10 % / 70 % of persons, within what a hash of ~190 persons gives.
     for (p, share) in [(&pt, 0.2), (&pv, 0.1), (&pr, 0.7)] {
         let got = p.len() as f64 / n;
-        assert!((got - share).abs() < 0.08, "{got} of persons, expected about {share}");
+        assert!(
+            (got - share).abs() < 0.08,
+            "{got} of persons, expected about {share}"
+        );
     }
     // The test band is the held-out side of the usual split at 20 %.
     let held = tpose_core::data::split::split_by_person(
@@ -76,9 +82,8 @@ fn eth_ucy_test_is_the_five_test_scenes_and_sites_join_at_one_step() {
         &at(0.4),
     );
     let joined = joined.unwrap_or_else(|e| panic!("{e}"));
-    let count = |s: &str| {
-        load_site(&root, s, SitePart::Val, &at(0.4)).map_or(0, |d| d.tracks.len())
-    };
+    let count =
+        |s: &str| load_site(&root, s, SitePart::Val, &at(0.4)).map_or(0, |d| d.tracks.len());
     assert_eq!(joined.tracks.len(), count("eth-ucy") + count("lcas"));
     assert!(count("lcas") > 0);
     assert!((joined.dt - 0.4).abs() < 1e-12);
@@ -117,5 +122,8 @@ fn coarsening_to_one_second_leaves_only_straight_pieces_between_seconds() {
     let (f, c) = (bends(&fine), bends(&coarse));
     assert!(f > 0.7, "real 2.5 Hz tracks bend at most steps: {f}");
     eprintln!("share of grid points where the track bends: {f:.3} real, {c:.3} from 1 s");
-    assert!(c < 0.85 * f, "coarsened ones bend only near the 1 s knots: {c} against {f}");
+    assert!(
+        c < 0.85 * f,
+        "coarsened ones bend only near the 1 s knots: {c} against {f}"
+    );
 }

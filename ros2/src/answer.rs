@@ -72,7 +72,7 @@ fn duration(s: f64) -> Duration {
 /// The outputs for `frame` answered by `answer`; tracks answered with an error are left out.
 pub fn outputs(frame: &InputFrame, answer: &api::TrackResponse, samples_as_paths: bool) -> Outputs {
     let header = Header {
-        stamp: Time::from_secs(frame.stamp).unwrap_or_default(),
+        stamp: frame.time,
         frame_id: frame.frame_id.clone(),
     };
     let mut out = Outputs {
@@ -216,7 +216,8 @@ fn markers(m: &mut MarkerArray, header: &Header, track_id: &str, start: Pose, p:
         b: 1.0,
         a,
     };
-    m.markers.push(line("tpose/mean", id, mean, blue(1.0), 0.05));
+    m.markers
+        .push(line("tpose/mean", id, mean, blue(1.0), 0.05));
     let steps = p.steps.len() as i32;
     for (k, s) in p.steps.iter().enumerate() {
         for (ns, r, a) in [
@@ -224,8 +225,13 @@ fn markers(m: &mut MarkerArray, header: &Header, track_id: &str, start: Pose, p:
             ("tpose/2sigma", s.region_radius_2sigma, 0.3),
         ] {
             let pts = ellipse(s, r);
-            m.markers
-                .push(line(ns, id.wrapping_mul(steps).wrapping_add(k as i32), pts, blue(a), 0.02));
+            m.markers.push(line(
+                ns,
+                id.wrapping_mul(steps).wrapping_add(k as i32),
+                pts,
+                blue(a),
+                0.02,
+            ));
         }
     }
 }

@@ -37,7 +37,11 @@ pub fn decode<M: DeserializeOwned>(data: &[u8]) -> Result<M> {
     let r = match head[1] {
         0x01 => cdr_encoding::from_bytes::<M, LittleEndian>(body),
         0x00 => cdr_encoding::from_bytes::<M, BigEndian>(body),
-        other => return Err(Error::Bag(format!("CDR representation {other} is not plain CDR"))),
+        other => {
+            return Err(Error::Bag(format!(
+                "CDR representation {other} is not plain CDR"
+            )));
+        }
     };
     r.map(|(m, _)| m)
         .map_err(|e| Error::Bag(format!("CDR: {e}")))
@@ -46,7 +50,9 @@ pub fn decode<M: DeserializeOwned>(data: &[u8]) -> Result<M> {
 /// `m` as CDR, little-endian, with its header.
 pub fn encode<M: Serialize>(m: &M) -> Result<Vec<u8>> {
     let mut out = vec![0x00, 0x01, 0x00, 0x00];
-    out.extend(cdr_encoding::to_vec::<M, LittleEndian>(m).map_err(|e| Error::Bag(format!("CDR: {e}")))?);
+    out.extend(
+        cdr_encoding::to_vec::<M, LittleEndian>(m).map_err(|e| Error::Bag(format!("CDR: {e}")))?,
+    );
     Ok(out)
 }
 
@@ -67,7 +73,10 @@ pub fn read_frames(path: &Path, topic: &str, skip_occluded: bool) -> Result<Vec<
         }
         let at = |e: Error| Error::Bag(format!("{} message {}: {e}", path.display(), m.sequence));
         let frame = if type_name == TrackedPersons::ros_name() {
-            InputFrame::from_tracked_persons(&decode::<TrackedPersons>(&m.data).map_err(at)?, skip_occluded)
+            InputFrame::from_tracked_persons(
+                &decode::<TrackedPersons>(&m.data).map_err(at)?,
+                skip_occluded,
+            )
         } else if type_name == People::ros_name() {
             InputFrame::from_people(&decode::<People>(&m.data).map_err(at)?)
         } else {
@@ -90,7 +99,11 @@ pub fn read_frames(path: &Path, topic: &str, skip_occluded: bool) -> Result<Vec<
         return Err(Error::Bag(format!(
             "{}: no topic {topic}; it has {}",
             path.display(),
-            if list.is_empty() { "none".into() } else { list.join(", ") }
+            if list.is_empty() {
+                "none".into()
+            } else {
+                list.join(", ")
+            }
         )));
     }
     out.sort_by_key(|f| f.log_time);
@@ -106,7 +119,9 @@ pub struct PredictionsBag<W: Write + Seek> {
 
 impl<W: Write + Seek> std::fmt::Debug for PredictionsBag<W> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("PredictionsBag").field("channels", &self.channels).finish()
+        f.debug_struct("PredictionsBag")
+            .field("channels", &self.channels)
+            .finish()
     }
 }
 
@@ -120,7 +135,8 @@ pub struct OutputTopics {
 
 impl PredictionsBag<BufWriter<std::fs::File>> {
     pub fn create(path: &Path) -> Result<Self> {
-        let f = std::fs::File::create(path).map_err(|e| Error::Bag(format!("{}: {e}", path.display())))?;
+        let f = std::fs::File::create(path)
+            .map_err(|e| Error::Bag(format!("{}: {e}", path.display())))?;
         PredictionsBag::new(BufWriter::new(f))
     }
 }
@@ -157,7 +173,13 @@ impl<W: Write + Seek> PredictionsBag<W> {
     }
 
     /// Writes one message (CDR with header) on `topic`.
-    pub fn write_raw(&mut self, topic: &str, type_name: &str, log_time: u64, data: &[u8]) -> Result<()> {
+    pub fn write_raw(
+        &mut self,
+        topic: &str,
+        type_name: &str,
+        log_time: u64,
+        data: &[u8],
+    ) -> Result<()> {
         let channel_id = self.channel(topic, type_name)?;
         self.sequence += 1;
         self.writer

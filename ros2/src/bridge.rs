@@ -134,7 +134,11 @@ async fn listen<M: RosType + DeserializeOwned + 'static>(
     to_frame: impl Fn(&M) -> InputFrame,
 ) -> Result<()> {
     let t = node
-        .create_topic(&topic_name(topic)?, MessageTypeName::new(M::PACKAGE, M::NAME), &qos)
+        .create_topic(
+            &topic_name(topic)?,
+            MessageTypeName::new(M::PACKAGE, M::NAME),
+            &qos,
+        )
         .map_err(dds)?;
     let sub = node.create_subscription::<M>(&t, Some(qos)).map_err(dds)?;
     tracing::info!(topic, r#type = M::ros_name(), "listening");

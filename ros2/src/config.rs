@@ -122,7 +122,10 @@ impl BridgeConfig {
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(Error::Config(m));
         if !(self.server.starts_with("http://") || self.server.starts_with("https://")) {
-            return bad(format!("server `{}` is not an http(s):// address", self.server));
+            return bad(format!(
+                "server `{}` is not an http(s):// address",
+                self.server
+            ));
         }
         if self.robot.is_empty()
             || !self
@@ -150,7 +153,10 @@ impl BridgeConfig {
             return bad(format!("reconnect_s {} must be > 0", self.reconnect_s));
         }
         if !(1..=200).contains(&self.rewarm_poses) {
-            return bad(format!("rewarm_poses {} is outside 1-200", self.rewarm_poses));
+            return bad(format!(
+                "rewarm_poses {} is outside 1-200",
+                self.rewarm_poses
+            ));
         }
         if let Some(m) = &self.options.mode
             && !["sampled", "mean", "paper"].contains(&m.as_str())

@@ -48,8 +48,9 @@ fn key_value(s: &str) -> Result<(String, String), String> {
 fn main() -> std::process::ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+                tracing_subscriber::EnvFilter::new("info,rustdds=warn,ros2_client=warn")
+            }),
         )
         .with_writer(std::io::stderr)
         .init();
@@ -84,7 +85,10 @@ fn main_result(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
         }
         Command::Bag { input, topic, out } => {
             let out = out.unwrap_or_else(|| {
-                let stem = input.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+                let stem = input
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_default();
                 input.with_file_name(format!("{stem}.predictions.mcap"))
             });
             let report = rt.block_on(tpose_ros2::replay::replay(&cfg, &input, &topic, &out))?;

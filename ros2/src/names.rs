@@ -9,7 +9,8 @@ pub fn topic(name: &str) -> Result<(String, String), String> {
     let tokens: Vec<&str> = rest.split('/').collect();
     let ok = |t: &str| {
         let mut c = t.chars();
-        c.next().is_some_and(|f| f.is_ascii_alphabetic() || f == '_')
+        c.next()
+            .is_some_and(|f| f.is_ascii_alphabetic() || f == '_')
             && c.all(|c| c.is_ascii_alphanumeric() || c == '_')
             && !t.contains("__")
     };
@@ -18,7 +19,9 @@ pub fn topic(name: &str) -> Result<(String, String), String> {
             "topic `{name}`: each part a letter or _ then letters, digits, single _"
         ));
     }
-    let (base, ns) = tokens.split_last().ok_or_else(|| format!("topic `{name}` is empty"))?;
+    let (base, ns) = tokens
+        .split_last()
+        .ok_or_else(|| format!("topic `{name}` is empty"))?;
     Ok((format!("/{}", ns.join("/")), (*base).to_string()))
 }
 

@@ -3,12 +3,12 @@
 
 use std::path::Path;
 
+use crate::Result;
 use crate::answer::outputs;
 use crate::bag::{OutputTopics, PredictionsBag, read_frames};
 use crate::config::BridgeConfig;
 use crate::session::{Session, prediction_options};
 use crate::stream::TrackStream;
-use crate::Result;
 
 /// What a replay did.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
@@ -20,7 +20,12 @@ pub struct ReplayReport {
     pub frame_errors: usize,
 }
 
-pub async fn replay(cfg: &BridgeConfig, input: &Path, topic: &str, output: &Path) -> Result<ReplayReport> {
+pub async fn replay(
+    cfg: &BridgeConfig,
+    input: &Path,
+    topic: &str,
+    output: &Path,
+) -> Result<ReplayReport> {
     let frames = read_frames(input, topic, cfg.skip_occluded)?;
     let topics = OutputTopics {
         objects: cfg.objects_topic.clone(),
@@ -43,7 +48,11 @@ pub async fn replay(cfg: &BridgeConfig, input: &Path, topic: &str, output: &Path
                 _ => report.track_errors += 1,
             }
         }
-        bag.write_outputs(&topics, f.log_time, &outputs(&f.frame, &answer, cfg.samples_as_paths))?;
+        bag.write_outputs(
+            &topics,
+            f.log_time,
+            &outputs(&f.frame, &answer, cfg.samples_as_paths),
+        )?;
     }
     bag.finish()?;
     Ok(report)

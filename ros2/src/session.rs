@@ -8,6 +8,7 @@ use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use tpose_api as api;
 
 use crate::config::Options;
+use crate::msg::Time;
 use crate::msg::input::{People, TrackedPersons};
 
 /// Yaw variance (rad²) at or above which a tracker marks the orientation unknown (SPENCER
@@ -26,6 +27,8 @@ pub struct PersonPose {
 /// One tracker message as the bridge sees it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct InputFrame {
+    /// The message's `header.stamp`, as sent (outputs carry it unchanged) and in seconds.
+    pub time: Time,
     pub stamp: f64,
     pub frame_id: String,
     pub persons: Vec<PersonPose>,
@@ -51,6 +54,7 @@ impl InputFrame {
             })
             .collect();
         InputFrame {
+            time: m.header.stamp,
             stamp: m.header.stamp.as_secs(),
             frame_id: m.header.frame_id.clone(),
             persons,
@@ -70,6 +74,7 @@ impl InputFrame {
             })
             .collect();
         InputFrame {
+            time: m.header.stamp,
             stamp: m.header.stamp.as_secs(),
             frame_id: m.header.frame_id.clone(),
             persons,
@@ -103,7 +108,11 @@ impl Session {
     }
 
     /// The `Track` frame for `f`; remembers its poses.
-    pub fn request(&mut self, f: &InputFrame, options: &api::PredictionOptions) -> api::TrackRequest {
+    pub fn request(
+        &mut self,
+        f: &InputFrame,
+        options: &api::PredictionOptions,
+    ) -> api::TrackRequest {
         let now: BTreeSet<String> = f.persons.iter().map(|p| p.id.clone()).collect();
         let ended: Vec<String> = self.live.difference(&now).cloned().collect();
         for id in &ended {
@@ -174,6 +183,7 @@ mod tests {
 
     fn frame(t: f64, ids: &[&str]) -> InputFrame {
         InputFrame {
+            time: Time::default(),
             stamp: t,
             frame_id: "map".into(),
             persons: ids

@@ -11,7 +11,10 @@ const DEFINITIONS: &[(&str, &str)] = &[
         "std_msgs/Header",
         "builtin_interfaces/Time stamp\nstring frame_id",
     ),
-    ("std_msgs/ColorRGBA", "float32 r\nfloat32 g\nfloat32 b\nfloat32 a"),
+    (
+        "std_msgs/ColorRGBA",
+        "float32 r\nfloat32 g\nfloat32 b\nfloat32 a",
+    ),
     ("geometry_msgs/Point", "float64 x\nfloat64 y\nfloat64 z"),
     ("geometry_msgs/Point32", "float32 x\nfloat32 y\nfloat32 z"),
     ("geometry_msgs/Vector3", "float64 x\nfloat64 y\nfloat64 z"),
@@ -113,7 +116,10 @@ const DEFINITIONS: &[(&str, &str)] = &[
         "std_msgs/Header header\nstring format\nuint8[] data",
     ),
     ("visualization_msgs/UVCoordinate", "float32 u\nfloat32 v"),
-    ("visualization_msgs/MeshFile", "string filename\nuint8[] data"),
+    (
+        "visualization_msgs/MeshFile",
+        "string filename\nuint8[] data",
+    ),
     (
         "visualization_msgs/Marker",
         "int32 LINE_STRIP=4\nint32 ADD=0\nint32 DELETEALL=3\nstd_msgs/Header header\nstring ns\n\
@@ -131,7 +137,10 @@ const DEFINITIONS: &[(&str, &str)] = &[
 ];
 
 fn fields(name: &str) -> Option<&'static str> {
-    DEFINITIONS.iter().find(|(n, _)| *n == name).map(|(_, f)| *f)
+    DEFINITIONS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, f)| *f)
 }
 
 /// The types a definition's fields use (`pkg/Name`, arrays stripped), in order.

@@ -1,0 +1,416 @@
+"""An independent ROS 2 peer for the bridge: Cyclone DDS (PyPI `cyclonedds`, the DDS that ROS 2
+ships) with the ROS 2 types declared here, by their ROS 2 DDS names, as rmw_cyclonedds puts them
+on the wire (final structs, plain CDR).
+
+Usage: ros2_peer.py SERVER_HOST:PORT DATA_FILE FRAMES SUMMARY_JSON
+
+Publishes the first FRAMES frames of an ETH/UCY file as spencer_tracking_msgs/TrackedPersons on
+/tracked_persons at 2.5 Hz (best effort, as trackers do), receives the bridge's PredictedObjects
+on /tpose/predicted_objects and MarkerArray on /tpose/markers, and checks them against the
+server's own answers to the same frames on a Track stream of its own (mean rollout: the same
+answer for the same history). Writes a summary and exits non-zero on any mismatch.
+"""
+import json
+import math
+import queue
+import sys
+import time
+from dataclasses import dataclass, field
+
+import cyclonedds.idl.annotations as annotate
+from cyclonedds.core import Policy, Qos
+from cyclonedds.domain import DomainParticipant
+from cyclonedds.idl import IdlStruct
+from cyclonedds.idl.types import array, float32, float64, int32, sequence, uint8, uint32, uint64
+from cyclonedds.pub import DataWriter
+from cyclonedds.sub import DataReader
+from cyclonedds.topic import Topic
+
+CDR1 = Policy.DataRepresentation(use_cdrv0_representation=True, use_xcdrv2_representation=False)
+
+
+def ros(pkg, name):
+    return f"{pkg}::msg::dds_::{name}_"
+
+
+@dataclass
+@annotate.final
+class Time(IdlStruct, typename=ros("builtin_interfaces", "Time")):
+    sec: int32 = 0
+    nanosec: uint32 = 0
+
+
+@dataclass
+@annotate.final
+class Duration(IdlStruct, typename=ros("builtin_interfaces", "Duration")):
+    sec: int32 = 0
+    nanosec: uint32 = 0
+
+
+@dataclass
+@annotate.final
+class Header(IdlStruct, typename=ros("std_msgs", "Header")):
+    stamp: Time = field(default_factory=Time)
+    frame_id: str = ""
+
+
+@dataclass
+@annotate.final
+class Point(IdlStruct, typename=ros("geometry_msgs", "Point")):
+    x: float64 = 0.0
+    y: float64 = 0.0
+    z: float64 = 0.0
+
+
+@dataclass
+@annotate.final
+class Vector3(IdlStruct, typename=ros("geometry_msgs", "Vector3")):
+    x: float64 = 0.0
+    y: float64 = 0.0
+    z: float64 = 0.0
+
+
+@dataclass
+@annotate.final
+class Point32(IdlStruct, typename=ros("geometry_msgs", "Point32")):
+    x: float32 = 0.0
+    y: float32 = 0.0
+    z: float32 = 0.0
+
+
+@dataclass
+@annotate.final
+class Polygon(IdlStruct, typename=ros("geometry_msgs", "Polygon")):
+    points: sequence[Point32] = field(default_factory=list)
+
+
+@dataclass
+@annotate.final
+class Quaternion(IdlStruct, typename=ros("geometry_msgs", "Quaternion")):
+    x: float64 = 0.0
+    y: float64 = 0.0
+    z: float64 = 0.0
+    w: float64 = 1.0
+
+
+@dataclass
+@annotate.final
+class Pose(IdlStruct, typename=ros("geometry_msgs", "Pose")):
+    position: Point = field(default_factory=Point)
+    orientation: Quaternion = field(default_factory=Quaternion)
+
+
+@dataclass
+@annotate.final
+class PoseWithCovariance(IdlStruct, typename=ros("geometry_msgs", "PoseWithCovariance")):
+    pose: Pose = field(default_factory=Pose)
+    covariance: array[float64, 36] = field(default_factory=lambda: [0.0] * 36)
+
+
+@dataclass
+@annotate.final
+class Twist(IdlStruct, typename=ros("geometry_msgs", "Twist")):
+    linear: Vector3 = field(default_factory=Vector3)
+    angular: Vector3 = field(default_factory=Vector3)
+
+
+@dataclass
+@annotate.final
+class TwistWithCovariance(IdlStruct, typename=ros("geometry_msgs", "TwistWithCovariance")):
+    twist: Twist = field(default_factory=Twist)
+    covariance: array[float64, 36] = field(default_factory=lambda: [0.0] * 36)
+
+
+@dataclass
+@annotate.final
+class Accel(IdlStruct, typename=ros("geometry_msgs", "Accel")):
+    linear: Vector3 = field(default_factory=Vector3)
+    angular: Vector3 = field(default_factory=Vector3)
+
+
+@dataclass
+@annotate.final
+class AccelWithCovariance(IdlStruct, typename=ros("geometry_msgs", "AccelWithCovariance")):
+    accel: Accel = field(default_factory=Accel)
+    covariance: array[float64, 36] = field(default_factory=lambda: [0.0] * 36)
+
+
+@dataclass
+@annotate.final
+class TrackedPerson(IdlStruct, typename=ros("spencer_tracking_msgs", "TrackedPerson")):
+    track_id: uint64 = 0
+    is_occluded: bool = False
+    is_matched: bool = True
+    detection_id: uint64 = 0
+    age: Duration = field(default_factory=Duration)
+    pose: PoseWithCovariance = field(default_factory=PoseWithCovariance)
+    twist: TwistWithCovariance = field(default_factory=TwistWithCovariance)
+
+
+@dataclass
+@annotate.final
+class TrackedPersons(IdlStruct, typename=ros("spencer_tracking_msgs", "TrackedPersons")):
+    header: Header = field(default_factory=Header)
+    tracks: sequence[TrackedPerson] = field(default_factory=list)
+
+
+@dataclass
+@annotate.final
+class UUID(IdlStruct, typename="unique_identifier_msgs::msg::dds_::UUID_"):
+    uuid: array[uint8, 16] = field(default_factory=lambda: [0] * 16)
+
+
+@dataclass
+@annotate.final
+class ObjectClassification(IdlStruct, typename=ros("autoware_perception_msgs", "ObjectClassification")):
+    label: uint8 = 0
+    probability: float32 = 0.0
+
+
+@dataclass
+@annotate.final
+class PredictedPath(IdlStruct, typename=ros("autoware_perception_msgs", "PredictedPath")):
+    path: sequence[Pose] = field(default_factory=list)
+    time_step: Duration = field(default_factory=Duration)
+    confidence: float32 = 0.0
+
+
+@dataclass
+@annotate.final
+class PredictedObjectKinematics(IdlStruct, typename=ros("autoware_perception_msgs", "PredictedObjectKinematics")):
+    initial_pose_with_covariance: PoseWithCovariance = field(default_factory=PoseWithCovariance)
+    initial_twist_with_covariance: TwistWithCovariance = field(default_factory=TwistWithCovariance)
+    initial_acceleration_with_covariance: AccelWithCovariance = field(default_factory=AccelWithCovariance)
+    predicted_paths: sequence[PredictedPath] = field(default_factory=list)
+
+
+@dataclass
+@annotate.final
+class Shape(IdlStruct, typename=ros("autoware_perception_msgs", "Shape")):
+    type: uint8 = 0
+    footprint: Polygon = field(default_factory=Polygon)
+    dimensions: Vector3 = field(default_factory=Vector3)
+
+
+@dataclass
+@annotate.final
+class PredictedObject(IdlStruct, typename=ros("autoware_perception_msgs", "PredictedObject")):
+    object_id: UUID = field(default_factory=UUID)
+    existence_probability: float32 = 0.0
+    classification: sequence[ObjectClassification] = field(default_factory=list)
+    kinematics: PredictedObjectKinematics = field(default_factory=PredictedObjectKinematics)
+    shape: Shape = field(default_factory=Shape)
+
+
+@dataclass
+@annotate.final
+class PredictedObjects(IdlStruct, typename=ros("autoware_perception_msgs", "PredictedObjects")):
+    header: Header = field(default_factory=Header)
+    objects: sequence[PredictedObject] = field(default_factory=list)
+
+
+@dataclass
+@annotate.final
+class ColorRGBA(IdlStruct, typename=ros("std_msgs", "ColorRGBA")):
+    r: float32 = 0.0
+    g: float32 = 0.0
+    b: float32 = 0.0
+    a: float32 = 0.0
+
+
+@dataclass
+@annotate.final
+class CompressedImage(IdlStruct, typename=ros("sensor_msgs", "CompressedImage")):
+    header: Header = field(default_factory=Header)
+    format: str = ""
+    data: sequence[uint8] = field(default_factory=list)
+
+
+@dataclass
+@annotate.final
+class UVCoordinate(IdlStruct, typename=ros("visualization_msgs", "UVCoordinate")):
+    u: float32 = 0.0
+    v: float32 = 0.0
+
+
+@dataclass
+@annotate.final
+class MeshFile(IdlStruct, typename=ros("visualization_msgs", "MeshFile")):
+    filename: str = ""
+    data: sequence[uint8] = field(default_factory=list)
+
+
+@dataclass
+@annotate.final
+class Marker(IdlStruct, typename=ros("visualization_msgs", "Marker")):
+    header: Header = field(default_factory=Header)
+    ns: str = ""
+    id: int32 = 0
+    type: int32 = 0
+    action: int32 = 0
+    pose: Pose = field(default_factory=Pose)
+    scale: Vector3 = field(default_factory=Vector3)
+    color: ColorRGBA = field(default_factory=ColorRGBA)
+    lifetime: Duration = field(default_factory=Duration)
+    frame_locked: bool = False
+    points: sequence[Point] = field(default_factory=list)
+    colors: sequence[ColorRGBA] = field(default_factory=list)
+    texture_resource: str = ""
+    texture: CompressedImage = field(default_factory=CompressedImage)
+    uv_coordinates: sequence[UVCoordinate] = field(default_factory=list)
+    text: str = ""
+    mesh_resource: str = ""
+    mesh_file: MeshFile = field(default_factory=MeshFile)
+    mesh_use_embedded_materials: bool = False
+
+
+@dataclass
+@annotate.final
+class MarkerArray(IdlStruct, typename=ros("visualization_msgs", "MarkerArray")):
+    markers: sequence[Marker] = field(default_factory=list)
+
+
+def frames(path, n):
+    by = {}
+    with open(path) as f:
+        for line in f:
+            if line.strip():
+                fr, p, x, y = line.split()
+                by.setdefault(int(float(fr)), []).append((int(float(p)), float(x), float(y)))
+    keys = sorted(by)[:n]
+    # ETH/UCY: 10 frames = 0.4 s, i.e. 40 ms a frame; stamps from a robot-like epoch start, as
+    # (sec, nanosec) and as the seconds the bridge makes of them (sec + nanosec · 1e-9).
+    out = []
+    for k in keys:
+        ns = 1_700_000_000 * 10**9 + k * 40_000_000
+        sec, nanosec = divmod(ns, 10**9)
+        out.append(((sec, nanosec), sec + nanosec * 1e-9, by[k]))
+    return out
+
+
+def server_answers(addr, fr):
+    """The server's own answers, on a stream of its own, to the frames the bridge will send."""
+    import grpc
+    from tpose_stubs import pb, rpc
+
+    stub = rpc.PredictorStub(grpc.insecure_channel(addr))
+    opts = pb.PredictionOptions(mode=pb.ROLLOUT_MODE_MEAN, return_samples=False)
+    live = set()
+    reqs = []
+    for _, t, persons in fr:
+        now = {str(p) for p, _, _ in persons}
+        reqs.append(pb.TrackRequest(
+            options=opts, stamp=t, frame_id="map",
+            poses=[pb.Observation(track_id=str(p), x=x, y=y) for p, x, y in persons],
+            ended_track_ids=sorted(live - now)))
+        live = now
+    # One frame in flight, as the bridge sends them (frames sent ahead would be coalesced).
+    q = queue.Queue()
+    answers = stub.Track(iter(q.get, None))
+    out = {}
+    for (stamp, _, _), req in zip(fr, reqs):
+        q.put(req)
+        r = next(answers)
+        out[stamp] = {
+            res.track_id: [(s.x, s.y) for s in res.prediction.steps]
+            for res in r.results if res.HasField("prediction")
+        }
+    q.put(None)
+    return out
+
+
+def main():
+    addr, data, n, summary_path = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4]
+    fr = frames(data, n)
+    dp = DomainParticipant(0)
+    best_effort = Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(10), CDR1)
+    reliable = Qos(Policy.Reliability.Reliable(max_blocking_time=1_000_000_000), Policy.History.KeepLast(100), CDR1)
+    writer = DataWriter(dp, Topic(dp, "rt/tracked_persons", TrackedPersons), qos=best_effort)
+    objects = DataReader(dp, Topic(dp, "rt/tpose/predicted_objects", PredictedObjects), qos=reliable)
+    markers = DataReader(dp, Topic(dp, "rt/tpose/markers", MarkerArray), qos=reliable)
+
+    # Discovery: wait until the bridge's reader and writers are matched.
+    deadline = time.time() + 30
+    while time.time() < deadline:
+        if (writer.get_matched_subscriptions() and objects.get_matched_publications()
+                and markers.get_matched_publications()):
+            break
+        time.sleep(0.1)
+    else:
+        sys.exit("discovery: the bridge was not matched within 30 s")
+    time.sleep(0.5)
+
+    got_objects, got_markers = {}, {}
+
+    def drain():
+        for m in objects.take(N=100):
+            if isinstance(m, PredictedObjects):
+                got_objects[(m.header.stamp.sec, m.header.stamp.nanosec)] = m
+        for m in markers.take(N=100):
+            if isinstance(m, MarkerArray) and m.markers:
+                h = m.markers[0].header
+                got_markers[(h.stamp.sec, h.stamp.nanosec)] = m
+
+    for (sec, nanosec), _, persons in fr:
+        msg = TrackedPersons(
+            header=Header(stamp=Time(sec=sec, nanosec=nanosec), frame_id="map"),
+            tracks=[TrackedPerson(
+                track_id=p, detection_id=p,
+                # Orientation unknown (SPENCER's convention): the server takes yaw from motion.
+                pose=PoseWithCovariance(pose=Pose(position=Point(x=x, y=y)),
+                                        covariance=[0.0] * 35 + [99999.0]))
+                for p, x, y in persons])
+        writer.write(msg)
+        time.sleep(0.4)
+        drain()
+    end = time.time() + 5
+    while time.time() < end and len(got_objects) < len(fr):
+        drain()
+        time.sleep(0.1)
+
+    truth = server_answers(addr, fr)
+    checked, max_err, problems = 0, 0.0, []
+    for key, t, _ in fr:
+        if key not in got_objects:
+            problems.append(f"no PredictedObjects for stamp {t}")
+            continue
+        m = got_objects[key]
+        want = truth[key]
+        if m.header.frame_id != "map":
+            problems.append(f"frame_id {m.header.frame_id!r}")
+        if len(m.objects) != len(want):
+            problems.append(f"{t}: {len(m.objects)} objects, the server predicted {len(want)} tracks")
+        for o in m.objects:
+            if [c.label for c in o.classification] != [7]:
+                problems.append("an object is not a PEDESTRIAN")
+            path = o.kinematics.predicted_paths[0].path[1:]
+            # The object's track: the server's path that this one equals.
+            best = min((max(math.hypot(p.position.x - x, p.position.y - y)
+                            for p, (x, y) in zip(path, steps)) if len(steps) == len(path) else 1e9)
+                       for steps in want.values()) if want else 1e9
+            max_err = max(max_err, best)
+            checked += 1
+        mk = got_markers.get(key)
+        if mk is None:
+            problems.append(f"no MarkerArray for stamp {t}")
+        else:
+            lines = [k for k in mk.markers if k.ns == "tpose/mean"]
+            rings = [k for k in mk.markers if k.ns in ("tpose/1sigma", "tpose/2sigma")]
+            if len(lines) != len(want):
+                problems.append(f"{t}: {len(lines)} mean-path markers for {len(want)} tracks")
+            if want and len(rings) != 2 * len(want) * len(next(iter(want.values()))):
+                problems.append(f"{t}: {len(rings)} ellipses")
+    if checked == 0:
+        problems.append("no predicted object was checked")
+    if max_err > 1e-6:
+        problems.append(f"paths differ from the server's by up to {max_err} m")
+    summary = {"frames": len(fr), "objects_messages": len(got_objects), "marker_messages": len(got_markers),
+               "objects_checked": checked, "max_path_error_m": max_err, "problems": problems[:20]}
+    with open(summary_path, "w") as f:
+        json.dump(summary, f)
+    print(json.dumps(summary))
+    sys.exit(1 if problems else 0)
+
+
+if __name__ == "__main__":
+    main()
