@@ -1,7 +1,8 @@
-# One tpose server and Prometheus scraping it:  podman-compose -f deploy/compose.yaml up
-# (or docker compose). gRPC with TLS and bearer tokens on localhost:50051, Prometheus on
-# localhost:9091. The secrets are files of deploy/secrets/ that you make (its README says how);
-# without a client in tokens.toml the server refuses to start.
+# One tpose server, Prometheus scraping it, and the ROS 2 bridge as a sidecar:
+#   podman-compose -f deploy/compose.yaml up   (or docker compose)
+# gRPC with TLS and bearer tokens on localhost:50051, Prometheus on localhost:9091. The secrets
+# are files of deploy/secrets/ that you make (its README says how); without a client in
+# tokens.toml the server refuses to start.
 services:
   tpose:
     build:
@@ -36,8 +37,29 @@ services:
     ports:
       - "127.0.0.1:9091:9090"
     depends_on: [tpose]
+  # The bridge (README, "ROS 2"): on the host's network, where the robot's DDS traffic is, it
+  # reaches the server through the port published on localhost, with TLS and its own token.
+  tpose-ros2:
+    build:
+      context: ..
+      dockerfile: deploy/ros2.Dockerfile
+    image: tpose-ros2:latest
+    network_mode: host
+    environment:
+      TPOSE_ROS2__SERVER: https://localhost:50051
+      TPOSE_ROS2__TLS_CA: /run/secrets/ca.crt
+      TPOSE_ROS2__TOKEN_FILE: /run/secrets/robot-7.token
+      TPOSE_ROS2__ROBOT: robot_7
+      TPOSE_ROS2__DOMAIN_ID: "0"
+      TPOSE_ROS2__INPUT_TOPIC: /spencer/perception/tracked_persons
+    secrets: [ca.crt, robot-7.token]
+    read_only: true
+    restart: unless-stopped
+    depends_on:
+      tpose: { condition: service_healthy }
 secrets:
   tokens.toml: { file: ./secrets/tokens.toml }
   server.crt: { file: ./secrets/server.crt }
   server.key: { file: ./secrets/server.key }
   ca.crt: { file: ./secrets/ca.crt }
+  robot-7.token: { file: ./secrets/robot-7.token }

@@ -1,7 +1,7 @@
 //! The bridge's typed configuration, layered as the server's is: defaults < `tpose-ros2.toml`
 //! < `TPOSE_ROS2__*` environment < `--set key=value`, validated before anything starts.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
@@ -47,6 +47,12 @@ pub struct BridgeConfig {
     pub robot: String,
     /// A bearer token for servers with `[auth]`.
     pub token: Option<String>,
+    /// The same, read from a file (a mounted secret); one of `token` and `token_file`.
+    pub token_file: Option<PathBuf>,
+    /// For an `https://` server: the CA certificate (PEM) that signed the server's.
+    pub tls_ca: Option<PathBuf>,
+    /// The name the server's certificate must carry, when it is not the address's host.
+    pub tls_domain: Option<String>,
     pub domain_id: u16,
     pub input_type: InputType,
     pub input_topic: String,
@@ -73,6 +79,9 @@ impl Default for BridgeConfig {
             server: "http://127.0.0.1:50051".into(),
             robot: "robot".into(),
             token: None,
+            token_file: None,
+            tls_ca: None,
+            tls_domain: None,
             domain_id: 0,
             input_type: InputType::TrackedPersons,
             input_topic: "/spencer/perception/tracked_persons".into(),
@@ -119,6 +128,17 @@ impl BridgeConfig {
     }
 
     /// Checks every value; the message names the key.
+    /// The bearer token, from `token` or `token_file` (trimmed).
+    pub fn bearer(&self) -> Result<Option<String>> {
+        match (&self.token, &self.token_file) {
+            (Some(t), _) => Ok(Some(t.clone())),
+            (None, Some(f)) => std::fs::read_to_string(f)
+                .map(|t| Some(t.trim().to_string()))
+                .map_err(|e| Error::Config(format!("token_file {}: {e}", f.display()))),
+            (None, None) => Ok(None),
+        }
+    }
+
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(Error::Config(m));
         if !(self.server.starts_with("http://") || self.server.starts_with("https://")) {
@@ -126,6 +146,16 @@ impl BridgeConfig {
                 "server `{}` is not an http(s):// address",
                 self.server
             ));
+        }
+        let https = self.server.starts_with("https://");
+        if https != self.tls_ca.is_some() {
+            return bad(format!(
+                "server `{}` and tls_ca: an https:// server needs tls_ca (the CA's PEM), and tls_ca needs https://",
+                self.server
+            ));
+        }
+        if self.token.is_some() && self.token_file.is_some() {
+            return bad("token and token_file: give one".into());
         }
         if self.robot.is_empty()
             || !self

@@ -32,6 +32,8 @@ pub struct InputFrame {
     pub stamp: f64,
     pub frame_id: String,
     pub persons: Vec<PersonPose>,
+    /// Tracks in the message but not observed in it (occluded, left out): not ended.
+    pub held: Vec<String>,
 }
 
 impl InputFrame {
@@ -53,11 +55,18 @@ impl InputFrame {
                 }
             })
             .collect();
+        let held = m
+            .tracks
+            .iter()
+            .filter(|t| skip_occluded && t.is_occluded)
+            .map(|t| t.track_id.to_string())
+            .collect();
         InputFrame {
             time: m.header.stamp,
             stamp: m.header.stamp.as_secs(),
             frame_id: m.header.frame_id.clone(),
             persons,
+            held,
         }
     }
 
@@ -78,6 +87,7 @@ impl InputFrame {
             stamp: m.header.stamp.as_secs(),
             frame_id: m.header.frame_id.clone(),
             persons,
+            held: Vec::new(),
         }
     }
 }
@@ -113,7 +123,13 @@ impl Session {
         f: &InputFrame,
         options: &api::PredictionOptions,
     ) -> api::TrackRequest {
-        let now: BTreeSet<String> = f.persons.iter().map(|p| p.id.clone()).collect();
+        // A track ends when it leaves the tracker's message; an occluded one is held.
+        let now: BTreeSet<String> = f
+            .persons
+            .iter()
+            .map(|p| p.id.clone())
+            .chain(f.held.iter().cloned())
+            .collect();
         let ended: Vec<String> = self.live.difference(&now).cloned().collect();
         for id in &ended {
             self.rings.remove(id);
@@ -195,7 +211,22 @@ mod tests {
                     yaw: None,
                 })
                 .collect(),
+            held: Vec::new(),
         }
+    }
+
+    #[test]
+    fn an_occluded_track_is_held_not_ended() {
+        let mut s = Session::new(3);
+        let o = prediction_options(&Options::default(), false);
+        s.request(&frame(0.0, &["1", "2"]), &o);
+        let mut f = frame(1.0, &["1"]);
+        f.held = vec!["2".into()];
+        let r = s.request(&f, &o);
+        assert!(r.ended_track_ids.is_empty(), "{:?}", r.ended_track_ids);
+        assert_eq!(r.poses.len(), 1);
+        let r = s.request(&frame(2.0, &["1"]), &o);
+        assert_eq!(r.ended_track_ids, vec!["2".to_string()]);
     }
 
     #[test]

@@ -4,7 +4,7 @@
 //!
 //! DDS discovery multicasts, so everything runs inside a network namespace this test makes
 //! (`ip netns`; only its loopback, multicast on): server, bridge and peer. It needs root and
-//! iproute2, as CI has. The server is the workspace's `tpose-server` binary beside the bridge's
+//! iproute2 (installed by `tests/deploy/need.sh` when missing). The server is the workspace's `tpose-server` binary beside the bridge's
 //! (`cargo test` in the workspace builds it with the root package's tests).
 
 use std::path::{Path, PathBuf};
@@ -46,6 +46,13 @@ fn server_bin() -> PathBuf {
 
 #[test]
 fn a_cyclone_dds_peer_hears_the_bridge_answer_as_the_server_does() {
+    let need = Command::new(repo_root().join("tests/deploy/need.sh"))
+        .arg("ip")
+        .status();
+    assert!(
+        need.is_ok_and(|s| s.success()),
+        "tests/deploy/need.sh ip failed"
+    );
     let ns = format!("tpose-ros2-{}", std::process::id());
     assert!(
         run(Command::new("ip").args(["netns", "add", &ns])),

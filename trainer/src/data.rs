@@ -1,5 +1,6 @@
-//! The trainer's data: the text formats of `tpose_core::data` and the server's deployment log
-//! (`--format mcap`, a folder or file of MCAP logs). A log is cut by time: its most recent
+//! The trainer's data: the text formats of `tpose_core::data`, the server's deployment log
+//! (`--format mcap`, a folder or file of MCAP logs) and robot bags (`--format rosbag2 --topic T`:
+//! [`crate::rosbag`]). A log is cut by time: its most recent
 //! share (`LOG_RECENT_FRACTION` of its span, by the frames' stamps) is never trained on; it is
 //! what `tpose-train compare` scores a candidate on.
 
@@ -12,22 +13,50 @@ use tpose_core::{Error, Result};
 pub const LOG_RECENT_FRACTION: f64 = 0.2;
 
 /// A data format the trainer reads.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub enum DataFormat {
     Text(Format),
     /// The deployment log's MCAP files.
     Mcap,
+    /// rosbag2 MCAP files: the tracker messages of one topic (TrackedPersons or People).
+    Rosbag2 {
+        topic: String,
+    },
 }
 
 impl DataFormat {
-    /// `mcap` or a text format's name (`tpose_core::data::Format::parse`).
+    /// `mcap`, `rosbag2` (its topic from [`DataFormat::with_topic`]) or a text format's name
+    /// (`tpose_core::data::Format::parse`).
     pub fn parse(s: &str) -> Result<DataFormat> {
-        if s == "mcap" {
-            Ok(DataFormat::Mcap)
-        } else {
-            Format::parse(s).map(DataFormat::Text).map_err(|e| {
-                Error::InvalidArgument(format!("{e}; or mcap (a tpose deployment log)"))
-            })
+        match s {
+            "mcap" => Ok(DataFormat::Mcap),
+            "rosbag2" => Ok(DataFormat::Rosbag2 {
+                topic: String::new(),
+            }),
+            _ => Format::parse(s).map(DataFormat::Text).map_err(|e| {
+                Error::InvalidArgument(format!(
+                    "{e}; or mcap (a tpose deployment log), rosbag2 (a robot bag, with --topic)"
+                ))
+            }),
+        }
+    }
+
+    /// The format with `--topic` given: rosbag2 needs one, the others take none.
+    pub fn with_topic(
+        format: Option<DataFormat>,
+        topic: Option<&str>,
+    ) -> Result<Option<DataFormat>> {
+        match (format, topic) {
+            (Some(DataFormat::Rosbag2 { .. }), Some(t)) => Ok(Some(DataFormat::Rosbag2 {
+                topic: t.to_string(),
+            })),
+            (Some(DataFormat::Rosbag2 { .. }), None) => Err(Error::InvalidArgument(
+                "--format rosbag2 needs --topic (the tracker topic in the bag)".into(),
+            )),
+            (f, None) => Ok(f),
+            (_, Some(_)) => Err(Error::InvalidArgument(
+                "--topic goes with --format rosbag2".into(),
+            )),
         }
     }
 }
@@ -49,7 +78,7 @@ fn is_log(p: &Path) -> bool {
 /// Loads `paths` in `format` (detected when `None`: `.mcap` files are logs); a log's `part`.
 pub fn load_all(
     paths: &[PathBuf],
-    format: Option<DataFormat>,
+    format: Option<&DataFormat>,
     opts: &LoadOptions,
     part: LogPart,
 ) -> Result<Dataset> {
@@ -60,19 +89,20 @@ pub fn load_all(
 /// frames' stamps): the learning curve's "hours of logged data".
 pub fn load_hours(
     paths: &[PathBuf],
-    format: Option<DataFormat>,
+    format: Option<&DataFormat>,
     opts: &LoadOptions,
     part: LogPart,
     hours: Option<f64>,
 ) -> Result<Dataset> {
     let mcap = match format {
         Some(DataFormat::Mcap) => true,
+        Some(DataFormat::Rosbag2 { topic }) => return crate::rosbag::load(paths, topic, opts),
         Some(DataFormat::Text(_)) => false,
         None => !paths.is_empty() && paths.iter().all(|p| is_log(p)),
     };
     if !mcap {
         let text = match format {
-            Some(DataFormat::Text(f)) => Some(f),
+            Some(DataFormat::Text(f)) => Some(*f),
             _ => None,
         };
         return tpose_core::data::load_all(paths, text, opts);

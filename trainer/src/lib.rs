@@ -19,6 +19,7 @@ mod net;
 pub mod plot;
 pub mod provenance;
 mod rollout_loss;
+pub mod rosbag;
 mod validate;
 
 pub use augment::Augment;

@@ -63,11 +63,12 @@ pub fn parse_site(s: &str) -> std::result::Result<String, String> {
     if SITES.contains(&s) {
         Ok(s.to_string())
     } else {
-        Err(format!(
-            "unknown site `{s}`: expected one of {}",
-            SITES.join(", ")
-        ))
+        Err(unknown_site(s))
     }
+}
+
+fn unknown_site(s: &str) -> String {
+    format!("unknown site `{s}`: expected one of {}", SITES.join(", "))
 }
 
 /// The files of an ETH/UCY part: every scene's training (or validation) half, or the five test
@@ -119,7 +120,9 @@ pub fn load_site(root: &Path, site: &str, part: SitePart, opts: &LoadOptions) ->
             ds.tracks = band_by_person(ds.tracks, lo, hi);
             ds
         }
-        other => return Err(Error::InvalidArgument(parse_site(other).unwrap_err())),
+        other => {
+            return Err(Error::InvalidArgument(unknown_site(other)));
+        }
     };
     ds.name = format!("{site} ({})", part.name());
     Ok(ds)

@@ -44,7 +44,7 @@ pub fn run_calibrate(a: &CalibrateArgs) -> Result<()> {
         dt: Some(meta.dt),
         ..LoadOptions::default()
     };
-    let mut ds = load_all(&a.data, a.format, &load_opts, LogPart::Older)?;
+    let mut ds = load_all(&a.data, a.format.as_ref(), &load_opts, LogPart::Older)?;
     if let Some(f) = a.val_fraction {
         ds.tracks = split_by_person(ds.tracks, f, Part::Val);
     }

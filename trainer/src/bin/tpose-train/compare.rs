@@ -76,7 +76,7 @@ pub fn run_compare(a: &CompareArgs) -> Result<bool> {
         dt: Some(dt),
         ..LoadOptions::default()
     };
-    let ds = load_all(&a.data, a.format, &opts, LogPart::Recent)?;
+    let ds = load_all(&a.data, a.format.as_ref(), &opts, LogPart::Recent)?;
     let eo = EvalOptions {
         obs: a.obs,
         pred: a.pred,

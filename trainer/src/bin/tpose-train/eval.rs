@@ -20,9 +20,13 @@ pub struct EvalArgs {
     /// --benchmark eth-ucy: the eth-ucy folder (default $TPOSE_DATA/eth-ucy).
     #[arg(long)]
     data: Vec<PathBuf>,
-    /// eth-ucy | atc | trajnet | lcas-csv | csv | mcap (a deployment log); detected from the files when left out.
+    /// eth-ucy | atc | trajnet | lcas-csv | csv | mcap (a deployment log) | rosbag2 (a robot bag,
+    /// with --topic); detected from the files when left out.
     #[arg(long, value_parser = DataFormat::parse)]
     format: Option<DataFormat>,
+    /// With --format rosbag2: the tracker topic in the bag (TrackedPersons or People).
+    #[arg(long)]
+    topic: Option<String>,
     /// Observed steps per window.
     #[arg(long, default_value_t = 8)]
     obs: usize,
@@ -159,7 +163,8 @@ pub fn run_eval(a: &EvalArgs) -> Result<()> {
                     "--data is required (or --benchmark eth-ucy)".into(),
                 ));
             }
-            let mut ds = load_all(&a.data, a.format, &load_opts, LogPart::All)?;
+            let format = DataFormat::with_topic(a.format.clone(), a.topic.as_deref())?;
+            let mut ds = load_all(&a.data, format.as_ref(), &load_opts, LogPart::All)?;
             if let Some(f) = a.val_fraction {
                 let part = if a.part == "train" {
                     Part::Train

@@ -26,9 +26,12 @@ pub struct TrainArgs {
     #[arg(long, value_parser = site::parse_site, conflicts_with_all = ["data", "val", "init"])]
     site: Vec<String>,
     /// eth-ucy | atc | trajnet | lcas-csv | csv | mcap (a deployment log: all but its most
-    /// recent 20 % by time); detected when left out.
+    /// recent 20 % by time) | rosbag2 (a robot bag, with --topic); detected when left out.
     #[arg(long, value_parser = DataFormat::parse)]
     format: Option<DataFormat>,
+    /// With --format rosbag2: the tracker topic in the bag (TrackedPersons or People).
+    #[arg(long)]
+    topic: Option<String>,
     /// Fine-tune this model (its weights, layers, feature spec) instead of starting from
     /// random weights.
     #[arg(long)]
@@ -180,6 +183,7 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
         dt: init.as_ref().map(|(_, m)| m.dt).or(a.dt),
         ..load_opts
     };
+    let format = DataFormat::with_topic(a.format.clone(), a.topic.as_deref())?;
     let root = data_root();
     let (train, val, split) = if !a.site.is_empty() {
         let train = load_sites(&root, &a.site, SitePart::Train, &load_opts)?;
@@ -191,7 +195,13 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
         );
         (train, val, split)
     } else if a.val.is_empty() {
-        let data = load_hours(&a.data, a.format, &load_opts, LogPart::Older, a.log_hours)?;
+        let data = load_hours(
+            &a.data,
+            format.as_ref(),
+            &load_opts,
+            LogPart::Older,
+            a.log_hours,
+        )?;
         let split = format!(
             "{:.0} % of persons held out by hash (tpose_core::data::split)",
             100.0 * a.val_fraction
@@ -202,10 +212,16 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
         va.tracks = split_by_person(va.tracks, a.val_fraction, Part::Val);
         (tr, va, split)
     } else {
-        let data = load_hours(&a.data, a.format, &load_opts, LogPart::Older, a.log_hours)?;
+        let data = load_hours(
+            &a.data,
+            format.as_ref(),
+            &load_opts,
+            LogPart::Older,
+            a.log_hours,
+        )?;
         let val = load_all(
             &a.val,
-            a.format,
+            format.as_ref(),
             &LoadOptions {
                 dt: Some(data.dt),
                 ..load_opts

@@ -1,0 +1,233 @@
+//! The offline bridge on a real robot bag: a rosbag2 bag of zara1's real tracks written by PyPI
+//! `rosbags` replays through a real server (on a port of its own) into a predictions bag, which
+//! PyPI `mcap-ros2-support` decodes from the bag's own ros2msg schemas: the input topic copied,
+//! one PredictedObjects and MarkerArray per input message, one PredictedPoses per prediction,
+//! and the paths the server gave the same frames on a stream of the test's own.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::Command;
+
+use tpose::server::config::{ModelEntry, ServerConfig};
+use tpose::server::registry::Registry;
+use tpose::server::state::AppState;
+use tpose_api::track_result::Result as R;
+use tpose_ros2::bag::read_frames;
+use tpose_ros2::config::{BridgeConfig, Options};
+use tpose_ros2::replay::replay;
+use tpose_ros2::session::{Session, prediction_options};
+use tpose_ros2::stream::TrackStream;
+use tpose_testkit::{python_venv, repo_root};
+
+fn py(args: &[&std::ffi::OsStr]) {
+    let out = Command::new(python_venv())
+        .arg(repo_root().join("tests/py/ros2_bag.py"))
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// A real server on a port of its own, on the shipped default model.
+async fn start(
+    mut cfg: ServerConfig,
+) -> (
+    std::net::SocketAddr,
+    tokio::sync::oneshot::Sender<()>,
+    tokio::task::JoinHandle<impl Sized>,
+) {
+    cfg.metrics_listen = String::new();
+    cfg.models = vec![ModelEntry {
+        name: "default".into(),
+        path: Some(repo_root().join("models/default.onnx")),
+    }];
+    let registry = Registry::load(&cfg).unwrap_or_else(|e| panic!("{e}"));
+    let state = AppState::new(cfg, registry).unwrap_or_else(|e| panic!("{e}"));
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
+    let addr = listener.local_addr().unwrap_or_else(|e| panic!("{e}"));
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn(tpose::server::serve(listener, state, async {
+        let _ = stopped.await;
+    }));
+    (addr, stop, server)
+}
+
+/// A CA and a server certificate for localhost, as PEM files in `dir`.
+fn certificates(dir: &Path) {
+    use rcgen::{BasicConstraints, CertificateParams, IsCa, Issuer, KeyPair};
+    let ca_key = KeyPair::generate().unwrap_or_else(|e| panic!("{e}"));
+    let mut ca_params =
+        CertificateParams::new(Vec::<String>::new()).unwrap_or_else(|e| panic!("{e}"));
+    ca_params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+    let ca_cert = ca_params
+        .self_signed(&ca_key)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let ca = Issuer::new(ca_params, ca_key);
+    let key = KeyPair::generate().unwrap_or_else(|e| panic!("{e}"));
+    let cert = CertificateParams::new(vec!["localhost".to_string()])
+        .and_then(|p| p.signed_by(&key, &ca))
+        .unwrap_or_else(|e| panic!("{e}"));
+    for (name, text) in [
+        ("ca.pem", ca_cert.pem()),
+        ("server.pem", cert.pem()),
+        ("server-key.pem", key.serialize_pem()),
+    ] {
+        std::fs::write(dir.join(name), text).unwrap_or_else(|e| panic!("{e}"));
+    }
+}
+
+/// As a compose or Kubernetes sidecar meets the server: TLS and a bearer token, both from
+/// mounted files; a wrong token is refused by name.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_bridge_speaks_tls_with_a_token_file() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let bag_dir = dir.path().join("walk");
+    let data = tpose_testkit::data_root().join("eth-ucy/zara1/test/crowds_zara01.txt");
+    py(&[
+        "write".as_ref(),
+        data.as_os_str(),
+        "10".as_ref(),
+        bag_dir.as_os_str(),
+    ]);
+    let input = bag_dir.join("walk.mcap");
+    certificates(dir.path());
+    let mut cfg = ServerConfig::default();
+    let path = |n: &str| dir.path().join(n).to_string_lossy().to_string();
+    cfg.tls.cert = path("server.pem");
+    cfg.tls.key = path("server-key.pem");
+    cfg.auth.required = true;
+    cfg.auth.clients = vec![tpose::server::auth::ClientToken {
+        name: "robot".into(),
+        sha256: tpose::server::auth::sha256_hex("robot-token"),
+    }];
+    let (addr, stop, server) = start(cfg).await;
+    let token = dir.path().join("token");
+    std::fs::write(&token, "robot-token\n").unwrap_or_else(|e| panic!("{e}"));
+    let bridge = BridgeConfig {
+        server: format!("https://localhost:{}", addr.port()),
+        tls_ca: Some(dir.path().join("ca.pem")),
+        token_file: Some(token.clone()),
+        ..BridgeConfig::default()
+    };
+    bridge.validate().unwrap_or_else(|e| panic!("{e}"));
+    let out = dir.path().join("walk.predictions.mcap");
+    let report = replay(&bridge, &input, "/tracked_persons", &out)
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((report.frames, report.frame_errors), (10, 0), "{report:?}");
+    assert!(report.predictions > 0, "{report:?}");
+
+    std::fs::write(&token, "not-the-token").unwrap_or_else(|e| panic!("{e}"));
+    let refused = replay(&bridge, &input, "/tracked_persons", &out).await;
+    let err = refused
+        .map(|r| format!("{r:?}"))
+        .unwrap_or_else(|e| e.to_string());
+    assert!(err.contains("Unauthenticated"), "{err}");
+    let _ = stop.send(());
+    let _ = server.await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_bag_replays_into_a_predictions_bag_that_mcap_ros2_reads_back() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let bag_dir = dir.path().join("walk");
+    let data = tpose_testkit::data_root().join("eth-ucy/zara1/test/crowds_zara01.txt");
+    py(&[
+        "write".as_ref(),
+        data.as_os_str(),
+        "60".as_ref(),
+        bag_dir.as_os_str(),
+    ]);
+    let input = bag_dir.join("walk.mcap");
+
+    let (addr, stop, server) = start(ServerConfig::default()).await;
+
+    let bridge = BridgeConfig {
+        server: format!("http://{addr}"),
+        options: Options {
+            mode: Some("mean".into()),
+            ..Options::default()
+        },
+        ..BridgeConfig::default()
+    };
+    let out = dir.path().join("walk.predictions.mcap");
+    let report = replay(&bridge, &input, "/tracked_persons", &out)
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(report.frames, 60);
+    assert_eq!(report.frame_errors, 0);
+    assert!(report.predictions > 300, "{report:?}");
+
+    // The server's own answers to the same frames, on a stream of the test's own.
+    let frames = read_frames(&input, "/tracked_persons", true).unwrap_or_else(|e| panic!("{e}"));
+    let mut stream = TrackStream::open(&bridge)
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut session = Session::new(bridge.rewarm_poses);
+    let options = prediction_options(&bridge.options, false);
+    let mut want: BTreeMap<String, Vec<Vec<(f64, f64)>>> = BTreeMap::new();
+    for f in &frames {
+        let a = stream
+            .call(session.request(&f.frame, &options))
+            .await
+            .unwrap_or_else(|e| panic!("{e}"));
+        let paths = a
+            .results
+            .iter()
+            .filter_map(|r| match &r.result {
+                Some(R::Prediction(p)) => Some(p.steps.iter().map(|s| (s.x, s.y)).collect()),
+                _ => None,
+            })
+            .collect();
+        want.insert(
+            format!("{}.{:09}", f.frame.time.sec, f.frame.time.nanosec),
+            paths,
+        );
+    }
+    let _ = stop.send(());
+    let _ = server.await;
+
+    let json = dir.path().join("read.json");
+    py(&["read".as_ref(), out.as_os_str(), json.as_os_str()]);
+    let got: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap_or_else(|e| panic!("{e}")))
+            .unwrap_or_else(|e| panic!("{e}"));
+    let counts = &got["counts"];
+    assert_eq!(counts["/tracked_persons"], 60, "{counts}");
+    assert_eq!(counts["/tpose/predicted_objects"], 60, "{counts}");
+    assert_eq!(counts["/tpose/markers"], 60, "{counts}");
+    assert_eq!(
+        counts["/tpose/predicted_poses"], report.predictions,
+        "{counts}"
+    );
+    assert_eq!(
+        got["types"]["/tpose/predicted_objects"],
+        "autoware_perception_msgs/msg/PredictedObjects"
+    );
+    let mut compared = 0;
+    for (stamp, paths) in &want {
+        let bag_paths = got["paths"][stamp]
+            .as_array()
+            .unwrap_or_else(|| panic!("no PredictedObjects at {stamp}"));
+        assert_eq!(bag_paths.len(), paths.len(), "{stamp}");
+        for (bp, wp) in bag_paths.iter().zip(paths) {
+            let bp = bp.as_array().map(Vec::as_slice).unwrap_or_default();
+            assert_eq!(bp.len(), wp.len());
+            for (b, (x, y)) in bp.iter().zip(wp) {
+                let (bx, by) = (
+                    b[0].as_f64().unwrap_or(f64::NAN),
+                    b[1].as_f64().unwrap_or(f64::NAN),
+                );
+                assert!((bx - x).abs() < 1e-9 && (by - y).abs() < 1e-9, "{stamp}");
+                compared += 1;
+            }
+        }
+    }
+    assert!(compared > 3000, "{compared}");
+}
