@@ -7,8 +7,9 @@
 #     held-out set's val part (never its test part). The configuration with the best mean ratio
 #     of ADE to the better of constant velocity and the gated baseline wins.
 #  2. With it: the generalist (all three training parts) and the own models of ATC and L-CAS
-#     (ETH/UCY's own models are the shipped fold models). The generalist and today's default
-#     are both scored on the three val parts: the generalist replaces the default only if it is
+#     (ETH/UCY's own models are the shipped fold models). The generalist and the ETH/UCY-only
+#     default (models/default-eth-ucy.onnx, the default until the generalist replaced it) are
+#     both scored on the three val parts: the generalist replaces the default only if it is
 #     better there (done by hand, with its card).
 #  3. Test: every predictor on every held-out set's test part; and ETH/UCY's test scenes as a
 #     1 Hz tracker would see them (--coarsen 1), to measure what ATC's 1 Hz does to a 0.4 s model.
@@ -26,8 +27,8 @@ T="$CARGO_TARGET_DIR/release/tpose-train"
 mkdir -p "$OUT" "$RES"
 SITES=(eth-ucy atc lcas)
 
-# The default's recipe (models/train.sh), at one step for every site; an epoch is 16384 slices
-# (the default's is about 14500) drawn from the sites' files, since ATC's day has 30 times the
+# default-eth-ucy's recipe (models/train.sh), at one step for every site; an epoch is 16384 slices
+# (default-eth-ucy's is about 14500) drawn from the sites' files, since ATC's day has 30 times the
 # slices of the others together.
 RECIPE=(--dt 0.4 --variant pose --layers 1 --hidden 64 --rollout-steps 12 --rollout-weight 30
   --rotate --base-window 6 --base-gate -0.05 --weight-average 0.98 --epochs 14 --epochs2 6
@@ -62,7 +63,7 @@ ev() { # name, site, part, predictor, samples, flags…
 for s in "${SITES[@]}"; do
   ev "val-$s-cv" "$s" val cv 0
   ev "val-$s-gated" "$s" val cv6@-0.05 0
-  ev "val-$s-default" "$s" val models/default.onnx 20
+  ev "val-$s-default" "$s" val models/default-eth-ucy.onnx 20
 done
 for c in "${CONFIGS[@]}"; do
   for s in "${SITES[@]}"; do
@@ -87,7 +88,7 @@ for s in "${SITES[@]}"; do ev "val-$s-generalist" "$s" val "$OUT/generalist.onnx
 for s in "${SITES[@]}"; do
   ev "test-$s-cv" "$s" test cv 0
   ev "test-$s-gated" "$s" test cv6@-0.05 0
-  ev "test-$s-default" "$s" test models/default.onnx 20
+  ev "test-$s-default" "$s" test models/default-eth-ucy.onnx 20
   ev "test-$s-loo" "$s" test "$OUT/loo-$s-$CHOSEN.onnx" 20
   ev "test-$s-generalist" "$s" test "$OUT/generalist.onnx" 20
 done

@@ -76,10 +76,10 @@ def report(out, res, chosen, configs):
     names = {
         "cv": "constant velocity",
         "gated": "gated baseline (cv6@-0.05, the default's base alone)",
-        "default": "today's default (ETH/UCY only)",
+        "default": "default-eth-ucy.onnx (the default before, ETH/UCY only)",
         "loo": f"leave-one-out model ({chosen})",
         "own": "the data set's own model",
-        "generalist": "generalist (all three training parts)",
+        "generalist": "generalist (all three training parts; now default.onnx)",
     }
     targets = []
     for s in SITES:
@@ -119,7 +119,7 @@ def report(out, res, chosen, configs):
     for s in SITES:
         L.append(f"| {s} | {baseline(out, 'val', s):.3f} | " + " | ".join(f"{metrics(load(out, f'val-{s}-loo-{c}'))[1]:.3f}" for c in configs) + " |")
     L.append("")
-    L += ["## Generalist against today's default on the val parts", ""]
+    L += ["## Generalist against the ETH/UCY-only default on the val parts", ""]
     L += ["| val part | predictor | ADE | FDE | best-of-20 ADE / FDE | in 1σ % | in 2σ % |", "|---|---|---|---|---|---|---|"]
     mean = {"default": [], "generalist": []}
     for s in SITES:
@@ -129,7 +129,7 @@ def report(out, res, chosen, configs):
             mean[p].append(m[1] / b)
             L.append(f"| {s} | {p} | " + row("", m)[len("|  | "):])
     md, mg = (sum(v) / len(v) for v in (mean["default"], mean["generalist"]))
-    L += ["", f"Mean ratio of ADE to the better baseline over the three val parts: default {md:.3f}, generalist {mg:.3f}.", ""]
+    L += ["", f"Mean ratio of ADE to the better baseline over the three val parts: default-eth-ucy {md:.3f}, generalist {mg:.3f}.", ""]
     L += ["## What ATC's 1 Hz does: ETH/UCY's test scenes as a 1 Hz tracker sees them", ""]
     L += ["Every track resampled to 1 s, then interpolated onto 0.4 s (`eval --coarsen 1`), as ATC's tracks enter a 0.4 s model; the truth is interpolated the same way.", ""]
     L += ["| predictor | ADE at 2.5 Hz | ADE from 1 Hz | FDE at 2.5 Hz | FDE from 1 Hz | in 2σ % at 2.5 Hz | from 1 Hz |", "|---|---|---|---|---|---|---|"]

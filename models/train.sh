@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Trains the shipped models, one command each (the model cards quote them). Usage:
-#   models/train.sh default | default-l3 | eth-ucy-pose | eth-ucy-2d | lcas | atc | ablation |
-#                   calibrate | all
+#   models/train.sh default | default-eth-ucy | default-l3 | eth-ucy-pose | eth-ucy-2d | lcas | atc |
+#                   ablation | calibrate | all
 # Reads $TPOSE_DATA (default ../shared/data); writes models/; logs to models/logs/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -44,7 +44,15 @@ fold() { # fold, variant
     --out "models/eth-ucy/$1-$2.onnx" --epochs 10 --epochs2 4 --stride 3 --patience 4 --seed 0 "${extra[@]}"
 }
 
-default() { general default 1 "${ROLLOUT[@]}" "${GATE[@]}" "${AVERAGE[@]}" "${SIZE[@]}"; }
+default_eth_ucy() { general default-eth-ucy 1 "${ROLLOUT[@]}" "${GATE[@]}" "${AVERAGE[@]}" "${SIZE[@]}"; }
+# The default: the generalist of models/cross-site.sh (its configuration chosen there, on the
+# leave-one-data-set-out validation): default-eth-ucy's recipe on the training parts of all three
+# sites at one step, every file alike, 32768 slices an epoch (tpose_core::data::site).
+default() {
+  run default --site eth-ucy --site atc --site lcas --dt 0.4 --variant pose --layers 1 \
+    --out models/default.onnx --epochs 14 --epochs2 6 --stride 2 --patience 5 --seed 0 \
+    --scene-balance 0 --epoch-slices 32768 "${ROLLOUT[@]}" "${GATE[@]}" "${AVERAGE[@]}" "${SIZE[@]}"
+}
 default_l3() { general default-l3 3 "${ROLLOUT[@]}" "${GATE[@]}" "${AVERAGE[@]}"; }
 
 eth_ucy() { for f in ${FOLDS:-eth hotel univ zara1 zara2}; do fold "$f" "$1"; done; }
@@ -117,7 +125,7 @@ calibrate() {
   for f in eth hotel univ zara1 zara2; do
     for v in pose 2d; do cal "eth-ucy-$f-$v" "models/eth-ucy/$f-$v.onnx" --data "$D/eth-ucy/$f/val"; done
   done
-  for m in default default-l3; do
+  for m in default-eth-ucy default-l3; do
     cal "$m" "models/$m.onnx" --data "$D/eth-ucy/eth/val" --data "$D/eth-ucy/hotel/val/biwi_eth_val.txt"
   done
   for v in pose 2d; do cal "lcas-$v" "models/lcas-$v.onnx" --data "$D/lcas" --val-fraction 0.33; done
@@ -126,6 +134,7 @@ calibrate() {
 
 case "${1:-all}" in
   default) default ;;
+  default-eth-ucy) default_eth_ucy ;;
   default-l3) default_l3 ;;
   eth-ucy-pose) eth_ucy pose ;;
   eth-ucy-2d) eth_ucy 2d ;;
@@ -133,6 +142,6 @@ case "${1:-all}" in
   atc) atc ;;
   ablation) ablation ;;
   calibrate) calibrate ;;
-  all) default; default_l3; eth_ucy pose; eth_ucy 2d; lcas; atc; calibrate ;;
-  *) echo "usage: $0 default|default-l3|eth-ucy-pose|eth-ucy-2d|lcas|atc|ablation|calibrate|all" >&2; exit 2 ;;
+  all) default; default_eth_ucy; default_l3; eth_ucy pose; eth_ucy 2d; lcas; atc; calibrate ;;
+  *) echo "usage: $0 default|default-eth-ucy|default-l3|eth-ucy-pose|eth-ucy-2d|lcas|atc|ablation|calibrate|all" >&2; exit 2 ;;
 esac
