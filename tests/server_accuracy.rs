@@ -10,16 +10,18 @@ use std::collections::BTreeMap;
 
 use common::server::{config, frame, obs, opts, start, zara1};
 use tokio_stream::StreamExt;
+use tpose::server::config::ModelEntry;
 use tpose_api as api;
 use tpose_core::data::Dataset;
 use tpose_core::eval::{EvalOptions, evaluate};
 use tpose_core::predictor::{ConstantVelocity, LstmPredictor};
 
 /// Relative difference allowed between the server's mean realized error and the evaluator's
-/// ADE at a step. Measured (default model, zara1): live / offline 0.138 / 0.126 m at 1.2 s,
+/// ADE at a step. Measured (`models/default-eth-ucy.onnx`, the model this test serves, zara1): live / offline 0.138 / 0.126 m at 1.2 s,
 /// 0.294 / 0.272 at 2.0 s, 1.004 / 0.970 at 4.8 s; constant velocity 0.133 / 0.122, 0.291 /
 /// 0.269, 0.994 / 0.952 (`cargo test --release --test server_accuracy -- --nocapture`).
 const TOLERANCE: f64 = 0.15;
+const MODEL: &str = "models/default-eth-ucy.onnx";
 
 /// (sum, count) of a histogram series in the text exposition.
 fn series(text: &str, name: &str, horizon: &str) -> (f64, f64) {
@@ -45,7 +47,14 @@ fn inside(text: &str, horizon: &str, region: &str) -> f64 {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn realized_errors_agree_with_the_offline_evaluator() {
     let tracks = zara1();
-    let server = start(config()).await;
+    // One fixed model, whose gap between live and offline scoring was measured (above): the
+    // gap depends on how a model does on short histories, which only the server scores.
+    let mut cfg = config();
+    cfg.models = vec![ModelEntry {
+        name: "default".into(),
+        path: Some(common::repo_root().join(MODEL)),
+    }];
+    let server = start(cfg).await;
     let mut c = server.client().await;
     let mut by_time: BTreeMap<i64, Vec<api::Observation>> = BTreeMap::new();
     for t in &tracks {
@@ -93,8 +102,8 @@ async fn realized_errors_agree_with_the_offline_evaluator() {
         samples: 0,
         ..EvalOptions::default()
     };
-    let model = LstmPredictor::load(&common::repo_root().join("models/default.onnx"))
-        .unwrap_or_else(|e| panic!("{e}"));
+    let model =
+        LstmPredictor::load(&common::repo_root().join(MODEL)).unwrap_or_else(|e| panic!("{e}"));
     let lstm = evaluate(&ds, &model, &eo).unwrap_or_else(|e| panic!("{e}"));
     let cv = evaluate(&ds, &ConstantVelocity, &eo).unwrap_or_else(|e| panic!("{e}"));
     let mut report = Vec::new();
