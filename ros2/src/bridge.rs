@@ -11,6 +11,7 @@ use futures::StreamExt;
 use ros2_client::{
     Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher,
     QosProfile,
+    dds::rustdds,
     qos::{History, WhenFull},
 };
 use serde::Serialize;
@@ -48,17 +49,21 @@ fn topic_name(t: &str) -> Result<Name> {
     Name::new(&ns, &base).map_err(dds)
 }
 
+/// The DDS topic of ROS topic `topic` carrying `M` (the names mangled as ROS 2 does).
+fn ros_topic<M: RosType>(node: &mut Node, topic: &str, qos: &QosProfile) -> Result<rustdds::Topic> {
+    node.create_topic(
+        &topic_name(topic)?,
+        MessageTypeName::new(M::PACKAGE, M::NAME),
+        qos,
+    )
+    .map_err(dds)
+}
+
 fn publisher<M: RosType + Serialize>(node: &mut Node, topic: &str) -> Result<Publisher<M>> {
     let qos = QosProfile::publisher_default()
         .reliability_reliable(WhenFull::DEFAULT)
         .history(History::KeepLast { depth: 10 });
-    let t = node
-        .create_topic(
-            &topic_name(topic)?,
-            MessageTypeName::new(M::PACKAGE, M::NAME),
-            &qos,
-        )
-        .map_err(dds)?;
+    let t = ros_topic::<M>(node, topic, &qos)?;
     node.create_publisher::<M>(&t, Some(qos)).map_err(dds)
 }
 
@@ -133,13 +138,7 @@ async fn listen<M: RosType + DeserializeOwned + 'static>(
     counters: &Counters,
     to_frame: impl Fn(&M) -> InputFrame,
 ) -> Result<()> {
-    let t = node
-        .create_topic(
-            &topic_name(topic)?,
-            MessageTypeName::new(M::PACKAGE, M::NAME),
-            &qos,
-        )
-        .map_err(dds)?;
+    let t = ros_topic::<M>(node, topic, &qos)?;
     let sub = node.create_subscription::<M>(&t, Some(qos)).map_err(dds)?;
     tracing::info!(topic, r#type = M::ros_name(), "listening");
     let mut stream = std::pin::pin!(sub.async_stream());

@@ -8,8 +8,8 @@ use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use tpose_api as api;
 
 use crate::config::Options;
-use crate::msg::Time;
 use crate::msg::input::{People, TrackedPersons};
+use crate::msg::{Header, Time};
 
 /// Yaw variance (rad²) at or above which a tracker marks the orientation unknown (SPENCER
 /// writes 99999).
@@ -27,9 +27,8 @@ pub struct PersonPose {
 /// One tracker message as the bridge sees it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct InputFrame {
-    /// The message's `header.stamp`, as sent (outputs carry it unchanged) and in seconds.
+    /// The message's `header.stamp`, as sent (outputs carry it unchanged).
     pub time: Time,
-    pub stamp: f64,
     pub frame_id: String,
     pub persons: Vec<PersonPose>,
     /// Tracks in the message but not observed in it (occluded, left out): not ended.
@@ -37,6 +36,20 @@ pub struct InputFrame {
 }
 
 impl InputFrame {
+    fn new(header: &Header, persons: Vec<PersonPose>, held: Vec<String>) -> InputFrame {
+        InputFrame {
+            time: header.stamp,
+            frame_id: header.frame_id.clone(),
+            persons,
+            held,
+        }
+    }
+
+    /// The frame's time in seconds.
+    pub fn stamp(&self) -> f64 {
+        self.time.as_secs()
+    }
+
     /// Track ids are the tracker's (decimal); yaw from the pose's quaternion when it is set and
     /// its variance says known, else none (the server derives it from motion).
     pub fn from_tracked_persons(m: &TrackedPersons, skip_occluded: bool) -> InputFrame {
@@ -61,13 +74,7 @@ impl InputFrame {
             .filter(|t| skip_occluded && t.is_occluded)
             .map(|t| t.track_id.to_string())
             .collect();
-        InputFrame {
-            time: m.header.stamp,
-            stamp: m.header.stamp.as_secs(),
-            frame_id: m.header.frame_id.clone(),
-            persons,
-            held,
-        }
+        InputFrame::new(&m.header, persons, held)
     }
 
     /// The person's name is the track id; `people_msgs` carries no orientation.
@@ -82,13 +89,7 @@ impl InputFrame {
                 yaw: None,
             })
             .collect();
-        InputFrame {
-            time: m.header.stamp,
-            stamp: m.header.stamp.as_secs(),
-            frame_id: m.header.frame_id.clone(),
-            persons,
-            held: Vec::new(),
-        }
+        InputFrame::new(&m.header, persons, Vec::new())
     }
 }
 
@@ -146,7 +147,7 @@ impl Session {
                     Vec::new()
                 };
                 ring.push_back(api::TimedPose {
-                    t: f.stamp,
+                    t: f.stamp(),
                     x: p.x,
                     y: p.y,
                     yaw: p.yaw,
@@ -166,7 +167,7 @@ impl Session {
         self.live = now;
         api::TrackRequest {
             options: Some(options.clone()),
-            stamp: f.stamp,
+            stamp: f.stamp(),
             poses,
             ended_track_ids: if rewarm { Vec::new() } else { ended },
             frame_id: f.frame_id.clone(),
@@ -199,8 +200,7 @@ mod tests {
 
     fn frame(t: f64, ids: &[&str]) -> InputFrame {
         InputFrame {
-            time: Time::default(),
-            stamp: t,
+            time: Time::from_secs(t).unwrap_or_default(),
             frame_id: "map".into(),
             persons: ids
                 .iter()

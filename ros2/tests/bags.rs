@@ -32,6 +32,21 @@ fn py(args: &[&std::ffi::OsStr]) {
     );
 }
 
+/// The first `frames` frames of zara1 as a rosbag2 bag written by PyPI `rosbags` in `dir`; its
+/// MCAP file.
+fn write_bag(dir: &Path, frames: usize) -> std::path::PathBuf {
+    let bag_dir = dir.join("walk");
+    let data = tpose_testkit::data_root().join("eth-ucy/zara1/test/crowds_zara01.txt");
+    let frames = frames.to_string();
+    py(&[
+        "write".as_ref(),
+        data.as_os_str(),
+        frames.as_ref(),
+        bag_dir.as_os_str(),
+    ]);
+    bag_dir.join("walk.mcap")
+}
+
 /// A real server on a port of its own, on the shipped default model.
 async fn start(
     mut cfg: ServerConfig,
@@ -87,15 +102,7 @@ fn certificates(dir: &Path) {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_bridge_speaks_tls_with_a_token_file() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-    let bag_dir = dir.path().join("walk");
-    let data = tpose_testkit::data_root().join("eth-ucy/zara1/test/crowds_zara01.txt");
-    py(&[
-        "write".as_ref(),
-        data.as_os_str(),
-        "10".as_ref(),
-        bag_dir.as_os_str(),
-    ]);
-    let input = bag_dir.join("walk.mcap");
+    let input = write_bag(dir.path(), 10);
     certificates(dir.path());
     let mut cfg = ServerConfig::default();
     let path = |n: &str| dir.path().join(n).to_string_lossy().to_string();
@@ -136,15 +143,7 @@ async fn the_bridge_speaks_tls_with_a_token_file() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_bag_replays_into_a_predictions_bag_that_mcap_ros2_reads_back() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-    let bag_dir = dir.path().join("walk");
-    let data = tpose_testkit::data_root().join("eth-ucy/zara1/test/crowds_zara01.txt");
-    py(&[
-        "write".as_ref(),
-        data.as_os_str(),
-        "60".as_ref(),
-        bag_dir.as_os_str(),
-    ]);
-    let input = bag_dir.join("walk.mcap");
+    let input = write_bag(dir.path(), 60);
 
     let (addr, stop, server) = start(ServerConfig::default()).await;
 

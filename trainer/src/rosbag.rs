@@ -46,9 +46,9 @@ pub fn load(paths: &[PathBuf], topic: &str, opts: &LoadOptions) -> Result<Datase
             let mut skipped = BTreeMap::new();
             let mut rows = Vec::new();
             for bf in &frames {
-                absolute_time &= bf.frame.stamp > 1e9;
+                absolute_time &= bf.frame.stamp() > 1e9;
                 for person in &bf.frame.persons {
-                    let t = bf.frame.stamp;
+                    let t = bf.frame.stamp();
                     if last.get(&person.id).is_some_and(|&prev| t <= prev) {
                         *skipped
                             .entry("not after the person's last stamp".to_string())

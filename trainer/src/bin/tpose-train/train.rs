@@ -194,23 +194,6 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
             100.0 * site::TEST_FRACTION
         );
         (train, val, split)
-    } else if a.val.is_empty() {
-        let data = load_hours(
-            &a.data,
-            format.as_ref(),
-            &load_opts,
-            LogPart::Older,
-            a.log_hours,
-        )?;
-        let split = format!(
-            "{:.0} % of persons held out by hash (tpose_core::data::split)",
-            100.0 * a.val_fraction
-        );
-        let mut tr = data.clone();
-        tr.tracks = split_by_person(data.tracks.clone(), a.val_fraction, Part::Train);
-        let mut va = data;
-        va.tracks = split_by_person(va.tracks, a.val_fraction, Part::Val);
-        (tr, va, split)
     } else {
         let data = load_hours(
             &a.data,
@@ -219,17 +202,29 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
             LogPart::Older,
             a.log_hours,
         )?;
-        let val = load_all(
-            &a.val,
-            format.as_ref(),
-            &LoadOptions {
-                dt: Some(data.dt),
-                ..load_opts
-            },
-            LogPart::Older,
-        )?;
-        let split = format!("validation: {}", describe(&a.val, &root));
-        (data, val, split)
+        if a.val.is_empty() {
+            let split = format!(
+                "{:.0} % of persons held out by hash (tpose_core::data::split)",
+                100.0 * a.val_fraction
+            );
+            let mut tr = data.clone();
+            tr.tracks = split_by_person(data.tracks.clone(), a.val_fraction, Part::Train);
+            let mut va = data;
+            va.tracks = split_by_person(va.tracks, a.val_fraction, Part::Val);
+            (tr, va, split)
+        } else {
+            let val = load_all(
+                &a.val,
+                format.as_ref(),
+                &LoadOptions {
+                    dt: Some(data.dt),
+                    ..load_opts
+                },
+                LogPart::Older,
+            )?;
+            let split = format!("validation: {}", describe(&a.val, &root));
+            (data, val, split)
+        }
     };
     let mut train = train;
     for p in &a.extra_train {
