@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Cross-scene validation (models/README.md, "Ablations"): for each ETH/UCY fold, one training
+# Cross-scene validation (models/EXPERIMENTS.md, "Ablations"): for each ETH/UCY fold, one training
 # scene is held out of training and is the validation split (biwi_hotel; crowds_zara02 for the
 # hotel fold); no test scene is read.
 #   models/ablation-cross-scene.sh NAME [TRAIN FLAG…]

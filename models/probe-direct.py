@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Headroom probe (models/README.md, "Also tried"): predictors of another family than the LSTM
+"""Headroom probe (models/EXPERIMENTS.md, "Also tried"): predictors of another family than the LSTM
 on the cross-scene validation. Each window (8 observed, 12 future at 0.4 s) is put in a frame at
 its last observed pose with the gated base displacement (mean of the last 6 displacements if the
 lag-one correlation of the changes of displacement over the last 8 poses is below -0.05, else

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""A faster-looking copy of an ETH/UCY file, for validation only (models/README.md, "Also tried").
+"""A faster-looking copy of an ETH/UCY file, for validation only (models/EXPERIMENTS.md, "Also tried").
 
     models/speed-shift.py IN OUT FACTOR
 

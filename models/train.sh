@@ -26,7 +26,7 @@ general() { # name, layers, extra flags…
 }
 
 # default, lcas and the ETH/UCY folds: one layer, rollout training and random rotations (chosen
-# by cross-scene validation, models/README.md "Ablations"); default-l3 the same with three shared
+# by cross-scene validation, models/EXPERIMENTS.md "Ablations"); default-l3 the same with three shared
 # layers; atc-2d: teacher forcing only, as in the paper. ETH/UCY models (default and folds) also
 # smooth jittery histories: base window 6 behind the jitter gate -0.05 (cross-scene validation).
 ROLLOUT=(--rollout-steps 12 --rollout-weight 30 --rotate)

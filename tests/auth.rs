@@ -1,6 +1,8 @@
 //! Bearer-token authentication against a real server on a real port: calls without a token or
 //! with an unknown one are refused, a known one is served, health stays open, and reflection
 //! is behind the tokens or switched off.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 
@@ -17,10 +19,10 @@ use common::server::*;
 async fn channel(server: &Server) -> Channel {
     let _ = server.client().await;
     Channel::from_shared(server.addr.clone())
-        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap()
         .connect()
         .await
-        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap()
 }
 
 fn predict_request() -> api::PredictRequest {
@@ -184,7 +186,7 @@ async fn quotas_hold_per_client_and_name_themselves() {
     let mut first = small
         .track(tokio_stream::wrappers::ReceiverStream::new(rx))
         .await
-        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap()
         .into_inner();
     let second = small
         .track(tokio_stream::iter(vec![frame(0.0, vec![], None)]))
@@ -212,7 +214,7 @@ async fn quotas_hold_per_client_and_name_themselves() {
     let b1: Vec<_> = big
         .track(tokio_stream::iter(big_frames.clone()))
         .await
-        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap()
         .into_inner()
         .collect()
         .await;
@@ -224,11 +226,7 @@ async fn quotas_hold_per_client_and_name_themselves() {
     let _ = tx
         .send(frame(0.0, (0..4).map(|i| p(0.0, i)).collect(), None))
         .await;
-    let a = first
-        .message()
-        .await
-        .unwrap_or_else(|e| panic!("{e}"))
-        .unwrap_or_default();
+    let a = first.message().await.unwrap().unwrap_or_default();
     let codes: Vec<i32> = a
         .results
         .iter()
@@ -248,11 +246,7 @@ async fn quotas_hold_per_client_and_name_themselves() {
         let _ = tx
             .send(frame(0.1 * k as f64, vec![p(0.1 * k as f64, 0)], None))
             .await;
-        let a = first
-            .message()
-            .await
-            .unwrap_or_else(|e| panic!("{e}"))
-            .unwrap_or_default();
+        let a = first.message().await.unwrap().unwrap_or_default();
         if let Some(e) = a.frame_error {
             assert!(
                 e.message
@@ -271,7 +265,7 @@ async fn quotas_hold_per_client_and_name_themselves() {
     let b2: Vec<_> = big
         .track(tokio_stream::iter(big_frames))
         .await
-        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap()
         .into_inner()
         .collect()
         .await;
@@ -313,7 +307,7 @@ async fn the_binary_takes_tokens_from_the_environment_and_requires_one() {
         c
     };
     // Required, and the variable it names is not set: refused before anything binds.
-    let out = args(&[]).output().unwrap_or_else(|e| panic!("{e}"));
+    let out = args(&[]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("ROBOT_TOKENS"), "{err}");
@@ -327,14 +321,14 @@ async fn the_binary_takes_tokens_from_the_environment_and_requires_one() {
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     let _server = common::Killer(child);
     common::wait_serving(&addr);
     let ch = Channel::from_shared(format!("http://{addr}"))
-        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap()
         .connect()
         .await
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     assert_eq!(
         predict_with(ch.clone(), None).await,
         tonic::Code::Unauthenticated

@@ -1,6 +1,8 @@
 //! Real clients against the real `tpose-server` binary on real ports: the Python grpcio client,
 //! the grpcurl smoke script (reflection only), the metrics endpoint, and SIGTERM draining to
 //! exit code 0.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 
@@ -28,7 +30,7 @@ fn python_grpcurl_metrics_and_sigterm() {
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     let mut server = Killer(server);
     common::wait_serving(&addr);
     let data = common::data_root().join("eth-ucy/hotel/test/biwi_hotel.txt");
@@ -36,7 +38,7 @@ fn python_grpcurl_metrics_and_sigterm() {
         .arg(root.join("tests/py/client_test.py"))
         .args([&addr, &data.to_string_lossy().to_string()])
         .output()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     assert!(
         out.status.success(),
         "python client: {}{}",
@@ -48,7 +50,7 @@ fn python_grpcurl_metrics_and_sigterm() {
         .arg(root.join("tests/py/burst_test.py"))
         .arg(&addr)
         .output()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     assert!(
         out.status.success(),
         "python burst: {}{}",
@@ -59,7 +61,7 @@ fn python_grpcurl_metrics_and_sigterm() {
     let out = Command::new(root.join("tests/py/grpcurl_smoke.sh"))
         .args([addr.as_str(), &grpcurl.to_string_lossy()])
         .output()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     assert!(
         out.status.success(),
         "grpcurl: {}{}",
@@ -106,13 +108,13 @@ fn bad_configuration_fails_before_binding() {
     let out = Command::new(env!("CARGO_BIN_EXE_tpose-server"))
         .args(["--listen", "not-an-address"])
         .output()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("listen `not-an-address`"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("listen: `not-an-address`"));
     let out = Command::new(env!("CARGO_BIN_EXE_tpose-server"))
         .args(["--set", "limits.max_samples=0"])
         .output()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(
         String::from_utf8_lossy(&out.stderr).contains("limits.max_samples"),
@@ -122,7 +124,7 @@ fn bad_configuration_fails_before_binding() {
     let out = Command::new(env!("CARGO_BIN_EXE_tpose-server"))
         .args(["--model", "x=/nonexistent.onnx"])
         .output()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent.onnx"));
 }
@@ -135,7 +137,7 @@ fn bad_configuration_fails_before_binding() {
 #[test]
 fn examples_run_as_documented_against_a_server_started_anywhere() {
     let root = common::repo_root();
-    let elsewhere = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let elsewhere = tempfile::tempdir().unwrap();
     let port = free_port();
     let addr = format!("127.0.0.1:{port}");
     let server = Command::new(env!("CARGO_BIN_EXE_tpose-server"))
@@ -144,7 +146,7 @@ fn examples_run_as_documented_against_a_server_started_anywhere() {
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     let _server = Killer(server);
     common::wait_serving(&addr);
     let predictions = |out: &std::process::Output, who: &str| {
@@ -168,10 +170,10 @@ fn examples_run_as_documented_against_a_server_started_anywhere() {
         .current_dir(root)
         .args(["examples/planner_client.py", &addr])
         .output()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     predictions(&out, "python example");
     // target/<profile>/deps/<this test> → target/<profile>/examples/planner_client
-    let exe = std::env::current_exe().unwrap_or_else(|e| panic!("{e}"));
+    let exe = std::env::current_exe().unwrap();
     let example = exe
         .parent()
         .and_then(|deps| deps.parent())

@@ -1,6 +1,8 @@
 //! The deployment, for real: two `tpose-server` replicas behind Debian's nginx running the shipped
 //! `deploy/nginx/nginx.conf` (sticky sessions by `x-session-key`, failover with re-warm), and
 //! Debian's prometheus running `deploy/prometheus/prometheus.yml` against a server.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 
@@ -27,7 +29,7 @@ fn need(commands: &[&str]) {
     let out = Command::new(root().join("tests/deploy/need.sh"))
         .args(commands)
         .output()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     assert!(
         out.status.success(),
         "installing {commands:?}: {}",
@@ -50,19 +52,19 @@ fn replica(id: &str, port: u16, metrics_port: Option<u16>) -> Killer {
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     Killer(child)
 }
 
 /// A shipped config file with `edits` (old → new) applied; each edit must match.
 fn edited(file: &str, edits: &[(&str, String)], dir: &Path) -> PathBuf {
-    let mut text = std::fs::read_to_string(root().join(file)).unwrap_or_else(|e| panic!("{e}"));
+    let mut text = std::fs::read_to_string(root().join(file)).unwrap();
     for (old, new) in edits {
         assert!(text.contains(old), "{file} no longer has `{old}`");
         text = text.replace(old, new);
     }
     let out = dir.join(Path::new(file).file_name().unwrap_or_default());
-    std::fs::write(&out, text).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::write(&out, text).unwrap();
     out
 }
 
@@ -77,8 +79,7 @@ fn wait_port(port: u16) {
 /// Long real tracks (ETH/UCY zara1, zara2 test scenes), `n` of them with at least `len` poses.
 fn long_tracks(n: usize, len: usize) -> Vec<Vec<Pose>> {
     let eth = common::data_root().join("eth-ucy");
-    let mut t = replay_tracks(&[eth.join("zara1/test"), eth.join("zara2/test")], len)
-        .unwrap_or_else(|e| panic!("{e}"));
+    let mut t = replay_tracks(&[eth.join("zara1/test"), eth.join("zara2/test")], len).unwrap();
     t.truncate(n);
     assert_eq!(t.len(), n, "not enough long tracks");
     t
@@ -143,9 +144,9 @@ async fn open(c: &mut PredictorClient<Channel>, key: Option<&str>) -> Session {
     let mut req = Request::new(ReceiverStream::new(rx));
     if let Some(k) = key {
         req.metadata_mut()
-            .insert("x-session-key", k.parse().unwrap_or_else(|e| panic!("{e}")));
+            .insert("x-session-key", k.parse().unwrap());
     }
-    let resp = c.track(req).await.unwrap_or_else(|e| panic!("{e}"));
+    let resp = c.track(req).await.unwrap();
     let replica = resp
         .metadata()
         .get("x-tpose-replica")
@@ -187,21 +188,15 @@ fn means(r: &api::TrackResponse) -> BTreeMap<String, Vec<(f64, f64)>> {
 
 async fn model_info_replica(c: &mut PredictorClient<Channel>, key: &str) -> String {
     let mut req = Request::new(api::GetModelInfoRequest {});
-    req.metadata_mut().insert(
-        "x-session-key",
-        key.parse().unwrap_or_else(|e| panic!("{e}")),
-    );
-    c.get_model_info(req)
-        .await
-        .unwrap_or_else(|e| panic!("{e}"))
-        .into_inner()
-        .replica
+    req.metadata_mut()
+        .insert("x-session-key", key.parse().unwrap());
+    c.get_model_info(req).await.unwrap().into_inner().replica
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn nginx_pins_session_keys_and_a_lost_replica_costs_a_reconnect_not_the_tracks() {
     need(&["nginx"]);
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().unwrap();
     let (pa, pb, pn) = (free_port(), free_port(), free_port());
     let mut replicas = BTreeMap::from([
         ("replica-a".to_string(), replica("replica-a", pa, None)),
@@ -231,10 +226,10 @@ async fn nginx_pins_session_keys_and_a_lost_replica_costs_a_reconnect_not_the_tr
     wait_serving(&format!("127.0.0.1:{pb}"));
     wait_port(pn);
     let front = Channel::from_shared(format!("http://127.0.0.1:{pn}"))
-        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap()
         .connect()
         .await
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     let mut c = PredictorClient::new(front);
 
     // 16 clients of 2 real tracks each; 45 frames before the failure, then re-warm with the
@@ -337,7 +332,7 @@ async fn nginx_pins_session_keys_and_a_lost_replica_costs_a_reconnect_not_the_tr
                 let mut direct =
                     PredictorClient::connect(format!("http://127.0.0.1:{}", ports[alive.as_str()]))
                         .await
-                        .unwrap_or_else(|e| panic!("{e}"));
+                        .unwrap();
                 let mut unbroken = open(&mut direct, None).await;
                 let mut last = None;
                 for k in 0..=before {
@@ -381,7 +376,7 @@ fn prometheus_query(port: u16, query: &str) -> serde_json::Value {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn prometheus_scrapes_the_active_tracks_of_a_running_server() {
     need(&["prometheus"]);
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().unwrap();
     let (port, mport, pport) = (free_port(), free_port(), free_port());
     let _server = replica("scraped", port, Some(mport));
     let conf = edited(
@@ -409,7 +404,7 @@ async fn prometheus_scrapes_the_active_tracks_of_a_running_server() {
     // A client with 5 tracks, its stream left open.
     let mut c = PredictorClient::connect(format!("http://{addr}"))
         .await
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     let mine: Tracks = long_tracks(5, 4)
         .into_iter()
         .enumerate()
@@ -417,9 +412,7 @@ async fn prometheus_scrapes_the_active_tracks_of_a_running_server() {
         .collect();
     let mut s = open(&mut c, None).await;
     for k in 0..3 {
-        exchange(&mut s, frame(&mine, k, 0))
-            .await
-            .unwrap_or_else(|e| panic!("{e}"));
+        exchange(&mut s, frame(&mine, k, 0)).await.unwrap();
     }
     let t0 = Instant::now();
     let value = loop {

@@ -1,6 +1,8 @@
 //! The deployment files no cluster runs here: the Kubernetes manifests, the Envoy config, the
 //! compose file and the Dockerfile, parsed and checked against each other and against the
 //! server's own configuration loader (probes, ports, security context, drain, hash policy).
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::{Path, PathBuf};
 
@@ -48,16 +50,16 @@ fn load_configmap(
 ) {
     let cm = one("deploy/k8s/configmap.yaml", "ConfigMap");
     let toml = cm["data"]["tpose.toml"].as_str().unwrap_or_default();
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("tpose.toml");
-    std::fs::write(&path, toml).unwrap_or_else(|e| panic!("{e}"));
-    let key = rcgen::KeyPair::generate().unwrap_or_else(|e| panic!("{e}"));
+    std::fs::write(&path, toml).unwrap();
+    let key = rcgen::KeyPair::generate().unwrap();
     let cert = rcgen::CertificateParams::new(vec!["tpose-headless.tpose.svc".to_string()])
         .and_then(|p| p.self_signed(&key))
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     let put = |name: &str, text: &str| {
         let p = dir.path().join(name);
-        std::fs::write(&p, text).unwrap_or_else(|e| panic!("{e}"));
+        std::fs::write(&p, text).unwrap();
         p.to_string_lossy().to_string()
     };
     let overrides = [
@@ -92,7 +94,7 @@ fn configmap_config() -> ServerConfig {
 
 /// The `USER uid` and `EXPOSE` ports of the Dockerfile's final stage.
 fn dockerfile() -> (i64, Vec<i64>) {
-    let text = std::fs::read_to_string(file("deploy/Dockerfile")).unwrap_or_else(|e| panic!("{e}"));
+    let text = std::fs::read_to_string(file("deploy/Dockerfile")).unwrap();
     let last = text.rsplit("\nFROM ").next().unwrap_or_default();
     let word = |key: &str| {
         last.lines()
@@ -210,7 +212,7 @@ fn the_shipped_configuration_needs_tokens_and_serves_tls_from_the_secrets() {
     assert!(e.contains("auth.required"), "{e}");
     assert!(shipped.auth.required);
     let (cfg, _, _files) = load_configmap(ONE_CLIENT);
-    let cfg = cfg.unwrap_or_else(|e| panic!("{e}"));
+    let cfg = cfg.unwrap();
     assert!(
         !cfg.auth.tokens().map(|t| t.is_empty()).unwrap_or(true),
         "one client in the Secret turns authentication on"

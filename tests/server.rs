@@ -1,6 +1,8 @@
 //! The prediction service's predictions, tested against a real server on a real port with the
 //! shipped models, through the generated tonic client (limits, bad input and lifecycle:
 //! `server_limits.rs`).
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 
@@ -48,7 +50,7 @@ async fn real_tracks_stream_frame_by_frame() {
     let regions = tpose_core::model::TractModel::load(
         &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/default.onnx"),
     )
-    .unwrap_or_else(|e| panic!("{e}"))
+    .unwrap()
     .meta
     .regions
     .unwrap_or_else(|| panic!("the default model has no fitted regions"));
@@ -134,7 +136,7 @@ async fn mean_mode_equals_the_offline_evaluator() {
     let offline = LstmPredictor::load(
         &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/default.onnx"),
     )
-    .unwrap_or_else(|e| panic!("{e}"));
+    .unwrap();
     for tr in tracks.iter().filter(|t| t.len() >= 20).take(5) {
         let hist = &tr.poses[..8];
         let frames: Vec<_> = track_frames("a", hist, opts(12, 1, api::RolloutMode::Mean));
@@ -174,7 +176,7 @@ async fn predict_equals_track_and_rewarm_equals_a_fresh_stream() {
             history: history.clone(),
         })
         .await
-        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap()
         .into_inner()
         .prediction
         .unwrap_or_default();
@@ -215,7 +217,7 @@ async fn predict_equals_track_and_rewarm_equals_a_fresh_stream() {
                     history: timed(h),
                 })
                 .await
-                .unwrap_or_else(|e| panic!("{e}"))
+                .unwrap()
                 .into_inner()
                 .prediction
                 .unwrap_or_default();
@@ -251,7 +253,7 @@ async fn a_heading_model_warms_up_on_three_poses() {
     use tpose_core::predictor::LstmPredictor;
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut meta = TractModel::load(&root.join("models/default.onnx"))
-        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap()
         .meta;
     let tracks = zara1();
     meta.features = FeatureSpec::new(Variant::Pose, PositionMode::Heading, 0).fit(&tracks[..20]);
@@ -264,9 +266,9 @@ async fn a_heading_model_warms_up_on_three_poses() {
         *v = (k - 0.5) * 0.05;
     }
     let dir = std::env::temp_dir().join(format!("tpose-heading-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("heading.onnx");
-    export_onnx(&path, &w, &meta).unwrap_or_else(|e| panic!("{e}"));
+    export_onnx(&path, &w, &meta).unwrap();
     let mut cfg = config();
     cfg.models
         .push(tpose::server::config::ModelEntry::file("heading", &path));
@@ -291,7 +293,7 @@ async fn a_heading_model_warms_up_on_three_poses() {
     assert_eq!(error_code(&r[6].results[1]), Code::WarmingUp);
     prediction(&r[7].results[1]);
     let served = prediction(&r[7].results[0]).clone();
-    let offline = LstmPredictor::load(&path).unwrap_or_else(|e| panic!("{e}"));
+    let offline = LstmPredictor::load(&path).unwrap();
     assert_offline_mean(&served, &offline, hist);
     // Not constant velocity: the head's corrections are in the served answer.
     let (a, b) = (&hist[6], &hist[7]);
@@ -309,7 +311,7 @@ async fn a_heading_model_warms_up_on_three_poses() {
 async fn a_base_window_model_streamed_pose_by_pose_is_the_offline_one() {
     use tpose_core::predictor::LstmPredictor;
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/lcas-pose.onnx");
-    let offline = LstmPredictor::load(&path).unwrap_or_else(|e| panic!("{e}"));
+    let offline = LstmPredictor::load(&path).unwrap();
     assert_eq!(offline.meta().features.base_window, 6);
     let mut cfg = config();
     cfg.models
@@ -322,7 +324,7 @@ async fn a_base_window_model_streamed_pose_by_pose_is_the_offline_one() {
     let info = c
         .get_model_info(api::GetModelInfoRequest {})
         .await
-        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap()
         .into_inner();
     let lcas = info.models.iter().find(|m| m.name == "lcas");
     assert_eq!(
@@ -357,19 +359,12 @@ async fn gzip_frames_and_answers_equal_plain_ones() {
     };
     let plain_server = start(config()).await;
     let mut plain = plain_server.client().await;
-    let expected = plain
-        .predict(request())
-        .await
-        .unwrap_or_else(|e| panic!("{e}"))
-        .into_inner();
+    let expected = plain.predict(request()).await.unwrap().into_inner();
     let streamed = stream(&mut plain, track_frames("g", hist, o.clone())).await;
     // A client that compresses its requests, against the default server: understood, and
     // answered plainly although the client accepts gzip.
     let mut zipping = plain.clone().send_compressed(Gzip).accept_compressed(Gzip);
-    let r = zipping
-        .predict(request())
-        .await
-        .unwrap_or_else(|e| panic!("{e}"));
+    let r = zipping.predict(request()).await.unwrap();
     assert_eq!(r.metadata().get("grpc-encoding"), None);
     assert_eq!(r.into_inner(), expected);
     assert_eq!(
@@ -383,7 +378,7 @@ async fn gzip_frames_and_answers_equal_plain_ones() {
     cfg.compress_answers = true;
     let server = start(cfg).await;
     let mut c = server.client().await.accept_compressed(Gzip);
-    let r = c.predict(request()).await.unwrap_or_else(|e| panic!("{e}"));
+    let r = c.predict(request()).await.unwrap();
     assert_eq!(
         r.metadata().get("grpc-encoding").map(|v| v.as_bytes()),
         Some(&b"gzip"[..])

@@ -3,6 +3,8 @@
 //! for constant velocity from the same histories, that agree with `tpose_core::eval` on the same
 //! tracks within [`TOLERANCE`]. They are not the same windows: the server scores every
 //! prediction from its first (with the whole history so far), the evaluator 8 → 12 windows.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 
@@ -69,7 +71,7 @@ async fn realized_errors_agree_with_the_offline_evaluator() {
     let mut answers = c
         .track(tokio_stream::wrappers::ReceiverStream::new(rx))
         .await
-        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap()
         .into_inner();
     for (i, (ms, poses)) in by_time.into_iter().enumerate() {
         let o = if i == 0 {
@@ -77,13 +79,9 @@ async fn realized_errors_agree_with_the_offline_evaluator() {
         } else {
             None
         };
-        tx.send(frame(ms as f64 / 1000.0, poses, o))
-            .await
-            .unwrap_or_else(|e| panic!("{e}"));
+        tx.send(frame(ms as f64 / 1000.0, poses, o)).await.unwrap();
         let r = answers.next().await;
-        let r = r
-            .unwrap_or_else(|| panic!("stream ended"))
-            .unwrap_or_else(|e| panic!("{e}"));
+        let r = r.unwrap_or_else(|| panic!("stream ended")).unwrap();
         assert!(r.frame_error.is_none(), "{:?}", r.frame_error);
     }
     drop(tx);
@@ -102,10 +100,9 @@ async fn realized_errors_agree_with_the_offline_evaluator() {
         samples: 0,
         ..EvalOptions::default()
     };
-    let model =
-        LstmPredictor::load(&common::repo_root().join(MODEL)).unwrap_or_else(|e| panic!("{e}"));
-    let lstm = evaluate(&ds, &model, &eo).unwrap_or_else(|e| panic!("{e}"));
-    let cv = evaluate(&ds, &ConstantVelocity, &eo).unwrap_or_else(|e| panic!("{e}"));
+    let model = LstmPredictor::load(&common::repo_root().join(MODEL)).unwrap();
+    let lstm = evaluate(&ds, &model, &eo).unwrap();
+    let cv = evaluate(&ds, &ConstantVelocity, &eo).unwrap();
     let mut report = Vec::new();
     for (k, horizon) in [(2, "1.2"), (4, "2.0"), (11, "4.8")] {
         let (sum, n) = series(&text, "tpose_realized_error_m", horizon);

@@ -1,6 +1,8 @@
 //! Work that nobody waits for any more stops at the next model step: a frame of a stream whose
 //! client went away, and a frame still in the model when the shutdown grace is over — against
 //! a real server on a real port through the generated tonic client.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 
@@ -60,7 +62,7 @@ async fn send_heavy(
         .await
         .track(ReceiverStream::new(rx))
         .await
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     (tx, resp.into_inner())
 }
 

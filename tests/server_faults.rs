@@ -1,6 +1,8 @@
 //! Faults inside inference stay inside one track or frame: a model step that returns NaN, and
 //! one that panics, behind a real server on a real port. The step is the shipped default model
 //! wrapped so that it fails on chosen batch sizes, the test's way of putting a fault inside.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 
@@ -63,11 +65,11 @@ impl StepModel for Faulty {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_nan_or_a_panic_in_the_step_fails_its_frame_not_the_stream() {
     let path = common::repo_root().join("models/default.onnx");
-    let tract = TractModel::load(&path).unwrap_or_else(|e| panic!("{e}"));
+    let tract = TractModel::load(&path).unwrap();
     let meta = tract.meta.clone();
     let served = ServedModel::custom("default", meta, Arc::new(Faulty(tract)));
-    let registry = Registry::from_models(vec![served], "default").unwrap_or_else(|e| panic!("{e}"));
-    let state = AppState::new(config(), registry).unwrap_or_else(|e| panic!("{e}"));
+    let registry = Registry::from_models(vec![served], "default").unwrap();
+    let state = AppState::new(config(), registry).unwrap();
     let server = start_with(state).await;
     let mut c = server.client().await;
     // People 0..n at time t; those from `fresh` on are new and come with one earlier pose, so
@@ -89,7 +91,7 @@ async fn a_nan_or_a_panic_in_the_step_fails_its_frame_not_the_stream() {
     let mut s = c
         .track(tokio_stream::wrappers::ReceiverStream::new(rx))
         .await
-        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap()
         .into_inner();
     let mut ask = async |f: api::TrackRequest| {
         let _ = tx.send(f).await;

@@ -1,5 +1,7 @@
 //! A track's and the server's lifecycle: ended and idle tracks freed, model info, health and
 //! shutdown, tested against a real server on a real port through the generated tonic client.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 
@@ -48,10 +50,7 @@ async fn ended_and_idle_tracks_are_freed() {
 async fn model_info_health_and_shutdown() {
     let server = start(config()).await;
     let mut c = server.client().await;
-    let info = c
-        .get_model_info(api::GetModelInfoRequest {})
-        .await
-        .unwrap_or_else(|e| panic!("{e}"));
+    let info = c.get_model_info(api::GetModelInfoRequest {}).await.unwrap();
     assert!(info.metadata().get("x-tpose-replica").is_some());
     let info = info.into_inner();
     assert_eq!(info.default_model, "default");
@@ -84,17 +83,17 @@ async fn model_info_health_and_shutdown() {
             .is_some_and(|a| *a > 0.0 && *a < 1.0)
     );
     let ch = Channel::from_shared(server.addr.clone())
-        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap()
         .connect()
         .await
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     let mut h = tonic_health::pb::health_client::HealthClient::new(ch);
     let st = h
         .check(tonic_health::pb::HealthCheckRequest {
             service: "tpose.v1.Predictor".into(),
         })
         .await
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     assert_eq!(
         st.into_inner().status,
         tonic_health::pb::health_check_response::ServingStatus::Serving as i32
@@ -104,7 +103,7 @@ async fn model_info_health_and_shutdown() {
     let mut s = c
         .track(tokio_stream::wrappers::ReceiverStream::new(rx))
         .await
-        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap()
         .into_inner();
     let _ = tx.send(frame(0.0, vec![], None)).await;
     let _ = s.next().await;
@@ -121,6 +120,6 @@ async fn model_info_health_and_shutdown() {
     tokio::time::timeout(std::time::Duration::from_secs(10), stopper)
         .await
         .unwrap_or_else(|_| panic!("serve did not return"))
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     assert!(state.shutdown.is_cancelled());
 }

@@ -1,6 +1,8 @@
 //! The prediction service's limits and in-band errors (bad input, far-apart times, the sizes of
 //! frames and answers), tested against a real server on a real port through the generated tonic
 //! client.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 
@@ -150,15 +152,13 @@ async fn far_apart_times_are_a_restart_and_out_of_range_values_are_refused() {
             .await
             .map(|r| r.into_inner().prediction.unwrap_or_default())
     };
-    let alone = predict(timed(recent))
-        .await
-        .unwrap_or_else(|e| panic!("{e}"));
+    let alone = predict(timed(recent)).await.unwrap();
     // The same poses after one seen 1e9 s earlier: a restart, not 2.5e9 grid points to replay
     // (which once took the server down with them).
     let mut far = timed(&recent[..1]);
     far[0].t -= 1e9;
     far.extend(timed(recent));
-    let after_gap = predict(far).await.unwrap_or_else(|e| panic!("{e}"));
+    let after_gap = predict(far).await.unwrap();
     assert_eq!(after_gap.steps, alone.steps);
     assert_eq!(after_gap.observed_steps, alone.observed_steps);
 
@@ -233,9 +233,7 @@ async fn far_apart_times_are_a_restart_and_out_of_range_values_are_refused() {
         "{}",
         status.message()
     );
-    let again = predict(timed(recent))
-        .await
-        .unwrap_or_else(|e| panic!("{e}"));
+    let again = predict(timed(recent)).await.unwrap();
     assert_eq!(again.steps, alone.steps);
     server.stop().await;
 }
@@ -254,7 +252,7 @@ async fn limits_answer_with_the_limit_named() {
     let open = c
         .track(tokio_stream::wrappers::ReceiverStream::new(rx))
         .await
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     let mut s = open.into_inner();
     let _ = tx.send(frame(0.0, poses.clone(), None)).await;
     let r = s.next().await.and_then(Result::ok).unwrap_or_default();
@@ -349,10 +347,7 @@ async fn a_message_over_max_message_bytes_names_the_limit() {
     };
     let fits = stream(&mut c, vec![big(300)]).await;
     assert_eq!(fits[0].results.len(), 300, "a 40 kB frame fits");
-    let resp = c
-        .track(tokio_stream::iter(vec![big(800)]))
-        .await
-        .unwrap_or_else(|e| panic!("{e}"));
+    let resp = c.track(tokio_stream::iter(vec![big(800)])).await.unwrap();
     let mut s = resp.into_inner();
     match s.next().await {
         Some(Err(st)) => {

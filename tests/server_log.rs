@@ -2,6 +2,8 @@
 //! by an independent reader (PyPI `mcap` + `mcap-protobuf-support`) after a clean SIGTERM and
 //! after a SIGKILL (files without their summary, read to their last flushed chunk), and by the
 //! log's own reader.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 
@@ -14,7 +16,7 @@ fn run(py: &str, args: &[&str]) {
         .arg(common::repo_root().join("tests/py/log_roundtrip.py"))
         .args(args)
         .output()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     assert!(
         out.status.success(),
         "log_roundtrip.py {args:?}: {}{}",
@@ -37,7 +39,7 @@ fn serve_and_send(dir: &Path, signal: &str) -> std::path::PathBuf {
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     let mut child = common::Killer(child);
     common::wait_serving(&addr);
     let data = common::data_root().join("eth-ucy/hotel/test/biwi_hotel.txt");
@@ -72,21 +74,20 @@ fn serve_and_send(dir: &Path, signal: &str) -> std::path::PathBuf {
 
 #[test]
 fn a_clean_stop_leaves_finished_files_read_back_equal() {
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().unwrap();
     let sent = serve_and_send(dir.path(), "-TERM");
     let log_dir = dir.path().join("log");
     run(
         &common::python_venv(),
         &["check", &log_dir.to_string_lossy(), &sent.to_string_lossy()],
     );
-    let (frames, truncated) =
-        tpose_deploylog::read::read_frames(&log_dir).unwrap_or_else(|e| panic!("{e}"));
+    let (frames, truncated) = tpose_deploylog::read::read_frames(&log_dir).unwrap();
     assert_eq!((frames.len(), truncated), (40, 0));
 }
 
 #[test]
 fn a_sigkill_leaves_every_file_readable_to_its_last_flushed_chunk() {
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().unwrap();
     let sent = serve_and_send(dir.path(), "-KILL");
     let log_dir = dir.path().join("log");
     run(
@@ -98,8 +99,7 @@ fn a_sigkill_leaves_every_file_readable_to_its_last_flushed_chunk() {
             "killed",
         ],
     );
-    let (frames, truncated) =
-        tpose_deploylog::read::read_frames(&log_dir).unwrap_or_else(|e| panic!("{e}"));
+    let (frames, truncated) = tpose_deploylog::read::read_frames(&log_dir).unwrap();
     assert_eq!(frames.len(), 40);
     assert_eq!(truncated, 1, "the killed file has no footer");
 }

@@ -1,6 +1,8 @@
 //! Hot reload on a real server: models swapped under 20 streams without a failed frame, a
 //! corrupt file refused while the old model serves on, tracks moved to the new version as a
 //! fresh stream would be, the watch and SIGHUP triggers, and who may call `ReloadModels`.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 
@@ -23,18 +25,18 @@ fn model_b() -> PathBuf {
 }
 
 fn version(path: &Path) -> String {
-    tpose::server::registry::version_of(&std::fs::read(path).unwrap_or_else(|e| panic!("{e}")))
+    tpose::server::registry::version_of(&std::fs::read(path).unwrap())
 }
 
 /// Writes `bytes` to `to` atomically, as `tpose-train promote` and Kubernetes volumes do.
 fn put(to: &Path, bytes: &[u8]) {
     let tmp = to.with_extension("tmp");
-    std::fs::write(&tmp, bytes).unwrap_or_else(|e| panic!("{e}"));
-    std::fs::rename(&tmp, to).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::write(&tmp, bytes).unwrap();
+    std::fs::rename(&tmp, to).unwrap();
 }
 
 fn copy(from: &Path, to: &Path) {
-    put(to, &std::fs::read(from).unwrap_or_else(|e| panic!("{e}")));
+    put(to, &std::fs::read(from).unwrap());
 }
 
 fn served_from(path: &Path) -> tpose::server::config::ServerConfig {
@@ -52,7 +54,7 @@ async fn reload(
     let r = c
         .reload_models(api::ReloadModelsRequest {})
         .await
-        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap()
         .into_inner();
     assert_eq!(r.models.len(), 1, "{r:?}");
     r.models[0].clone()
@@ -64,7 +66,7 @@ async fn info(
     let r = c
         .get_model_info(api::GetModelInfoRequest {})
         .await
-        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap()
         .into_inner();
     r.models[0].clone()
 }
@@ -89,7 +91,7 @@ impl Timeline {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn twenty_streams_see_ten_swaps_and_a_corrupt_file_without_a_failed_frame() {
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("default.onnx");
     copy(&model_a(), &file);
     let (va, vb) = (version(&model_a()), version(&model_b()));
@@ -154,7 +156,7 @@ async fn twenty_streams_see_ten_swaps_and_a_corrupt_file_without_a_failed_frame(
             let mut s = c
                 .track(tokio_stream::wrappers::ReceiverStream::new(rx))
                 .await
-                .unwrap_or_else(|e| panic!("{e}"))
+                .unwrap()
                 .into_inner();
             while let Some(r) = s.next().await {
                 answers.push((
@@ -170,7 +172,7 @@ async fn twenty_streams_see_ten_swaps_and_a_corrupt_file_without_a_failed_frame(
 
     // Ten swaps between the two models, and a corrupt file between the fifth and the sixth.
     let corrupt = {
-        let mut b = std::fs::read(model_b()).unwrap_or_else(|e| panic!("{e}"));
+        let mut b = std::fs::read(model_b()).unwrap();
         b.truncate(b.len() / 2);
         b
     };
@@ -186,10 +188,7 @@ async fn twenty_streams_see_ten_swaps_and_a_corrupt_file_without_a_failed_frame(
             } else {
                 (model_a(), &va)
             };
-            (
-                std::fs::read(p).unwrap_or_else(|e| panic!("{e}")),
-                Some(v.clone()),
-            )
+            (std::fs::read(p).unwrap(), Some(v.clone()))
         };
         put(&file, &bytes);
         let called = Instant::now();
@@ -216,7 +215,7 @@ async fn twenty_streams_see_ten_swaps_and_a_corrupt_file_without_a_failed_frame(
         .map(|t| Timeline(t.0.clone()))
         .unwrap_or_default();
     for h in streams {
-        let (sent, answers) = h.await.unwrap_or_else(|e| panic!("{e}"));
+        let (sent, answers) = h.await.unwrap();
         assert_eq!(
             answers.len(),
             STEPS,
@@ -267,7 +266,7 @@ async fn twenty_streams_see_ten_swaps_and_a_corrupt_file_without_a_failed_frame(
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_track_moved_to_a_new_version_predicts_as_a_fresh_stream_on_it() {
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("default.onnx");
     copy(&model_a(), &file);
     let server = start(served_from(&file)).await;
@@ -282,7 +281,7 @@ async fn a_track_moved_to_a_new_version_predicts_as_a_fresh_stream_on_it() {
     let mut answers = c
         .track(tokio_stream::wrappers::ReceiverStream::new(rx))
         .await
-        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap()
         .into_inner();
     for (i, p) in poses[..16].iter().enumerate() {
         let f = frame(
@@ -351,7 +350,7 @@ async fn a_track_moved_to_a_new_version_predicts_as_a_fresh_stream_on_it() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bad_files_leave_the_old_model_serving_and_the_watch_picks_up_a_good_one() {
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("default.onnx");
     copy(&model_a(), &file);
     let mut cfg = served_from(&file);
@@ -369,7 +368,7 @@ async fn bad_files_leave_the_old_model_serving_and_the_watch_picks_up_a_good_one
         assert_eq!(r.result, "rejected", "{what}: {r:?}");
         assert_eq!(r.version, before.version, "{what}");
     }
-    std::fs::remove_file(&file).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::remove_file(&file).unwrap();
     let r = reload(&mut c).await;
     assert_eq!(r.result, "rejected", "missing: {r:?}");
     assert!(r.message.contains("unreadable"), "{r:?}");
@@ -381,7 +380,7 @@ async fn bad_files_leave_the_old_model_serving_and_the_watch_picks_up_a_good_one
             history: timed(&[Pose::new(0.0, 0.0, 0.0, 0.0), Pose::new(0.4, 0.5, 0.0, 0.0)]),
         })
         .await
-        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap()
         .into_inner();
     assert_eq!(
         p.prediction.map(|p| p.model_version),
@@ -459,10 +458,7 @@ async fn only_admin_clients_may_reload() {
         matches!(&denied, Some((tonic::Code::PermissionDenied, m)) if m.contains("admin_clients")),
         "{denied:?}"
     );
-    let ok = call("ops-token")
-        .await
-        .unwrap_or_else(|e| panic!("{e}"))
-        .into_inner();
+    let ok = call("ops-token").await.unwrap().into_inner();
     // Built-in models are never reloaded.
     assert!(ok.models.iter().all(|m| m.result == "unchanged"), "{ok:?}");
     server.stop().await;
@@ -470,7 +466,7 @@ async fn only_admin_clients_may_reload() {
 
 #[test]
 fn sighup_reloads_the_binary_s_models() {
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("default.onnx");
     copy(&model_a(), &file);
     let port = common::free_port();
@@ -481,15 +477,15 @@ fn sighup_reloads_the_binary_s_models() {
         .arg(format!("default={}", file.display()))
         .stderr(std::process::Stdio::null())
         .spawn()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     let child = common::Killer(child);
     common::wait_serving(&addr);
-    let rt = tokio::runtime::Runtime::new().unwrap_or_else(|e| panic!("{e}"));
+    let rt = tokio::runtime::Runtime::new().unwrap();
     let version_now = || {
         rt.block_on(async {
             let mut c = api::predictor_client::PredictorClient::connect(format!("http://{addr}"))
                 .await
-                .unwrap_or_else(|e| panic!("{e}"));
+                .unwrap();
             info(&mut c).await.version
         })
     };

@@ -2,6 +2,8 @@
 //! that stops reading ended, a burst taken in whole with the newest frame predicted, many
 //! bursting streams on one connection, and the per-frame work budget — against a real server on
 //! a real port through the generated tonic client.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 
@@ -27,11 +29,7 @@ async fn silent_streams_are_ended_and_a_new_client_is_admitted() {
     let mut silent = Vec::new();
     for _ in 0..4 {
         let (tx, rx) = mpsc::channel::<api::TrackRequest>(1);
-        let resp = c
-            .clone()
-            .track(ReceiverStream::new(rx))
-            .await
-            .unwrap_or_else(|e| panic!("{e}"));
+        let resp = c.clone().track(ReceiverStream::new(rx)).await.unwrap();
         silent.push((tx, resp.into_inner()));
     }
     assert!(eventually(2.0, || server.state.metrics.sessions.get() == 4).await);
@@ -93,11 +91,7 @@ async fn a_client_that_stops_reading_is_ended_and_holds_nothing() {
     let people = 50usize;
     let pose = |i: usize, k: usize| Pose::new(0.4 * k as f64, 0.5 * k as f64, i as f64, 0.0);
     let (tx, rx) = mpsc::channel::<api::TrackRequest>(4);
-    let resp = c
-        .clone()
-        .track(ReceiverStream::new(rx))
-        .await
-        .unwrap_or_else(|e| panic!("{e}"));
+    let resp = c.clone().track(ReceiverStream::new(rx)).await.unwrap();
     let _unread = resp.into_inner();
     let sender = tokio::spawn(async move {
         for k in 8..200 {
@@ -315,7 +309,7 @@ async fn a_predict_flood_is_refused_at_once_not_queued() {
     }
     let (mut ok, mut refused) = (0, 0);
     for call in calls {
-        match call.await.unwrap_or_else(|e| panic!("{e}")) {
+        match call.await.unwrap() {
             Ok(_) => ok += 1,
             Err(st) => {
                 assert_eq!(st.code(), tonic::Code::ResourceExhausted, "{st:?}");

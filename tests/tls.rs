@@ -1,6 +1,8 @@
 //! TLS on the gRPC port, with certificates made for the test (rcgen): a real server, the tonic
 //! client, the server binary's health check and grpcurl; mutual TLS; a bad key refused before
 //! anything binds.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 
@@ -17,16 +19,13 @@ use common::{Killer, free_port};
 /// A CA, a server certificate for localhost and 127.0.0.1, and a client certificate, as PEM
 /// files in `dir`.
 fn make_certificates(dir: &Path) -> PathBuf {
-    let ca_key = KeyPair::generate().unwrap_or_else(|e| panic!("{e}"));
-    let mut ca_params =
-        CertificateParams::new(Vec::<String>::new()).unwrap_or_else(|e| panic!("{e}"));
+    let ca_key = KeyPair::generate().unwrap();
+    let mut ca_params = CertificateParams::new(Vec::<String>::new()).unwrap();
     ca_params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
-    let ca_cert = ca_params
-        .self_signed(&ca_key)
-        .unwrap_or_else(|e| panic!("{e}"));
+    let ca_cert = ca_params.self_signed(&ca_key).unwrap();
     let ca = Issuer::new(ca_params, ca_key);
     let write = |name: &str, text: String| {
-        std::fs::write(dir.join(name), text).unwrap_or_else(|e| panic!("{e}"));
+        std::fs::write(dir.join(name), text).unwrap();
     };
     write("ca.pem", ca_cert.pem());
     for (name, sans) in [
@@ -37,10 +36,10 @@ fn make_certificates(dir: &Path) -> PathBuf {
         ("client", vec!["planner".to_string()]),
         ("stranger", vec!["stranger".to_string()]),
     ] {
-        let key = KeyPair::generate().unwrap_or_else(|e| panic!("{e}"));
+        let key = KeyPair::generate().unwrap();
         let cert = CertificateParams::new(sans)
             .and_then(|p| p.signed_by(&key, &ca))
-            .unwrap_or_else(|e| panic!("{e}"));
+            .unwrap();
         write(&format!("{name}.pem"), cert.pem());
         write(&format!("{name}-key.pem"), key.serialize_pem());
     }
@@ -48,7 +47,7 @@ fn make_certificates(dir: &Path) -> PathBuf {
 }
 
 fn read(dir: &Path, name: &str) -> Vec<u8> {
-    std::fs::read(dir.join(name)).unwrap_or_else(|e| panic!("{e}"))
+    std::fs::read(dir.join(name)).unwrap()
 }
 
 /// A client of `addr` (`127.0.0.1:PORT`) trusting the test CA, with the client certificate if
@@ -111,13 +110,13 @@ fn tls_config(dir: &Path, mutual: bool) -> tpose::server::config::ServerConfig {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn tls_and_mutual_tls_serve_the_same_predictions() {
-    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let tmp = tempfile::tempdir().unwrap();
     let dir = make_certificates(tmp.path());
     let plain_server = start(config()).await;
     let mut plain = plain_server.client().await;
     let expected = plain.predict(walker()).await.map(|r| r.into_inner());
     plain_server.stop().await;
-    let expected = expected.unwrap_or_else(|e| panic!("{e}"));
+    let expected = expected.unwrap();
 
     let server = start(tls_config(&dir, false)).await;
     let addr = server.addr.trim_start_matches("http://").to_string();
@@ -125,7 +124,7 @@ async fn tls_and_mutual_tls_serve_the_same_predictions() {
         .await
         .unwrap_or_else(|e| panic!("{e:?}"));
     let got = c.predict(walker()).await.map(|r| r.into_inner());
-    assert_eq!(got.unwrap_or_else(|e| panic!("{e}")), expected);
+    assert_eq!(got.unwrap(), expected);
     // A plaintext client gets no answer from a TLS port.
     let plaintext = match PredictorClient::connect(format!("http://{addr}")).await {
         Ok(mut p) => p.predict(walker()).await.is_ok(),
@@ -148,13 +147,13 @@ async fn tls_and_mutual_tls_serve_the_same_predictions() {
         .await
         .unwrap_or_else(|e| panic!("{e:?}"));
     let got = c.predict(walker()).await.map(|r| r.into_inner());
-    assert_eq!(got.unwrap_or_else(|e| panic!("{e}")), expected);
+    assert_eq!(got.unwrap(), expected);
     server.stop().await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_client_certificate_names_its_client() {
-    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let tmp = tempfile::tempdir().unwrap();
     let dir = make_certificates(tmp.path());
     let mut cfg = tls_config(&dir, true);
     cfg.auth.certificate_clients = vec!["planner".into()];
@@ -209,7 +208,7 @@ async fn a_client_certificate_names_its_client() {
 
 #[test]
 fn the_binary_with_tls_answers_its_health_check_and_grpcurl() {
-    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let tmp = tempfile::tempdir().unwrap();
     let dir = make_certificates(tmp.path());
     let p = |n: &str| dir.join(n).to_string_lossy().to_string();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -221,7 +220,7 @@ fn the_binary_with_tls_answers_its_health_check_and_grpcurl() {
         c
     };
     // A key that is not one: refused, named, before anything binds.
-    std::fs::write(dir.join("bad-key.pem"), "not a key").unwrap_or_else(|e| panic!("{e}"));
+    std::fs::write(dir.join("bad-key.pem"), "not a key").unwrap();
     let port = free_port();
     let mut bad = run(&[
         "--listen".into(),
@@ -231,7 +230,7 @@ fn the_binary_with_tls_answers_its_health_check_and_grpcurl() {
         "--set".into(),
         format!("tls.key={}", p("bad-key.pem")),
     ]);
-    let out = bad.output().unwrap_or_else(|e| panic!("{e}"));
+    let out = bad.output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("bad-key.pem") && err.contains("tls"), "{err}");
@@ -250,7 +249,7 @@ fn the_binary_with_tls_answers_its_health_check_and_grpcurl() {
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     let _server = Killer(server);
     let health = |args: &[&str]| {
         Command::new(env!("CARGO_BIN_EXE_tpose-server"))
@@ -281,7 +280,7 @@ fn the_binary_with_tls_answers_its_health_check_and_grpcurl() {
     let out = Command::new(&grpcurl)
         .args(["-cacert", &ca, &addr, "list"])
         .output()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(
         out.status.success() && text.contains("tpose.v1.Predictor"),
@@ -291,7 +290,7 @@ fn the_binary_with_tls_answers_its_health_check_and_grpcurl() {
     let out = Command::new(&grpcurl)
         .args(["-plaintext", &addr, "list"])
         .output()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     assert!(
         !out.status.success(),
         "grpcurl -plaintext listed a TLS port"

@@ -1,4 +1,6 @@
 //! The workspace's shape: the server links no trainer, and no crate of ours reaches back up.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::process::Command;
 
@@ -57,4 +59,11 @@ fn the_core_links_no_network_and_the_api_no_model() {
     for model in ["tract-onnx", "tpose-core", "burn"] {
         assert!(!api.iter().any(|n| n == model), "tpose-api links {model}");
     }
+}
+
+/// The data's default folder holds from the folder cargo runs this crate's tests in, with no
+/// `TPOSE_DATA` (the README's test command as a new user runs it).
+#[test]
+fn default_data_root_resolves_from_this_crates_folder() {
+    tpose_testkit::assert_default_data_root();
 }

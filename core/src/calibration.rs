@@ -136,8 +136,7 @@ mod tests {
             d2.push(f64::from(i));
             speeds.push(1.0);
         }
-        let c = RegionCalibration::fit(&[d2.clone(), d2], &speeds, &[false; 240], 20)
-            .unwrap_or_else(|e| panic!("{e}"));
+        let c = RegionCalibration::fit(&[d2.clone(), d2], &speeds, &[false; 240], 20).unwrap();
         assert_eq!(c.windows, 240);
         assert_eq!(c.classes.len(), 4);
         let standing = c.radii(0, 0.0, false);
@@ -170,8 +169,7 @@ mod tests {
             speeds.push(1.0);
             smoothed.push(true);
         }
-        let c = RegionCalibration::fit(&[d2.clone()], &speeds, &smoothed, 20)
-            .unwrap_or_else(|e| panic!("{e}"));
+        let c = RegionCalibration::fit(&[d2.clone()], &speeds, &smoothed, 20).unwrap();
         // The plain ones' 39.35 % quantile is their ⌈201·0.3935⌉ = 80th, the smoothed ones' the
         // ⌈61·0.3935⌉ = 25th.
         assert!((c.radii(0, 1.0, false).inner - 80f64.sqrt()).abs() < 1e-12);
@@ -181,7 +179,7 @@ mod tests {
         // With fewer than MIN_SMOOTHED_WINDOWS smoothed windows they join the others.
         let few =
             RegionCalibration::fit(&[d2[..230].to_vec()], &speeds[..230], &smoothed[..230], 20)
-                .unwrap_or_else(|e| panic!("{e}"));
+                .unwrap();
         assert!(few.smoothed.is_empty());
         assert_eq!(few.radii(0, 1.0, true), few.radii(0, 1.0, false));
     }
@@ -194,7 +192,7 @@ mod tests {
             .map(|i| -2.0 * (1.0 - (i as f64 + 0.5) / n as f64).ln())
             .collect();
         let r = RegionCalibration::fit(&[d2], &vec![1.0; n], &vec![false; n], 20)
-            .unwrap_or_else(|e| panic!("{e}"))
+            .unwrap()
             .radii(0, 1.0, false);
         assert!(
             (r.inner - 1.0).abs() < 0.01 && (r.outer - 2.0).abs() < 0.01,

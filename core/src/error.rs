@@ -1,5 +1,5 @@
-//! The crate's one error type: every fallible path returns `Error`, and the server maps it to a
-//! gRPC status in one place.
+//! The core's one error type: every fallible path of the core returns `Error`. The server wraps
+//! it in its own (`tpose::server::error::Error`), which becomes a gRPC status in one place.
 
 use std::path::PathBuf;
 

@@ -10,8 +10,8 @@ use crate::metrics::{BestOfK, Coverage, MetricsAccumulator};
 use crate::predictor::{PredictOptions, Predictor};
 use crate::windows::windows;
 
-/// The ETH/UCY scenes, one fold each, in the order papers list them.
-pub const ETH_UCY_FOLDS: [&str; 5] = ["eth", "hotel", "univ", "zara1", "zara2"];
+/// The ETH/UCY scenes, one fold each (defined with the data: [`crate::data::ETH_UCY_FOLDS`]).
+pub use crate::data::ETH_UCY_FOLDS;
 
 /// How to evaluate.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -17,12 +17,7 @@ impl Gaussian2 {
     /// Squared Mahalanobis distance of `p` from the mean; infinite if the covariance is singular
     /// and `p` is off the mean.
     pub fn mahalanobis2(&self, p: Vector2<f64>) -> f64 {
-        let e = p - self.mean;
-        match self.cov.try_inverse() {
-            Some(inv) if self.cov.determinant() > 0.0 => (e.transpose() * inv * e)[(0, 0)],
-            _ if e.norm() == 0.0 => 0.0,
-            _ => f64::INFINITY,
-        }
+        crate::region::mahalanobis2(self.cov, p - self.mean)
     }
 }
 

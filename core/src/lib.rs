@@ -36,9 +36,18 @@ pub mod windows;
 
 pub use error::{Error, Result};
 
-/// Where the real data sets live: `$TPOSE_DATA`, else `../shared/data` (beside the repository).
+/// Where the real data sets live: `$TPOSE_DATA`, else [`default_data_root`].
 pub fn data_root() -> std::path::PathBuf {
     std::env::var_os("TPOSE_DATA")
         .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| std::path::PathBuf::from("../shared/data"))
+        .unwrap_or_else(default_data_root)
+}
+
+/// `../shared/data` beside the repository this was built from, whatever the working directory
+/// (cargo runs each crate's tests in the crate's own folder). A program installed elsewhere (an
+/// image) has no repository beside it and is given `$TPOSE_DATA`.
+pub fn default_data_root() -> std::path::PathBuf {
+    // This crate lives in `core/` of the repository.
+    let beside = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data");
+    beside.canonicalize().unwrap_or(beside)
 }

@@ -5,7 +5,7 @@ use nalgebra::Vector2;
 
 use crate::forecast::Forecast;
 use crate::pose::{Pose, angle_distance};
-use crate::region::RegionRadii;
+use crate::region::{RegionRadii, inside};
 
 /// Mean displacement over the steps of one trajectory (one window's term of ADE).
 pub fn displacement_errors(pred: &[(f64, f64)], truth: &[Pose]) -> Vec<f64> {
@@ -125,8 +125,8 @@ impl MetricsAccumulator {
                     let d2 = g.mahalanobis2(Vector2::new(t.x, t.y));
                     let r = s.regions;
                     self.calibrated |= r != RegionRadii::GAUSSIAN;
-                    self.inside1[h] += usize::from(d2 <= r.inner * r.inner);
-                    self.inside2[h] += usize::from(d2 <= r.outer * r.outer);
+                    self.inside1[h] += usize::from(inside(d2, r.inner));
+                    self.inside2[h] += usize::from(inside(d2, r.outer));
                     self.d2[h].push(d2);
                 }
             }

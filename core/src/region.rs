@@ -14,6 +14,8 @@
 //! than their error (on the eth fold's validation split, smoothed walkers' 1σ radius is about
 //! 1.25 against 0.41-0.90 for the others).
 
+use nalgebra::{Matrix2, Vector2};
+
 use crate::error::{Error, Result};
 use crate::pose::Pose;
 
@@ -78,6 +80,22 @@ pub struct RegionCalibration {
     /// histories take `classes` (models without a gate, or too few smoothed windows).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub smoothed: Vec<RegionClass>,
+}
+
+/// The squared Mahalanobis distance `eᵀ Σ⁻¹ e` of an error `e` under a position covariance
+/// `Σ`: what a region's radius is measured in. A singular `Σ` puts every error but zero
+/// infinitely far (the one definition, used offline by the metrics and live by the server).
+pub fn mahalanobis2(cov: Matrix2<f64>, e: Vector2<f64>) -> f64 {
+    match cov.try_inverse() {
+        Some(inv) if cov.determinant() > 0.0 => (e.transpose() * inv * e)[(0, 0)],
+        _ if e.norm() == 0.0 => 0.0,
+        _ => f64::INFINITY,
+    }
+}
+
+/// Whether an error at squared Mahalanobis distance `d2` lies inside the region of `radius`.
+pub fn inside(d2: f64, radius: f64) -> bool {
+    d2 <= radius * radius
 }
 
 /// The speed (m/s) a history ends with: its last displacement over its last time step.

@@ -1,5 +1,7 @@
 //! Every real data file loads, with track and window counts checked against an independent count
 //! written here; bad input gives clear errors or counted skips.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use tpose_testkit as common;
 
@@ -53,11 +55,11 @@ fn eth_groups(path: &Path) -> BTreeMap<String, Vec<i64>> {
 #[test]
 fn every_eth_ucy_file_loads_with_the_independent_counts() {
     let root = common::data_root().join("eth-ucy");
-    let files = data_files(&root).unwrap_or_else(|e| panic!("{e}"));
+    let files = data_files(&root).unwrap();
     // Per fold 7 train + 7 val files + 1 test scene, except univ: 6 + 6 + 2 (students001, 003).
     assert_eq!(files.len(), 4 * 15 + 14, "files found: {}", files.len());
     for file in files {
-        let ds = load(&file, None, &LoadOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+        let ds = load(&file, None, &LoadOptions::default()).unwrap();
         assert_eq!(ds.format, Format::EthUcy);
         let (tracks, wins) = count_frames(eth_groups(&file), 10, 50);
         assert_eq!(ds.tracks.len(), tracks, "{}", file.display());
@@ -83,7 +85,7 @@ fn every_eth_ucy_file_loads_with_the_independent_counts() {
 #[test]
 fn atc_loads_with_the_independent_counts_and_keeps_its_motion_angle() {
     let root = common::data_root().join("atc");
-    let files = data_files(&root).unwrap_or_else(|e| panic!("{e}"));
+    let files = data_files(&root).unwrap();
     assert_eq!(files.len(), 11, "the 12:00 file is missing upstream");
     let mut total_tracks = 0;
     for file in &files {
@@ -116,7 +118,7 @@ fn atc_loads_with_the_independent_counts_and_keeps_its_motion_angle() {
                 }
             }
         }
-        let ds = load(file, None, &LoadOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+        let ds = load(file, None, &LoadOptions::default()).unwrap();
         assert_eq!(ds.format, Format::Atc);
         assert!(ds.absolute_time && (ds.dt - 1.0).abs() < 1e-12);
         assert_eq!(ds.tracks.len(), tracks, "{}", file.display());
@@ -152,7 +154,7 @@ fn lcas_trajnet_loads_with_the_independent_counts() {
     }
     assert_eq!(scenes, 589);
     let (tracks, wins) = count_frames(g, 1, 5);
-    let ds = load(&path, None, &LoadOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    let ds = load(&path, None, &LoadOptions::default()).unwrap();
     assert_eq!(ds.format, Format::Trajnet);
     assert!((ds.dt - 0.4).abs() < 1e-12);
     assert_eq!(ds.tracks.len(), tracks);
@@ -167,7 +169,7 @@ fn lcas_csv_fixture_reads_quaternion_yaw_scenes_and_gaps() {
         None,
         &LoadOptions::default(),
     )
-    .unwrap_or_else(|e| panic!("{e}"));
+    .unwrap();
     assert_eq!(ds.format, Format::LcasCsv);
     // corridor#1 (6 frames), corridor#2 (one missing frame: interpolated), canteen#1.
     let ids: Vec<&str> = ds.tracks.iter().map(|t| t.id.as_str()).collect();
@@ -198,13 +200,13 @@ fn lcas_csv_fixture_reads_quaternion_yaw_scenes_and_gaps() {
 
 fn write(dir: &Path, name: &str, text: &str) -> std::path::PathBuf {
     let p = dir.join(name);
-    std::fs::write(&p, text).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::write(&p, text).unwrap();
     p
 }
 
 #[test]
 fn user_csv_with_and_without_yaw() {
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().unwrap();
     let with = write(
         dir.path(),
         "log.csv",
@@ -218,7 +220,7 @@ fn user_csv_with_and_without_yaw() {
             ..LoadOptions::default()
         },
     )
-    .unwrap_or_else(|e| panic!("{e}"));
+    .unwrap();
     assert_eq!(ds.format, Format::Csv);
     assert!(ds.absolute_time);
     assert_eq!(ds.tracks[0].len(), 5);
@@ -231,7 +233,7 @@ fn user_csv_with_and_without_yaw() {
         "b.csv",
         "time,track_id,x,y\n0,7,0,0\n0.4,7,0,0.4\n0.8,7,0,0.8\n",
     );
-    let ds = load(&without, None, &LoadOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    let ds = load(&without, None, &LoadOptions::default()).unwrap();
     assert!(!ds.absolute_time);
     assert!(
         ds.tracks[0]
@@ -243,7 +245,7 @@ fn user_csv_with_and_without_yaw() {
 
 #[test]
 fn bad_input_names_the_file_and_line_or_is_counted() {
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().unwrap();
     let err = |name: &str, text: &str, fmt: Option<Format>| {
         let p = write(dir.path(), name, text);
         match load(&p, fmt, &LoadOptions::default()) {
@@ -294,7 +296,7 @@ fn bad_input_names_the_file_and_line_or_is_counted() {
         "0\t1\t0.0\t0.0\n10\t1\tnan\t0.0\n20\t1\t0.8\tinf\n30\t1\t1.2\t0.0\n40\t1\t1.6\t0.0\n\
          80\t1\t3.2\t0.0\n160\t1\t6.4\t0.0\n170\t1\t6.8\t0.0\n",
     );
-    let ds = load(&p, None, &LoadOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    let ds = load(&p, None, &LoadOptions::default()).unwrap();
     assert_eq!(
         ds.report.skipped_rows.get("NaN or infinite value"),
         Some(&2)
@@ -311,4 +313,11 @@ fn bad_input_names_the_file_and_line_or_is_counted() {
     assert_eq!(ds.report.short_pieces, 0);
     assert_eq!(ds.tracks.len(), 2);
     assert_eq!((ds.tracks[0].len(), ds.tracks[1].len()), (9, 2));
+}
+
+/// The data's default folder holds from the folder cargo runs this crate's tests in, with no
+/// `TPOSE_DATA` (the README's test command as a new user runs it).
+#[test]
+fn default_data_root_resolves_from_this_crates_folder() {
+    tpose_testkit::assert_default_data_root();
 }

@@ -1,6 +1,8 @@
 //! Properties over generated inputs within the documented ranges (|x|, |y| ≤ 1e4 m here, times
 //! increasing): the resampler keeps to the grid and stays finite, the feature pipeline is finite,
 //! and a rollout of the shipped default model is finite, for any such input.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use proptest::prelude::*;
 use tpose_core::features::FeatureSpec;
@@ -13,10 +15,7 @@ use tpose_testkit::repo_root;
 /// The shipped default model, loaded once.
 fn default_model() -> &'static LstmPredictor {
     static MODEL: std::sync::OnceLock<LstmPredictor> = std::sync::OnceLock::new();
-    MODEL.get_or_init(|| {
-        LstmPredictor::load(&repo_root().join("models/default.onnx"))
-            .unwrap_or_else(|e| panic!("{e}"))
-    })
+    MODEL.get_or_init(|| LstmPredictor::load(&repo_root().join("models/default.onnx")).unwrap())
 }
 
 /// Observations with increasing times: (gap s, x, y, yaw?) steps from a start.

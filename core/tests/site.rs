@@ -1,6 +1,8 @@
 //! The cross-site parts on the real data: each site's train, val and test parts are disjoint by
 //! person and together hold every track; ETH/UCY's test part is its five folds' test scenes; sites
 //! join at one step; coarsening a 2.5 Hz set smooths it as a 1 Hz tracker would.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::BTreeSet;
 
@@ -28,9 +30,9 @@ fn lcas_parts_partition_its_persons_in_bands_of_one_hash() {
     let root = data_root();
     let parts = [SitePart::Test, SitePart::Val, SitePart::Train]
         .map(|p| load_site(&root, "lcas", p, &at(0.4)).map_err(|e| e.to_string()));
-    let [test, val, train] = parts.map(|p| p.unwrap_or_else(|e| panic!("{e}")));
+    let [test, val, train] = parts.map(|p| p.unwrap());
     let all = load(&root.join("lcas"), None, &at(0.4)).map_err(|e| e.to_string());
-    let all = all.unwrap_or_else(|e| panic!("{e}"));
+    let all = all.unwrap();
     assert_eq!(
         test.tracks.len() + val.tracks.len() + train.tracks.len(),
         all.tracks.len()
@@ -59,7 +61,7 @@ fn lcas_parts_partition_its_persons_in_bands_of_one_hash() {
 fn eth_ucy_test_is_the_five_test_scenes_and_sites_join_at_one_step() {
     let root = data_root();
     let test = load_site(&root, "eth-ucy", SitePart::Test, &at(0.4));
-    let test = test.unwrap_or_else(|e| panic!("{e}"));
+    let test = test.unwrap();
     let scenes: BTreeSet<&str> = test
         .tracks
         .iter()
@@ -81,7 +83,7 @@ fn eth_ucy_test_is_the_five_test_scenes_and_sites_join_at_one_step() {
         SitePart::Val,
         &at(0.4),
     );
-    let joined = joined.unwrap_or_else(|e| panic!("{e}"));
+    let joined = joined.unwrap();
     let count =
         |s: &str| load_site(&root, s, SitePart::Val, &at(0.4)).map_or(0, |d| d.tracks.len());
     assert_eq!(joined.tracks.len(), count("eth-ucy") + count("lcas"));
@@ -95,12 +97,12 @@ fn eth_ucy_test_is_the_five_test_scenes_and_sites_join_at_one_step() {
 #[test]
 fn coarsening_to_one_second_leaves_only_straight_pieces_between_seconds() {
     let path = data_root().join("eth-ucy/zara1/test");
-    let fine = load(&path, Some(Format::EthUcy), &at(0.4)).unwrap_or_else(|e| panic!("{e}"));
+    let fine = load(&path, Some(Format::EthUcy), &at(0.4)).unwrap();
     let coarse = LoadOptions {
         coarsen_s: Some(1.0),
         ..at(0.4)
     };
-    let coarse = load(&path, Some(Format::EthUcy), &coarse).unwrap_or_else(|e| panic!("{e}"));
+    let coarse = load(&path, Some(Format::EthUcy), &coarse).unwrap();
     assert_eq!(fine.tracks.len(), coarse.tracks.len());
     // Turning (second differences of position) happens only where a 1 s knot falls between
     // grid points: on a straight 1 s piece three consecutive grid points are collinear.

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 /// The deployment log's settings (off while `dir` is empty).
 #[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(default)]
 pub struct LogConfig {
     /// The folder of the MCAP files; empty: no log.
     pub dir: PathBuf,
@@ -43,36 +43,22 @@ impl LogConfig {
         !self.dir.as_os_str().is_empty()
     }
 
-    /// Checks every value; the message names the key.
-    pub fn validate(&self) -> std::result::Result<(), String> {
-        let positive = |key: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(format!("log.{key} must be a number > 0, got {v}"))
-            }
-        };
-        positive("max_file_age_s", self.max_file_age_s)?;
-        positive("flush_s", self.flush_s)?;
-        if !(self.retention_s.is_finite() && self.retention_s >= 0.0) {
-            return Err(format!(
-                "log.retention_s must be ≥ 0, got {}",
-                self.retention_s
-            ));
-        }
-        if self.queue == 0 {
-            return Err("log.queue must be ≥ 1".into());
-        }
-        if self.max_file_bytes < 4096 {
-            return Err(format!(
-                "log.max_file_bytes must be ≥ 4096, got {}",
-                self.max_file_bytes
-            ));
-        }
+    /// Checks every value against the range the writer works in; the error names the key.
+    pub fn validate(&self) -> tpose_config::Result<()> {
+        use tpose_config::{Error, check};
+        check::seconds("log.max_file_age_s", self.max_file_age_s)?;
+        check::seconds("log.flush_s", self.flush_s)?;
+        check::seconds_or_off("log.retention_s", self.retention_s)?;
+        // The queue's slots are allocated up front.
+        check::count("log.queue", self.queue as u64, 1, 1 << 20)?;
+        check::count("log.max_file_bytes", self.max_file_bytes, 4096, 1 << 40)?;
         if self.max_total_bytes < self.max_file_bytes {
-            return Err(format!(
-                "log.max_total_bytes ({}) must be ≥ log.max_file_bytes ({})",
-                self.max_total_bytes, self.max_file_bytes
+            return Err(Error::invalid(
+                "log.max_total_bytes",
+                format!(
+                    "{} must be ≥ log.max_file_bytes ({})",
+                    self.max_total_bytes, self.max_file_bytes
+                ),
             ));
         }
         Ok(())

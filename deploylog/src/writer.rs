@@ -49,7 +49,7 @@ pub struct DeployLog {
 impl DeployLog {
     /// Creates the folder and starts the writer thread. `replica` names the files.
     pub fn start(cfg: &LogConfig, replica: &str, counters: LogCounters) -> Result<DeployLog> {
-        cfg.validate().map_err(Error::Invalid)?;
+        cfg.validate().map_err(|e| Error::Invalid(e.to_string()))?;
         std::fs::create_dir_all(&cfg.dir).map_err(|source| Error::Io {
             path: cfg.dir.clone(),
             source,

@@ -1,6 +1,8 @@
 //! The writer on real frames (zara1's tracks, frame by frame): a full queue drops and counts
 //! instead of waiting, files rotate by size and the folder stays under its bound, the oldest
 //! files going first, and the reader gives back what was written, as the loaders' tracks.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::time::Duration;
 
@@ -9,7 +11,7 @@ use tpose_core::data::{Format, LoadOptions, load};
 use tpose_deploylog::{DeployLog, LogConfig, LogCounters, read};
 
 fn counters() -> LogCounters {
-    let c = |n: &str| prometheus::IntCounter::new(n, n).unwrap_or_else(|e| panic!("{e}"));
+    let c = |n: &str| prometheus::IntCounter::new(n, n).unwrap();
     LogCounters {
         written: c("written"),
         dropped: c("dropped"),
@@ -21,8 +23,7 @@ fn counters() -> LogCounters {
 /// zara1's frames as a client would send them, one session.
 fn frames() -> Vec<LoggedFrame> {
     let path = tpose_testkit::data_root().join("eth-ucy/zara1/test/crowds_zara01.txt");
-    let ds = load(&path, Some(Format::EthUcy), &LoadOptions::default())
-        .unwrap_or_else(|e| panic!("{e}"));
+    let ds = load(&path, Some(Format::EthUcy), &LoadOptions::default()).unwrap();
     let mut by_time: std::collections::BTreeMap<i64, Vec<Observation>> = Default::default();
     for t in &ds.tracks {
         for p in &t.poses {
@@ -59,14 +60,14 @@ fn frames() -> Vec<LoggedFrame> {
 
 #[test]
 fn a_full_queue_drops_and_counts_without_waiting() {
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().unwrap();
     let cfg = LogConfig {
         dir: dir.path().to_path_buf(),
         queue: 1,
         ..Default::default()
     };
     let c = counters();
-    let log = DeployLog::start(&cfg, "r", c.clone()).unwrap_or_else(|e| panic!("{e}"));
+    let log = DeployLog::start(&cfg, "r", c.clone()).unwrap();
     let all = frames();
     let n = all.len() * 20;
     let t = std::time::Instant::now();
@@ -77,7 +78,7 @@ fn a_full_queue_drops_and_counts_without_waiting() {
     log.close();
     assert!(c.dropped.get() > 0, "a queue of 1 overflowed");
     assert_eq!(c.written.get() + c.dropped.get(), n as u64);
-    let (read, truncated) = read::read_frames(dir.path()).unwrap_or_else(|e| panic!("{e}"));
+    let (read, truncated) = read::read_frames(dir.path()).unwrap();
     assert_eq!((read.len() as u64, truncated), (c.written.get(), 0));
     // Never waited for the disk: about a clone per record (a bound far above it, for CI).
     assert!(took < Duration::from_secs(5), "{took:?}");
@@ -85,7 +86,7 @@ fn a_full_queue_drops_and_counts_without_waiting() {
 
 #[test]
 fn files_rotate_by_size_and_the_folder_stays_under_its_bound() {
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().unwrap();
     let cfg = LogConfig {
         dir: dir.path().to_path_buf(),
         max_file_bytes: 128 << 10,
@@ -96,14 +97,14 @@ fn files_rotate_by_size_and_the_folder_stays_under_its_bound() {
         ..Default::default()
     };
     let c = counters();
-    let log = DeployLog::start(&cfg, "r", c.clone()).unwrap_or_else(|e| panic!("{e}"));
+    let log = DeployLog::start(&cfg, "r", c.clone()).unwrap();
     let all = frames();
     for f in all.iter().cycle().take(all.len() * 40) {
         log.record(f.clone());
     }
     log.close();
     assert_eq!(c.dropped.get() + c.failed.get(), 0);
-    let files = tpose_deploylog::files::list(dir.path()).unwrap_or_else(|e| panic!("{e}"));
+    let files = tpose_deploylog::files::list(dir.path()).unwrap();
     let total: u64 = files.iter().map(|f| f.bytes).sum();
     assert!(files.len() >= 3, "{} files", files.len());
     assert!(c.deleted.get() > 0, "the bound deleted files");
@@ -119,7 +120,7 @@ fn files_rotate_by_size_and_the_folder_stays_under_its_bound() {
         );
     }
     // What is left is the newest frames, in order, the last one last.
-    let (read, truncated) = read::read_frames(dir.path()).unwrap_or_else(|e| panic!("{e}"));
+    let (read, truncated) = read::read_frames(dir.path()).unwrap();
     assert_eq!(truncated, 0);
     assert!(!read.is_empty() && (read.len() as u64) < c.written.get());
     let last = all.last().map(|f| f.frame.clone());
@@ -128,12 +129,12 @@ fn files_rotate_by_size_and_the_folder_stays_under_its_bound() {
 
 #[test]
 fn the_log_loads_as_the_tracks_that_were_sent() {
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().unwrap();
     let cfg = LogConfig {
         dir: dir.path().to_path_buf(),
         ..Default::default()
     };
-    let log = DeployLog::start(&cfg, "r", counters()).unwrap_or_else(|e| panic!("{e}"));
+    let log = DeployLog::start(&cfg, "r", counters()).unwrap();
     for f in frames() {
         log.record(f);
     }
@@ -143,8 +144,8 @@ fn the_log_loads_as_the_tracks_that_were_sent() {
         dt: Some(0.4),
         ..Default::default()
     };
-    let original = load(&path, Some(Format::EthUcy), &opts).unwrap_or_else(|e| panic!("{e}"));
-    let logged = read::load(dir.path(), &opts).unwrap_or_else(|e| panic!("{e}"));
+    let original = load(&path, Some(Format::EthUcy), &opts).unwrap();
+    let logged = read::load(dir.path(), &opts).unwrap();
     assert_eq!(logged.tracks.len(), original.tracks.len());
     let by_id: std::collections::HashMap<String, _> = logged
         .tracks
@@ -161,4 +162,11 @@ fn the_log_loads_as_the_tracks_that_were_sent() {
             assert!((a.y - b.y).abs() < 1e-9 && (a.yaw - b.yaw).abs() < 1e-9);
         }
     }
+}
+
+/// The data's default folder holds from the folder cargo runs this crate's tests in, with no
+/// `TPOSE_DATA` (the README's test command as a new user runs it).
+#[test]
+fn default_data_root_resolves_from_this_crates_folder() {
+    tpose_testkit::assert_default_data_root();
 }

@@ -3,12 +3,13 @@
 
 use std::path::{Path, PathBuf};
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
+pub use tpose_config::Validate;
 
 use crate::{Error, Result};
 
 /// Which tracker message the input topic carries.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum InputType {
     /// `spencer_tracking_msgs/TrackedPersons`.
@@ -18,7 +19,7 @@ pub enum InputType {
 }
 
 /// DDS reliability of a topic.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Reliability {
     BestEffort,
@@ -26,8 +27,7 @@ pub enum Reliability {
 }
 
 /// Prediction options sent with every frame (the server's defaults where left out).
-#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, Default, PartialEq, Deserialize, Serialize)]
 pub struct Options {
     pub model: Option<String>,
     pub horizon_s: Option<f64>,
@@ -37,8 +37,8 @@ pub struct Options {
     pub seed: Option<u64>,
 }
 
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(default)]
 pub struct BridgeConfig {
     /// The tpose server, `http://host:port`.
     pub server: String,
@@ -98,36 +98,21 @@ impl Default for BridgeConfig {
     }
 }
 
+/// The bridge's layers: `tpose-ros2.toml`, `TPOSE_ROS2__*` variables, `--set` flags (the
+/// server's `TPOSE_*` variables are the server's: the bridge reads only its own prefix).
+pub const LOADER: tpose_config::Loader = tpose_config::Loader {
+    default_file: "tpose-ros2.toml",
+    env_prefix: "TPOSE_ROS2__",
+    env_others: &[],
+};
+
 impl BridgeConfig {
+    /// Layers defaults, the file, the environment and `overrides`; unknown keys and values out
+    /// of range are errors naming the key.
     pub fn load(file: Option<&Path>, overrides: &[(String, String)]) -> Result<BridgeConfig> {
-        let bad = |e: config::ConfigError| Error::Config(e.to_string());
-        let mut b = config::Config::builder();
-        b = match file {
-            Some(f) if !f.exists() => {
-                return Err(Error::Config(format!("{} does not exist", f.display())));
-            }
-            Some(f) => b.add_source(config::File::from(f).format(config::FileFormat::Toml)),
-            None => b.add_source(
-                config::File::with_name("tpose-ros2.toml")
-                    .format(config::FileFormat::Toml)
-                    .required(false),
-            ),
-        };
-        b = b.add_source(
-            config::Environment::with_prefix("TPOSE_ROS2")
-                .prefix_separator("__")
-                .separator("__")
-                .try_parsing(true),
-        );
-        for (k, v) in overrides {
-            b = b.set_override(k.as_str(), v.as_str()).map_err(bad)?;
-        }
-        let c: BridgeConfig = b.build().map_err(bad)?.try_deserialize().map_err(bad)?;
-        c.validate()?;
-        Ok(c)
+        Ok(LOADER.load(file, overrides)?)
     }
 
-    /// Checks every value; the message names the key.
     /// The bearer token, from `token` or `token_file` (trimmed).
     pub fn bearer(&self) -> Result<Option<String>> {
         match (&self.token, &self.token_file) {
@@ -138,24 +123,34 @@ impl BridgeConfig {
             (None, None) => Ok(None),
         }
     }
+}
 
-    pub fn validate(&self) -> Result<()> {
-        let bad = |m: String| Err(Error::Config(m));
+impl tpose_config::Validate for BridgeConfig {
+    /// Checks every value against the range the bridge works in; the error names the key.
+    fn validate(&self) -> tpose_config::Result<()> {
+        use tpose_config::{Error, check};
         if !(self.server.starts_with("http://") || self.server.starts_with("https://")) {
-            return bad(format!(
-                "server `{}` is not an http(s):// address",
-                self.server
+            return Err(Error::invalid(
+                "server",
+                format!("`{}` is not an http(s):// address", self.server),
             ));
         }
         let https = self.server.starts_with("https://");
         if https != self.tls_ca.is_some() {
-            return bad(format!(
-                "server `{}` and tls_ca: an https:// server needs tls_ca (the CA's PEM), and tls_ca needs https://",
-                self.server
+            return Err(Error::invalid(
+                "tls_ca",
+                format!(
+                    "server `{}`: an https:// server needs tls_ca (the CA's PEM), and tls_ca \
+                     needs https://",
+                    self.server
+                ),
             ));
         }
         if self.token.is_some() && self.token_file.is_some() {
-            return bad("token and token_file: give one".into());
+            return Err(Error::invalid(
+                "token_file",
+                "give one of token and token_file",
+            ));
         }
         if self.robot.is_empty()
             || !self
@@ -163,35 +158,31 @@ impl BridgeConfig {
                 .chars()
                 .all(|c| c.is_ascii_alphanumeric() || c == '_')
         {
-            return bad(format!(
-                "robot `{}`: a ROS node name (letters, digits, _)",
-                self.robot
+            return Err(Error::invalid(
+                "robot",
+                format!("`{}`: a ROS node name (letters, digits, _)", self.robot),
             ));
         }
-        if self.domain_id > 232 {
-            return bad(format!("domain_id {} is above 232", self.domain_id));
-        }
+        check::count("domain_id", self.domain_id.into(), 0, 232)?;
         for (key, t) in [
             ("input_topic", &self.input_topic),
             ("objects_topic", &self.objects_topic),
             ("poses_topic", &self.poses_topic),
             ("markers_topic", &self.markers_topic),
         ] {
-            crate::names::topic(t).map_err(|e| Error::Config(format!("{key}: {e}")))?;
+            crate::names::topic(t).map_err(|e| Error::invalid(key, e.to_string()))?;
         }
-        if !(self.reconnect_s.is_finite() && self.reconnect_s > 0.0) {
-            return bad(format!("reconnect_s {} must be > 0", self.reconnect_s));
+        check::number("reconnect_s", self.reconnect_s, 0.01, check::MAX_SECONDS)?;
+        check::count("rewarm_poses", self.rewarm_poses as u64, 1, 200)?;
+        let o = &self.options;
+        if let Some(m) = &o.mode {
+            check::one_of("options.mode", m, &["sampled", "mean", "paper"])?;
         }
-        if !(1..=200).contains(&self.rewarm_poses) {
-            return bad(format!(
-                "rewarm_poses {} is outside 1-200",
-                self.rewarm_poses
-            ));
+        if let Some(h) = o.horizon_s {
+            check::number("options.horizon_s", h, 0.01, 3600.0)?;
         }
-        if let Some(m) = &self.options.mode
-            && !["sampled", "mean", "paper"].contains(&m.as_str())
-        {
-            return bad(format!("options.mode `{m}`: sampled, mean or paper"));
+        if let Some(k) = o.samples {
+            check::count("options.samples", k.into(), 1, 10_000)?;
         }
         Ok(())
     }

@@ -26,6 +26,9 @@ pub mod stream;
 /// What can go wrong, by where.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
+    /// The bridge's own configuration (a key and what is wrong with it).
+    #[error(transparent)]
+    Settings(#[from] tpose_config::Error),
     #[error("configuration: {0}")]
     Config(String),
     #[error("DDS: {0}")]

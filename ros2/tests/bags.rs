@@ -3,6 +3,8 @@
 //! PyPI `mcap-ros2-support` decodes from the bag's own ros2msg schemas: the input topic copied,
 //! one PredictedObjects and MarkerArray per input message, one PredictedPoses per prediction,
 //! and the paths the server gave the same frames on a stream of the test's own.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -13,7 +15,7 @@ use tpose::server::registry::Registry;
 use tpose::server::state::AppState;
 use tpose_api::track_result::Result as R;
 use tpose_ros2::bag::read_frames;
-use tpose_ros2::config::{BridgeConfig, Options};
+use tpose_ros2::config::{BridgeConfig, Options, Validate};
 use tpose_ros2::replay::replay;
 use tpose_ros2::session::{Session, prediction_options};
 use tpose_ros2::stream::TrackStream;
@@ -24,7 +26,7 @@ fn py(args: &[&std::ffi::OsStr]) {
         .arg(repo_root().join("tests/py/ros2_bag.py"))
         .args(args)
         .output()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     assert!(
         out.status.success(),
         "{}",
@@ -60,12 +62,10 @@ async fn start(
         name: "default".into(),
         path: Some(repo_root().join("models/default.onnx")),
     }];
-    let registry = Registry::load(&cfg).unwrap_or_else(|e| panic!("{e}"));
-    let state = AppState::new(cfg, registry).unwrap_or_else(|e| panic!("{e}"));
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
-        .await
-        .unwrap_or_else(|e| panic!("{e}"));
-    let addr = listener.local_addr().unwrap_or_else(|e| panic!("{e}"));
+    let registry = Registry::load(&cfg).unwrap();
+    let state = AppState::new(cfg, registry).unwrap();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
     let server = tokio::spawn(tpose::server::serve(listener, state, async {
         let _ = stopped.await;
@@ -76,24 +76,21 @@ async fn start(
 /// A CA and a server certificate for localhost, as PEM files in `dir`.
 fn certificates(dir: &Path) {
     use rcgen::{BasicConstraints, CertificateParams, IsCa, Issuer, KeyPair};
-    let ca_key = KeyPair::generate().unwrap_or_else(|e| panic!("{e}"));
-    let mut ca_params =
-        CertificateParams::new(Vec::<String>::new()).unwrap_or_else(|e| panic!("{e}"));
+    let ca_key = KeyPair::generate().unwrap();
+    let mut ca_params = CertificateParams::new(Vec::<String>::new()).unwrap();
     ca_params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
-    let ca_cert = ca_params
-        .self_signed(&ca_key)
-        .unwrap_or_else(|e| panic!("{e}"));
+    let ca_cert = ca_params.self_signed(&ca_key).unwrap();
     let ca = Issuer::new(ca_params, ca_key);
-    let key = KeyPair::generate().unwrap_or_else(|e| panic!("{e}"));
+    let key = KeyPair::generate().unwrap();
     let cert = CertificateParams::new(vec!["localhost".to_string()])
         .and_then(|p| p.signed_by(&key, &ca))
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     for (name, text) in [
         ("ca.pem", ca_cert.pem()),
         ("server.pem", cert.pem()),
         ("server-key.pem", key.serialize_pem()),
     ] {
-        std::fs::write(dir.join(name), text).unwrap_or_else(|e| panic!("{e}"));
+        std::fs::write(dir.join(name), text).unwrap();
     }
 }
 
@@ -101,7 +98,7 @@ fn certificates(dir: &Path) {
 /// mounted files; a wrong token is refused by name.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_bridge_speaks_tls_with_a_token_file() {
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().unwrap();
     let input = write_bag(dir.path(), 10);
     certificates(dir.path());
     let mut cfg = ServerConfig::default();
@@ -115,22 +112,22 @@ async fn the_bridge_speaks_tls_with_a_token_file() {
     }];
     let (addr, stop, server) = start(cfg).await;
     let token = dir.path().join("token");
-    std::fs::write(&token, "robot-token\n").unwrap_or_else(|e| panic!("{e}"));
+    std::fs::write(&token, "robot-token\n").unwrap();
     let bridge = BridgeConfig {
         server: format!("https://localhost:{}", addr.port()),
         tls_ca: Some(dir.path().join("ca.pem")),
         token_file: Some(token.clone()),
         ..BridgeConfig::default()
     };
-    bridge.validate().unwrap_or_else(|e| panic!("{e}"));
+    bridge.validate().unwrap();
     let out = dir.path().join("walk.predictions.mcap");
     let report = replay(&bridge, &input, "/tracked_persons", &out)
         .await
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     assert_eq!((report.frames, report.frame_errors), (10, 0), "{report:?}");
     assert!(report.predictions > 0, "{report:?}");
 
-    std::fs::write(&token, "not-the-token").unwrap_or_else(|e| panic!("{e}"));
+    std::fs::write(&token, "not-the-token").unwrap();
     let refused = replay(&bridge, &input, "/tracked_persons", &out).await;
     let err = refused
         .map(|r| format!("{r:?}"))
@@ -142,7 +139,7 @@ async fn the_bridge_speaks_tls_with_a_token_file() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_bag_replays_into_a_predictions_bag_that_mcap_ros2_reads_back() {
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().unwrap();
     let input = write_bag(dir.path(), 60);
 
     let (addr, stop, server) = start(ServerConfig::default()).await;
@@ -158,16 +155,14 @@ async fn a_bag_replays_into_a_predictions_bag_that_mcap_ros2_reads_back() {
     let out = dir.path().join("walk.predictions.mcap");
     let report = replay(&bridge, &input, "/tracked_persons", &out)
         .await
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     assert_eq!(report.frames, 60);
     assert_eq!(report.frame_errors, 0);
     assert!(report.predictions > 300, "{report:?}");
 
     // The server's own answers to the same frames, on a stream of the test's own.
-    let frames = read_frames(&input, "/tracked_persons", true).unwrap_or_else(|e| panic!("{e}"));
-    let mut stream = TrackStream::open(&bridge)
-        .await
-        .unwrap_or_else(|e| panic!("{e}"));
+    let frames = read_frames(&input, "/tracked_persons", true).unwrap();
+    let mut stream = TrackStream::open(&bridge).await.unwrap();
     let mut session = Session::new(bridge.rewarm_poses);
     let options = prediction_options(&bridge.options, false);
     let mut want: BTreeMap<String, Vec<Vec<(f64, f64)>>> = BTreeMap::new();
@@ -175,7 +170,7 @@ async fn a_bag_replays_into_a_predictions_bag_that_mcap_ros2_reads_back() {
         let a = stream
             .call(session.request(&f.frame, &options))
             .await
-            .unwrap_or_else(|e| panic!("{e}"));
+            .unwrap();
         let paths = a
             .results
             .iter()
@@ -195,8 +190,7 @@ async fn a_bag_replays_into_a_predictions_bag_that_mcap_ros2_reads_back() {
     let json = dir.path().join("read.json");
     py(&["read".as_ref(), out.as_os_str(), json.as_os_str()]);
     let got: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap_or_else(|e| panic!("{e}")))
-            .unwrap_or_else(|e| panic!("{e}"));
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let counts = &got["counts"];
     assert_eq!(counts["/tracked_persons"], 60, "{counts}");
     assert_eq!(counts["/tpose/predicted_objects"], 60, "{counts}");
@@ -229,4 +223,11 @@ async fn a_bag_replays_into_a_predictions_bag_that_mcap_ros2_reads_back() {
         }
     }
     assert!(compared > 3000, "{compared}");
+}
+
+/// The data's default folder holds from the folder cargo runs this crate's tests in, with no
+/// `TPOSE_DATA` (the README's test command as a new user runs it).
+#[test]
+fn default_data_root_resolves_from_this_crates_folder() {
+    tpose_testkit::assert_default_data_root();
 }

@@ -6,6 +6,8 @@
 //! (`ip netns`; only its loopback, multicast on): server, bridge and peer. It needs root and
 //! iproute2 (installed by `tests/deploy/need.sh` when missing). The server is the workspace's `tpose-server` binary beside the bridge's
 //! (`cargo test` in the workspace builds it with the root package's tests).
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -72,9 +74,9 @@ fn a_cyclone_dds_peer_hears_the_bridge_answer_as_the_server_does() {
 
     let server = server_bin();
     let model = repo_root().join("models/default.onnx");
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().unwrap();
     let server_log = dir.path().join("server.log");
-    let slog = std::fs::File::create(&server_log).unwrap_or_else(|e| panic!("{e}"));
+    let slog = std::fs::File::create(&server_log).unwrap();
     let _server = Killer(
         in_ns(&ns, &server)
             .args([
@@ -88,7 +90,7 @@ fn a_cyclone_dds_peer_hears_the_bridge_answer_as_the_server_does() {
             .stdout(Stdio::null())
             .stderr(slog)
             .spawn()
-            .unwrap_or_else(|e| panic!("{e}")),
+            .unwrap(),
     );
     let start = Instant::now();
     while !run(in_ns(&ns, &server).args(["healthcheck", "127.0.0.1:50051"])) {
@@ -101,7 +103,7 @@ fn a_cyclone_dds_peer_hears_the_bridge_answer_as_the_server_does() {
     }
 
     let bridge_log = dir.path().join("bridge.log");
-    let log = std::fs::File::create(&bridge_log).unwrap_or_else(|e| panic!("{e}"));
+    let log = std::fs::File::create(&bridge_log).unwrap();
     let _bridge = Killer(
         in_ns(&ns, Path::new(env!("CARGO_BIN_EXE_tpose-ros2")))
             .args([
@@ -117,7 +119,7 @@ fn a_cyclone_dds_peer_hears_the_bridge_answer_as_the_server_does() {
             .stdout(Stdio::null())
             .stderr(log)
             .spawn()
-            .unwrap_or_else(|e| panic!("{e}")),
+            .unwrap(),
     );
 
     let summary = dir.path().join("summary.json");
@@ -133,7 +135,7 @@ fn a_cyclone_dds_peer_hears_the_bridge_answer_as_the_server_does() {
             "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\" multicast=\"true\"/></Interfaces></General></Domain></CycloneDDS>",
         )
         .output()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     eprintln!("{stdout}");
     assert!(

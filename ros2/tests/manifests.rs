@@ -1,6 +1,8 @@
 //! The bridge in the deployment files (no container runs here): the compose sidecar and the
 //! robot pod's second container, their `TPOSE_ROS2__*` variables loaded by the bridge's own
 //! configuration loader and checked against the server beside them.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::{Path, PathBuf};
 
@@ -36,8 +38,7 @@ fn bridge(vars: &[(String, String)]) -> BridgeConfig {
         !overrides.is_empty(),
         "no TPOSE_ROS2__ variable in {vars:?}"
     );
-    BridgeConfig::load(Some(&file("ros2/tests/empty.toml")), &overrides)
-        .unwrap_or_else(|e| panic!("{e}"))
+    BridgeConfig::load(Some(&file("ros2/tests/empty.toml")), &overrides).unwrap()
 }
 
 fn port(addr: &str) -> String {

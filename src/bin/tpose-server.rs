@@ -203,7 +203,7 @@ async fn main() -> ExitCode {
         None => {}
     }
     let cfg = match overrides(&cli)
-        .map_err(tpose_core::Error::InvalidArgument)
+        .map_err(tpose_config::Error::Parse)
         .and_then(|o| ServerConfig::load(cli.config.as_deref(), &o))
     {
         Ok(c) => c,

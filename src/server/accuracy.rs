@@ -9,11 +9,12 @@
 use std::collections::VecDeque;
 use std::sync::Arc;
 
+use nalgebra::{Matrix2, Vector2};
 use tpose_api as api;
 use tpose_core::pose::Pose;
+use tpose_core::region::{inside, mahalanobis2};
 
 use super::metrics::Metrics;
-use super::track::TrackState;
 
 /// One horizon of one prediction, waiting for its truth.
 #[derive(Debug, Clone)]
@@ -41,6 +42,17 @@ impl Scorebook {
     pub fn open(&self) -> usize {
         self.open.len()
     }
+
+    /// Keeps the scored horizons of prediction `p`, made from the last pose of `ring` (the
+    /// track's grid poses), with constant velocity's twin; one prediction per grid step.
+    pub fn record(&mut self, ring: &VecDeque<Pose>, p: &api::Prediction) {
+        record(self, ring, p)
+    }
+
+    /// Scores every open target whose time the track's grid (`ring`) has reached.
+    pub fn score(&mut self, ring: &VecDeque<Pose>, metrics: &Metrics) {
+        score(self, ring, metrics)
+    }
 }
 
 /// The steps scored of a prediction of `n` steps of `dt`: the first at or past 1 s, the first at
@@ -56,21 +68,14 @@ pub fn scored_steps(n: usize, dt: f64) -> Vec<usize> {
     out
 }
 
-/// Keeps the scored horizons of prediction `p` of `track` (whose ring ends at the pose it was
-/// made from) with constant velocity's twin; one prediction per grid step.
-pub fn record(track: &mut TrackState, p: &api::Prediction) {
-    let ring = &track.ring;
+fn record(scores: &mut Scorebook, ring: &VecDeque<Pose>, p: &api::Prediction) {
     let (Some(last), Some(prev)) = (ring.back(), ring.iter().rev().nth(1)) else {
         return;
     };
-    if track
-        .scores
-        .last_made
-        .is_some_and(|t| (t - last.t).abs() < 1e-9)
-    {
+    if scores.last_made.is_some_and(|t| (t - last.t).abs() < 1e-9) {
         return;
     }
-    track.scores.last_made = Some(last.t);
+    scores.last_made = Some(last.t);
     let dt = last.t - prev.t;
     if dt <= 0.0 {
         return;
@@ -81,7 +86,7 @@ pub fn record(track: &mut TrackState, p: &api::Prediction) {
     for k in scored_steps(p.steps.len(), p.dt) {
         let s = &p.steps[k];
         let lead = s.t - last.t;
-        track.scores.open.push_back(Target {
+        scores.open.push_back(Target {
             model: model.clone(),
             version: version.clone(),
             horizon: format!("{:.1}", (k + 1) as f64 * p.dt).into(),
@@ -106,16 +111,11 @@ fn truth_at(ring: &VecDeque<Pose>, t: f64) -> Option<(f64, f64)> {
     Some((a.x + (b.x - a.x) * s, a.y + (b.y - a.y) * s))
 }
 
-/// Scores every open target of `track` whose time its grid has reached, into `metrics`.
-pub fn score(track: &mut TrackState, metrics: &Metrics) {
-    let (Some(first), Some(last)) = (
-        track.ring.front().map(|p| p.t),
-        track.ring.back().map(|p| p.t),
-    ) else {
+fn score(scores: &mut Scorebook, ring: &VecDeque<Pose>, metrics: &Metrics) {
+    let (Some(first), Some(last)) = (ring.front().map(|p| p.t), ring.back().map(|p| p.t)) else {
         return;
     };
-    let ring = &track.ring;
-    track.scores.open.retain(|g| {
+    scores.open.retain(|g| {
         if g.t > last + 1e-9 {
             return true;
         }
@@ -134,9 +134,9 @@ pub fn score(track: &mut TrackState, metrics: &Metrics) {
                 .realized_error_cv
                 .with_label_values(&labels)
                 .observe(cv);
-            let d2 = mahalanobis2(g.cov, (x - g.mean.0, y - g.mean.1));
+            let d2 = mahalanobis2(cov_matrix(g.cov), Vector2::new(x - g.mean.0, y - g.mean.1));
             for (region, r) in [("1sigma", g.radii.0), ("2sigma", g.radii.1)] {
-                if d2.is_some_and(|d2| d2 <= r * r) {
+                if inside(d2, r) {
                     metrics
                         .realized_inside
                         .with_label_values(&[&*g.model, &*g.version, &*g.horizon, region])
@@ -148,13 +148,9 @@ pub fn score(track: &mut TrackState, metrics: &Metrics) {
     });
 }
 
-/// (d)ᵀ Σ⁻¹ (d) for Σ = [[xx, xy], [xy, yy]]; `None` for a singular Σ.
-fn mahalanobis2((xx, xy, yy): (f64, f64, f64), (dx, dy): (f64, f64)) -> Option<f64> {
-    let det = xx * yy - xy * xy;
-    if !(det.is_finite() && det > 0.0) {
-        return None;
-    }
-    Some((yy * dx * dx - 2.0 * xy * dx * dy + xx * dy * dy) / det)
+/// Σ = [[xx, xy], [xy, yy]].
+fn cov_matrix((xx, xy, yy): (f64, f64, f64)) -> Matrix2<f64> {
+    Matrix2::new(xx, xy, xy, yy)
 }
 
 #[cfg(test)]
@@ -166,12 +162,5 @@ mod tests {
         assert_eq!(scored_steps(12, 0.4), vec![2, 4, 11]);
         assert_eq!(scored_steps(10, 1.0), vec![0, 1, 9]);
         assert_eq!(scored_steps(2, 0.4), vec![1]);
-    }
-
-    #[test]
-    fn mahalanobis_of_an_axis_aligned_gaussian() {
-        let d2 = mahalanobis2((4.0, 0.0, 1.0), (2.0, 1.0));
-        assert!(d2.is_some_and(|d| (d - 2.0).abs() < 1e-12));
-        assert_eq!(mahalanobis2((0.0, 0.0, 0.0), (1.0, 1.0)), None);
     }
 }

@@ -11,17 +11,18 @@ use serde::Deserialize;
 use sha2::{Digest, Sha256};
 use tonic::{Request, Status};
 
-use tpose_core::error::{Error, Result};
+use super::error::{Error, Result};
 
 /// One client and the SHA-256 (64 hex digits) of its token.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
 pub struct ClientToken {
     pub name: String,
     pub sha256: String,
 }
 
 /// The `[auth]` table.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
 #[serde(default)]
 pub struct Auth {
     /// Clients and their tokens' digests.
@@ -60,6 +61,7 @@ impl Default for Auth {
 }
 
 #[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
 struct TokensFile {
     #[serde(default)]
     clients: Vec<ClientToken>,
@@ -84,7 +86,7 @@ pub fn sha256_hex(token: &str) -> String {
 
 fn parse_digest(name: &str, hex: &str) -> Result<[u8; 32]> {
     let bad = || {
-        Error::InvalidArgument(format!(
+        Error::ConfigFile(format!(
             "configuration: auth client `{name}`: sha256 must be 64 hex digits (tpose-server \
              hash-token makes it)"
         ))
@@ -106,13 +108,13 @@ impl Auth {
         let mut all = self.clients.clone();
         if !self.tokens_file.is_empty() {
             let text = std::fs::read_to_string(&self.tokens_file).map_err(|e| {
-                Error::InvalidArgument(format!(
+                Error::ConfigFile(format!(
                     "configuration: auth.tokens_file `{}` cannot be read: {e}",
                     self.tokens_file
                 ))
             })?;
             let file: TokensFile = toml_from_str(&text).map_err(|e| {
-                Error::InvalidArgument(format!(
+                Error::ConfigFile(format!(
                     "configuration: auth.tokens_file `{}`: {e}",
                     self.tokens_file
                 ))
@@ -121,7 +123,7 @@ impl Auth {
         }
         if !self.tokens_env.is_empty() {
             let text = std::env::var(&self.tokens_env).map_err(|_| {
-                Error::InvalidArgument(format!(
+                Error::ConfigFile(format!(
                     "configuration: auth.tokens_env names `{}`, which is not set (or not UTF-8)",
                     self.tokens_env
                 ))
@@ -131,7 +133,7 @@ impl Auth {
                     continue;
                 }
                 let Some((name, sha256)) = pair.split_once(':') else {
-                    return Err(Error::InvalidArgument(format!(
+                    return Err(Error::ConfigFile(format!(
                         "configuration: auth.tokens_env `{}`: `name:sha256` pairs expected",
                         self.tokens_env
                     )));
@@ -145,13 +147,13 @@ impl Auth {
         let mut entries = Vec::with_capacity(all.len());
         for c in &all {
             if c.name.is_empty() || c.name.len() > 64 {
-                return Err(Error::InvalidArgument(
+                return Err(Error::ConfigFile(
                     "configuration: auth client names must be 1..=64 bytes".into(),
                 ));
             }
             let d = parse_digest(&c.name, &c.sha256)?;
             if entries.iter().any(|(e, _)| *e == d) {
-                return Err(Error::InvalidArgument(format!(
+                return Err(Error::ConfigFile(format!(
                     "configuration: auth client `{}`: the same token as another client",
                     c.name
                 )));
@@ -160,7 +162,7 @@ impl Auth {
         }
         for n in &self.certificate_clients {
             if n.is_empty() || n.len() > 64 {
-                return Err(Error::InvalidArgument(
+                return Err(Error::ConfigFile(
                     "configuration: auth.certificate_clients names must be 1..=64 bytes".into(),
                 ));
             }
@@ -170,7 +172,7 @@ impl Auth {
             certified: self.certificate_clients.clone(),
         };
         if self.required && tokens.is_empty() {
-            return Err(Error::InvalidArgument(format!(
+            return Err(Error::ConfigFile(format!(
                 "configuration: auth.required is set and no client is configured (auth.clients, \
                  auth.tokens_file `{}`, auth.tokens_env `{}`, auth.certificate_clients): add a \
                  token (tpose-server hash-token)",
@@ -321,7 +323,7 @@ mod tests {
             ..Auth::default()
         };
         let mut auth = Authenticate {
-            tokens: Arc::new(cfg.tokens().unwrap_or_else(|e| panic!("{e}"))),
+            tokens: Arc::new(cfg.tokens().unwrap()),
         };
         assert_eq!(
             with(Some("Bearer s3cret"), &mut auth).ok().as_deref(),

@@ -4,16 +4,16 @@
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use super::auth::Auth;
 use super::quota::Quotas;
 use super::tls::Tls;
-use tpose_core::error::{Error, Result};
+use tpose_config::{Error, Result, Validate, check};
 
 /// One model to load: the ONNX file at `path`, or without a path the built-in model of that
 /// name ([`super::builtin`]).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 pub struct ModelEntry {
     pub name: String,
     #[serde(default)]
@@ -39,7 +39,7 @@ impl ModelEntry {
 }
 
 /// Limits that bound memory and work; exceeding one answers with an error naming it.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(default)]
 pub struct Limits {
     pub max_sessions: usize,
@@ -88,7 +88,7 @@ impl Default for Limits {
 }
 
 /// Everything the server reads at start.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(default)]
 pub struct ServerConfig {
     /// gRPC address.
@@ -185,171 +185,35 @@ impl Default for ServerConfig {
     }
 }
 
+/// The server's layers: `tpose.toml`, `TPOSE_*` variables, `--set` flags.
+pub const LOADER: tpose_config::Loader = tpose_config::Loader {
+    default_file: "tpose.toml",
+    env_prefix: "TPOSE_",
+    // The variables of the other programs and tools (README, "Configuration"): a server in the
+    // robot's pod shares its environment with the bridge.
+    env_others: &[
+        "TPOSE_DATA",
+        "TPOSE_VENV",
+        "TPOSE_ROS2__*",
+        "TPOSE_LOAD_*",
+        "TPOSE_BENCH_*",
+        "TPOSE_STEP_*",
+        "TPOSE_TRAIN",
+        "TPOSE_ABLATION_OUT",
+        "TPOSE_IMAGE_WORK",
+    ],
+};
+
+/// The most models one server loads (each holds its plans and weights in memory).
+const MAX_MODELS: u64 = 64;
+
 impl ServerConfig {
     /// Layers defaults, the TOML file (`file`, or `tpose.toml` if present), the `TPOSE_*`
     /// environment (nested keys with `__`: `TPOSE_LIMITS__MAX_SAMPLES`) and `overrides`
-    /// (`key=value` from the command line, dotted keys: `limits.max_samples=50`).
+    /// (`key=value` from the command line, dotted keys: `limits.max_samples=50`); a key that
+    /// names no setting is an error, and so is a value outside the range the server works in.
     pub fn load(file: Option<&Path>, overrides: &[(String, String)]) -> Result<ServerConfig> {
-        let bad = |e: config::ConfigError| Error::InvalidArgument(format!("configuration: {e}"));
-        let mut b = config::Config::builder();
-        match file {
-            Some(f) => {
-                if !f.exists() {
-                    return Err(Error::InvalidArgument(format!(
-                        "configuration file {} does not exist",
-                        f.display()
-                    )));
-                }
-                b = b.add_source(config::File::from(f).format(config::FileFormat::Toml));
-            }
-            None => {
-                b = b.add_source(
-                    config::File::with_name("tpose.toml")
-                        .format(config::FileFormat::Toml)
-                        .required(false),
-                );
-            }
-        }
-        // TPOSE_DATA belongs to the data tools, not to the server.
-        let env: std::collections::HashMap<String, String> = std::env::vars()
-            .filter(|(k, _)| k.starts_with("TPOSE_") && k != "TPOSE_DATA" && k != "TPOSE_VENV")
-            .collect();
-        b = b.add_source(
-            config::Environment::with_prefix("TPOSE")
-                .prefix_separator("_")
-                .separator("__")
-                .try_parsing(true)
-                .source(Some(env)),
-        );
-        for (k, v) in overrides {
-            b = b.set_override(k.as_str(), v.as_str()).map_err(bad)?;
-        }
-        let c: ServerConfig = b.build().map_err(bad)?.try_deserialize().map_err(bad)?;
-        c.validate()?;
-        Ok(c)
-    }
-
-    /// Checks every value; the message names the key.
-    pub fn validate(&self) -> Result<()> {
-        let bad = |m: String| Err(Error::InvalidArgument(format!("configuration: {m}")));
-        if self.listen.parse::<SocketAddr>().is_err() {
-            return bad(format!(
-                "listen `{}` is not an address like 127.0.0.1:50051",
-                self.listen
-            ));
-        }
-        if !self.metrics_listen.is_empty() && self.metrics_listen.parse::<SocketAddr>().is_err() {
-            return bad(format!(
-                "metrics_listen `{}` is not an address",
-                self.metrics_listen
-            ));
-        }
-        if self.models.is_empty() {
-            return bad("models: at least one model is needed".into());
-        }
-        let mut names: Vec<&str> = self.models.iter().map(|m| m.name.as_str()).collect();
-        names.sort_unstable();
-        if names.windows(2).any(|w| w[0] == w[1]) || names.iter().any(|n| n.is_empty()) {
-            return bad("models: names must be unique and non-empty".into());
-        }
-        if let Some(m) = self
-            .models
-            .iter()
-            .find(|m| m.path.is_none() && super::builtin::builtin(&m.name).is_none())
-        {
-            return bad(format!(
-                "models: `{}` has no path and is not a built-in model ({})",
-                m.name,
-                super::builtin::names()
-            ));
-        }
-        if !self.default_model.is_empty() && !names.contains(&self.default_model.as_str()) {
-            return bad(format!(
-                "default_model `{}` is not among models",
-                self.default_model
-            ));
-        }
-        let l = &self.limits;
-        for (k, v) in [
-            ("limits.max_sessions", l.max_sessions),
-            ("limits.max_tracks_per_session", l.max_tracks_per_session),
-            ("limits.max_horizon_steps", l.max_horizon_steps),
-            ("limits.max_samples", l.max_samples),
-            ("limits.max_frame_poses", l.max_frame_poses),
-            ("limits.max_message_bytes", l.max_message_bytes),
-            ("limits.max_response_bytes", l.max_response_bytes),
-            ("limits.max_rows_per_frame", l.max_rows_per_frame),
-            ("limits.max_queued_frames", l.max_queued_frames),
-            (
-                "limits.max_concurrent_streams",
-                l.max_concurrent_streams as usize,
-            ),
-            ("limits.max_predicts_in_flight", l.max_predicts_in_flight),
-            ("inference_threads", self.inference_threads),
-            ("ring_len", self.ring_len),
-        ] {
-            if v == 0 {
-                return bad(format!("{k} must be at least 1"));
-            }
-        }
-        if self.horizon_steps == 0 || self.horizon_steps > l.max_horizon_steps {
-            return bad(format!(
-                "horizon_steps {} must be in 1..={}",
-                self.horizon_steps, l.max_horizon_steps
-            ));
-        }
-        if self.samples == 0 || self.samples > l.max_samples {
-            return bad(format!(
-                "samples {} must be in 1..={}",
-                self.samples, l.max_samples
-            ));
-        }
-        for (k, v) in [
-            ("track_ttl_s", self.track_ttl_s),
-            ("max_gap_s", self.max_gap_s),
-            ("session_idle_s", self.session_idle_s),
-            ("send_timeout_s", self.send_timeout_s),
-            ("shutdown_grace_s", self.shutdown_grace_s),
-        ] {
-            if !(v.is_finite() && v > 0.0) || std::time::Duration::try_from_secs_f64(v).is_err() {
-                return bad(format!("{k} must be a positive number of seconds, got {v}"));
-            }
-        }
-        let w = self.models_watch_s;
-        if !(w.is_finite() && w >= 0.0) || std::time::Duration::try_from_secs_f64(w).is_err() {
-            return bad(format!(
-                "models_watch_s must be 0 (off) or a number of seconds, got {w}"
-            ));
-        }
-        // Reads and parses the files, so a bad certificate is named before anything binds.
-        self.tls.apply(tonic::transport::Server::builder())?;
-        let tokens = self.auth.tokens()?;
-        if let Some(a) = self.auth.admin_clients.iter().find(|a| !tokens.knows(a)) {
-            return bad(format!(
-                "auth.admin_clients names `{a}`, which is no configured client"
-            ));
-        }
-        if !self.auth.certificate_clients.is_empty() && self.tls.client_ca.is_empty() {
-            return Err(Error::InvalidArgument(
-                "configuration: auth.certificate_clients needs mutual TLS (tls.client_ca)".into(),
-            ));
-        }
-        if let Err(m) = self.quotas.validate() {
-            return bad(m);
-        }
-        if let Err(m) = self.log.validate() {
-            return bad(m);
-        }
-        if let Err(e) = tpose_core::model::kernels::Kernels::parse(&self.kernels) {
-            return bad(e.to_string());
-        }
-        if !matches!(self.log_format.as_str(), "pretty" | "json") {
-            return bad(format!(
-                "log_format `{}` must be pretty or json",
-                self.log_format
-            ));
-        }
-        Ok(())
+        LOADER.load(file, overrides)
     }
 
     /// The name of the default model.
@@ -359,6 +223,206 @@ impl ServerConfig {
         } else {
             &self.default_model
         }
+    }
+}
+
+impl Validate for ServerConfig {
+    /// Checks every value against the range the server works in; the error names the key.
+    fn validate(&self) -> Result<()> {
+        if self.listen.parse::<SocketAddr>().is_err() {
+            return Err(Error::invalid(
+                "listen",
+                format!("`{}` is not an address like 127.0.0.1:50051", self.listen),
+            ));
+        }
+        if !self.metrics_listen.is_empty() && self.metrics_listen.parse::<SocketAddr>().is_err() {
+            return Err(Error::invalid(
+                "metrics_listen",
+                format!("`{}` is not an address (empty: none)", self.metrics_listen),
+            ));
+        }
+        check::count("models", self.models.len() as u64, 1, MAX_MODELS)?;
+        let mut names: Vec<&str> = self.models.iter().map(|m| m.name.as_str()).collect();
+        names.sort_unstable();
+        if names.windows(2).any(|w| w[0] == w[1]) || names.iter().any(|n| n.is_empty()) {
+            return Err(Error::invalid(
+                "models",
+                "names must be unique and non-empty",
+            ));
+        }
+        if let Some(m) = self
+            .models
+            .iter()
+            .find(|m| m.path.is_none() && super::builtin::builtin(&m.name).is_none())
+        {
+            return Err(Error::invalid(
+                "models",
+                format!(
+                    "`{}` has no path and is not a built-in model ({})",
+                    m.name,
+                    super::builtin::names()
+                ),
+            ));
+        }
+        if !self.default_model.is_empty() && !names.contains(&self.default_model.as_str()) {
+            return Err(Error::invalid(
+                "default_model",
+                format!("`{}` is not among models", self.default_model),
+            ));
+        }
+        self.limits.validate()?;
+        let l = &self.limits;
+        for (k, v, limit, max) in [
+            (
+                "horizon_steps",
+                self.horizon_steps,
+                "limits.max_horizon_steps",
+                l.max_horizon_steps,
+            ),
+            ("samples", self.samples, "limits.max_samples", l.max_samples),
+        ] {
+            if !(1..=max).contains(&v) {
+                return Err(Error::invalid(
+                    k,
+                    format!("{v} must be in 1..={max} ({limit})"),
+                ));
+            }
+        }
+        // A one-pose frame at the default options must fit in a frame's rows.
+        let rows = self.horizon_steps * self.samples + 1;
+        if l.max_rows_per_frame < rows {
+            return Err(Error::invalid(
+                "limits.max_rows_per_frame",
+                format!(
+                    "{} is below one track's frame at the default options \
+                     (horizon_steps × samples + 1 = {rows})",
+                    l.max_rows_per_frame
+                ),
+            ));
+        }
+        // A track freed between two frames of a 1 Hz tracker would never warm up.
+        check::number("track_ttl_s", self.track_ttl_s, 1.0, check::MAX_SECONDS)?;
+        check::seconds("max_gap_s", self.max_gap_s)?;
+        // A client needs time to send its next frame and to read an answer.
+        check::number(
+            "session_idle_s",
+            self.session_idle_s,
+            0.1,
+            check::MAX_SECONDS,
+        )?;
+        check::number(
+            "send_timeout_s",
+            self.send_timeout_s,
+            0.1,
+            check::MAX_SECONDS,
+        )?;
+        check::seconds("shutdown_grace_s", self.shutdown_grace_s)?;
+        if self.models_watch_s != 0.0 {
+            check::number(
+                "models_watch_s",
+                self.models_watch_s,
+                0.1,
+                check::MAX_SECONDS,
+            )
+            .map_err(|_| {
+                Error::invalid(
+                    "models_watch_s",
+                    format!(
+                        "{} must be 0 (off) or seconds in 0.1..={}",
+                        self.models_watch_s,
+                        check::MAX_SECONDS
+                    ),
+                )
+            })?;
+        }
+        check::count("ring_len", self.ring_len as u64, 1, 10_000)?;
+        check::count("inference_threads", self.inference_threads as u64, 1, 1024)?;
+        // Reads and parses the files, so a bad certificate is named before anything binds.
+        self.tls
+            .apply(tonic::transport::Server::builder())
+            .map_err(|e| Error::invalid("tls", e.to_string()))?;
+        let tokens = self
+            .auth
+            .tokens()
+            .map_err(|e| Error::invalid("auth", e.to_string()))?;
+        if let Some(a) = self.auth.admin_clients.iter().find(|a| !tokens.knows(a)) {
+            return Err(Error::invalid(
+                "auth.admin_clients",
+                format!("names `{a}`, which is no configured client"),
+            ));
+        }
+        if !self.auth.certificate_clients.is_empty() && self.tls.client_ca.is_empty() {
+            return Err(Error::invalid(
+                "auth.certificate_clients",
+                "needs mutual TLS (tls.client_ca)",
+            ));
+        }
+        self.quotas.validate()?;
+        self.log.validate()?;
+        if let Err(e) = tpose_core::model::kernels::Kernels::parse(&self.kernels) {
+            return Err(Error::invalid("kernels", e.to_string()));
+        }
+        check::one_of("log_format", &self.log_format, &["pretty", "json"])
+    }
+}
+
+impl Limits {
+    fn validate(&self) -> Result<()> {
+        let max = check::MAX_COUNT;
+        for (k, v, lo, hi) in [
+            ("limits.max_sessions", self.max_sessions, 1, max),
+            (
+                "limits.max_tracks_per_session",
+                self.max_tracks_per_session,
+                1,
+                max,
+            ),
+            ("limits.max_horizon_steps", self.max_horizon_steps, 1, 1000),
+            ("limits.max_samples", self.max_samples, 1, 10_000),
+            ("limits.max_frame_poses", self.max_frame_poses, 1, max),
+            // Predict needs a model's `min_history` (at most 3 poses) to predict at all.
+            ("limits.max_history", self.max_history, 3, 100_000),
+            // A frame of one pose, and an answer of one prediction, must fit.
+            (
+                "limits.max_message_bytes",
+                self.max_message_bytes,
+                64 << 10,
+                1 << 30,
+            ),
+            (
+                "limits.max_response_bytes",
+                self.max_response_bytes,
+                64 << 10,
+                1 << 30,
+            ),
+            (
+                "limits.max_rows_per_frame",
+                self.max_rows_per_frame,
+                1,
+                1 << 30,
+            ),
+            (
+                "limits.max_queued_frames",
+                self.max_queued_frames,
+                1,
+                65_536,
+            ),
+            (
+                "limits.max_concurrent_streams",
+                self.max_concurrent_streams as usize,
+                1,
+                1 << 20,
+            ),
+            (
+                "limits.max_predicts_in_flight",
+                self.max_predicts_in_flight,
+                1,
+                max,
+            ),
+        ] {
+            check::count(k, v as u64, lo, hi)?;
+        }
+        Ok(())
     }
 }
 

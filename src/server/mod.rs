@@ -9,6 +9,7 @@ pub mod auth;
 pub mod batch;
 pub mod builtin;
 pub mod config;
+pub mod error;
 mod http;
 pub mod metrics;
 pub mod options;
@@ -31,9 +32,9 @@ use std::time::Duration;
 use tokio::net::TcpListener;
 use tonic::codec::CompressionEncoding;
 
+use error::{Error, Result};
 use state::AppState;
 use tpose_api as api;
-use tpose_core::error::{Error, Result};
 
 /// HTTP/2 connection window (bytes). h2 ends a whole connection (GOAWAY "too_many_data_frames")
 /// when too many small DATA frames sit received but unread, a budget that grows with this
@@ -120,8 +121,7 @@ pub async fn serve(
         tonic_health::ServingStatus::NotServing,
     )
     .await;
-    let refl =
-        |e: tonic_reflection::server::Error| Error::InvalidArgument(format!("reflection: {e}"));
+    let refl = |e: tonic_reflection::server::Error| Error::Internal(format!("reflection: {e}"));
     let reflection_v1 = tonic_reflection::server::Builder::configure()
         .register_encoded_file_descriptor_set(api::FILE_DESCRIPTOR_SET)
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
@@ -135,7 +135,8 @@ pub async fn serve(
     // Warm-up: one prediction through every model before reporting SERVING, from as many poses
     // as its first prediction needs.
     for m in state.registry().all() {
-        m.test_step().map_err(Error::Inference)?;
+        m.test_step()
+            .map_err(|e| Error::Internal(format!("model {}: warm-up step: {e}", m.name)))?;
     }
     // Tests bind the gRPC port themselves; the HTTP port comes from the configuration. It is
     // aborted when `serve` returns, so that a server that stopped answers no probe as alive.
@@ -143,8 +144,9 @@ pub async fn serve(
     if !state.cfg.metrics_listen.is_empty() {
         let l = TcpListener::bind(&state.cfg.metrics_listen)
             .await
-            .map_err(|source| Error::Io {
-                path: state.cfg.metrics_listen.clone().into(),
+            .map_err(|source| Error::Bind {
+                what: "metrics_listen",
+                addr: state.cfg.metrics_listen.clone(),
                 source,
             })?;
         http_port.spawn(http::serve_http(l, state.metrics.clone()));
@@ -219,7 +221,7 @@ pub async fn serve(
     let cancelled = state.shutdown.clone();
     tokio::pin!(server);
     let served = tokio::select! {
-        r = &mut server => r.map_err(|e| Error::Inference(format!("server: {e}"))),
+        r = &mut server => r.map_err(Error::Transport),
         _ = async { cancelled.cancelled().await; tokio::time::sleep(grace).await } => {
             tracing::warn!("grace period over: stopping with streams still open");
             // What is still in the model stops at its next part.

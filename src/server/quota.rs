@@ -14,7 +14,7 @@ use serde::Deserialize;
 use super::metrics::Metrics;
 
 /// One client's quota.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
 #[serde(default)]
 pub struct Quota {
     /// Open Track streams.
@@ -45,7 +45,7 @@ impl Default for Quota {
 }
 
 /// The `[quotas]` table: `default` for every client, `clients.NAME` for named ones.
-#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Deserialize, serde::Serialize)]
 #[serde(default)]
 pub struct Quotas {
     pub default: Quota,
@@ -53,23 +53,24 @@ pub struct Quotas {
 }
 
 impl Quotas {
-    /// Checks every quota; the message names the key.
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks every quota against the range the server works in; the error names the key.
+    pub fn validate(&self) -> tpose_config::Result<()> {
+        use tpose_config::check;
         let all = std::iter::once(("default", &self.default))
             .chain(self.clients.iter().map(|(n, q)| (n.as_str(), q)));
         for (name, q) in all {
-            if q.sessions == 0 || q.tracks == 0 || q.frames_in_flight == 0 {
-                return Err(format!(
-                    "quotas.{name}: sessions, tracks and frames_in_flight must be at least 1"
-                ));
+            for (k, v) in [
+                ("sessions", q.sessions),
+                ("tracks", q.tracks),
+                ("frames_in_flight", q.frames_in_flight),
+            ] {
+                check::count(&format!("quotas.{name}.{k}"), v as u64, 1, check::MAX_COUNT)?;
             }
             for (k, v) in [
                 ("frames_per_s", q.frames_per_s),
                 ("rows_per_s", q.rows_per_s),
             ] {
-                if !(v.is_finite() && v >= 1.0) {
-                    return Err(format!("quotas.{name}.{k} must be at least 1, got {v}"));
-                }
+                check::number(&format!("quotas.{name}.{k}"), v, 1.0, 1e12)?;
             }
         }
         Ok(())

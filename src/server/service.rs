@@ -9,6 +9,7 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
 use tracing::Instrument;
 
+use super::error::Error;
 use super::session::Session;
 use super::state::AppState;
 use super::stream;
@@ -36,15 +37,24 @@ fn with_replica<T>(state: &AppState, msg: T) -> Response<T> {
     r
 }
 
-/// A Predict's frame error as its status: a limit or quota is RESOURCE_EXHAUSTED, the rest the
-/// client's argument. `code` counts it.
-fn frame_status(e: api::Error, code: impl Fn(&str)) -> Status {
-    if e.code == api::error::Code::LimitExceeded as i32 {
-        code("ResourceExhausted");
-        Status::resource_exhausted(e.message)
-    } else {
-        code("InvalidArgument");
-        Status::invalid_argument(e.message)
+/// Counts a refusal of `rpc` by its code and answers it: the one place an [`Error`] becomes a
+/// status ([`From<Error> for Status`]).
+fn refuse(state: &AppState, rpc: &str, e: Error) -> Status {
+    count(state, rpc, e.code_name());
+    e.into()
+}
+
+fn count(state: &AppState, rpc: &str, code: &str) {
+    state.metrics.requests.with_label_values(&[rpc, code]).inc();
+}
+
+/// A frame's (or a track's) in-band error as the error a unary call answers with: a limit or
+/// quota is exhausted, a fault of the model's is internal, the rest the client's argument.
+fn in_band(e: api::Error) -> Error {
+    match api::error::Code::try_from(e.code) {
+        Ok(api::error::Code::LimitExceeded) => Error::Exhausted(e.message),
+        Ok(api::error::Code::Internal) => Error::Internal(e.message),
+        _ => Error::InvalidArgument(e.message),
     }
 }
 
@@ -61,14 +71,7 @@ impl api::predictor_server::Predictor for PredictorService {
         let client = client_of(&req);
         let state = self.state.clone();
         let usage = state.quotas.client(&client);
-        let refused = |m: String| {
-            state
-                .metrics
-                .requests
-                .with_label_values(&["Track", "ResourceExhausted"])
-                .inc();
-            Status::resource_exhausted(m)
-        };
+        let refused = |m: String| refuse(&state, "Track", Error::Exhausted(m));
         let quota_guard = usage.open_session().map_err(refused)?;
         let permit = state.sessions.clone().try_acquire_owned().map_err(|_| {
             refused(format!(
@@ -96,48 +99,32 @@ impl api::predictor_server::Predictor for PredictorService {
         let client = client_of(&req);
         let state = self.state.clone();
         let req = req.into_inner();
-        let code = |c: &str| {
-            state
-                .metrics
-                .requests
-                .with_label_values(&["Predict", c])
-                .inc()
-        };
-        let frame = match predict_as_frame(req) {
-            Ok(f) => f,
-            Err(m) => {
-                code("InvalidArgument");
-                return Err(Status::invalid_argument(m));
-            }
-        };
+        let refused = |e: Error| refuse(&state, "Predict", e);
+        let frame = predict_as_frame(req).map_err(|m| refused(Error::InvalidArgument(m)))?;
         // Bounded, and checked before it waits for the model: a flood of Predicts is refused at
         // once rather than queued, and a bad one never takes an inference permit.
         let Ok(_permit) = state.predicts.clone().try_acquire_owned() else {
-            code("ResourceExhausted");
-            return Err(Status::resource_exhausted(format!(
+            return Err(refused(Error::Exhausted(format!(
                 "limit limits.max_predicts_in_flight = {} reached: retry later",
                 state.cfg.limits.max_predicts_in_flight
-            )));
+            ))));
         };
         let session = Session::for_client(state.clone(), state.quotas.client(&client));
-        if let Err(e) = session.check(&frame) {
-            return Err(frame_status(e, code));
-        }
+        session.check(&frame).map_err(|e| refused(in_band(e)))?;
         // Its log lines name the client, as a stream's do.
         let (_, mut answers) =
             stream::run_frames(&state, session, vec![(tokio::time::Instant::now(), frame)])
                 .instrument(tracing::info_span!("predict", client = %client))
                 .await?;
         let Some(resp) = answers.pop() else {
-            code("Internal");
-            return Err(Status::internal("no answer"));
+            return Err(refused(Error::Internal("no answer".into())));
         };
         if let Some(e) = resp.frame_error {
-            return Err(frame_status(e, code));
+            return Err(refused(in_band(e)));
         }
         match resp.results.into_iter().next().and_then(|r| r.result) {
             Some(api::track_result::Result::Prediction(p)) => {
-                code("Ok");
+                count(&state, "Predict", "Ok");
                 Ok(with_replica(
                     &state,
                     api::PredictResponse {
@@ -145,23 +132,8 @@ impl api::predictor_server::Predictor for PredictorService {
                     },
                 ))
             }
-            Some(api::track_result::Result::Error(e)) => {
-                let internal = e.code == api::error::Code::Internal as i32;
-                code(if internal {
-                    "Internal"
-                } else {
-                    "InvalidArgument"
-                });
-                Err(if internal {
-                    Status::internal(e.message)
-                } else {
-                    Status::invalid_argument(e.message)
-                })
-            }
-            None => {
-                code("Internal");
-                Err(Status::internal("no result"))
-            }
+            Some(api::track_result::Result::Error(e)) => Err(refused(in_band(e))),
+            None => Err(refused(Error::Internal("no result".into()))),
         }
     }
 
@@ -170,10 +142,7 @@ impl api::predictor_server::Predictor for PredictorService {
         _req: Request<api::GetModelInfoRequest>,
     ) -> Result<Response<api::GetModelInfoResponse>, Status> {
         let s = &self.state;
-        s.metrics
-            .requests
-            .with_label_values(&["GetModelInfo", "Ok"])
-            .inc();
+        count(s, "GetModelInfo", "Ok");
         let registry = s.registry();
         let models = registry
             .all()
@@ -244,26 +213,15 @@ impl api::predictor_server::Predictor for PredictorService {
         req: Request<api::ReloadModelsRequest>,
     ) -> Result<Response<api::ReloadModelsResponse>, Status> {
         let s = self.state.clone();
-        let code = |c: &str| {
-            s.metrics
-                .requests
-                .with_label_values(&["ReloadModels", c])
-                .inc()
-        };
-        if let Err(m) = admin_allowed(&s, &req) {
-            code("PermissionDenied");
-            return Err(Status::permission_denied(m));
-        }
+        let refused = |e: Error| refuse(&s, "ReloadModels", e);
+        admin_allowed(&s, &req).map_err(|m| refused(Error::PermissionDenied(m)))?;
         let client = client_of(&req);
         let worker = s.clone();
         let report =
             tokio::task::spawn_blocking(move || worker.reload_models(&format!("rpc by {client}")))
                 .await
-                .map_err(|e| {
-                    code("Internal");
-                    Status::internal(format!("the reload failed: {e}"))
-                })?;
-        code("Ok");
+                .map_err(|e| refused(Error::Internal(format!("the reload failed: {e}"))))?;
+        count(&s, "ReloadModels", "Ok");
         Ok(with_replica(
             &s,
             api::ReloadModelsResponse {

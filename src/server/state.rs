@@ -9,12 +9,12 @@ use tokio_util::sync::CancellationToken;
 use super::auth::Tokens;
 use super::batch::Batcher;
 use super::config::ServerConfig;
+use super::error::{Error, Result};
 use super::metrics::Metrics;
 use super::quota::QuotaBook;
 use super::registry::Registry;
 use super::reload::Models;
 use super::schedule::FairCores;
-use tpose_core::error::{Error, Result};
 
 /// Shared server state.
 #[derive(Debug)]
@@ -68,13 +68,16 @@ impl AppState {
             .num_threads(cfg.inference_threads.saturating_sub(1).max(1))
             .thread_name(|i| format!("tpose-infer-{i}"))
             .build()
-            .map_err(|e| Error::InvalidArgument(format!("inference threads: {e}")))?;
+            .map_err(|e| Error::Internal(format!("inference threads: {e}")))?;
         let tokens = Arc::new(cfg.auth.tokens()?);
         let metrics = Arc::new(Metrics::new());
         let models = Models::new(registry, &metrics);
         let log = if cfg.log.enabled() {
             let log = tpose_deploylog::DeployLog::start(&cfg.log, &replica, metrics.log_counters())
-                .map_err(|e| Error::InvalidArgument(format!("log.dir: {e}")))?;
+                .map_err(|e| Error::Log {
+                    dir: cfg.log.dir.clone(),
+                    message: e.to_string(),
+                })?;
             Some(log)
         } else {
             None

@@ -10,6 +10,7 @@ use tokio::sync::{OwnedSemaphorePermit, mpsc};
 use tonic::{Status, Streaming};
 use tracing::{Instrument, info_span};
 
+use super::error::Error;
 use super::quota::{ClientUsage, SessionGuard};
 use super::session::Session;
 use super::state::AppState;
@@ -56,7 +57,7 @@ pub(super) async fn run_frames(
         .clone()
         .acquire_owned()
         .await
-        .map_err(|_| Status::unavailable("server shutting down"))?;
+        .map_err(|_| Error::Unavailable("server shutting down".into()))?;
     // Dropped before it is done (its caller gone), the frame stops at its next part.
     let cancel_if_dropped = session.cancel_token().clone().drop_guard();
     let now = tokio::time::Instant::now();
@@ -85,7 +86,7 @@ pub(super) async fn run_frames(
         (session, answers)
     })
     .await
-    .map_err(|e| Status::internal(format!("frame task failed: {e}")));
+    .map_err(|e| Error::Internal(format!("frame task failed: {e}")).into());
     cancel_if_dropped.disarm();
     done
 }
@@ -114,10 +115,11 @@ async fn send_answer(
                 .inc();
             end_stream(
                 tx,
-                Status::deadline_exceeded(format!(
+                Error::DeadlineExceeded(format!(
                     "answers not read for send_timeout_s = {} s: stream ended",
                     timeout.as_secs_f64()
-                )),
+                ))
+                .into(),
             );
             false
         }
@@ -133,10 +135,11 @@ fn deadline(after: Duration) -> tokio::time::Instant {
 fn transport_status(st: Status, state: &AppState) -> Status {
     if st.code() == tonic::Code::OutOfRange && st.message().contains("message length too large") {
         let limit = state.cfg.limits.max_message_bytes;
-        Status::resource_exhausted(format!(
+        Error::Exhausted(format!(
             "{}: limit limits.max_message_bytes = {limit}",
             st.message()
         ))
+        .into()
     } else {
         st
     }
@@ -188,15 +191,15 @@ pub(super) fn open(
                 let msg = tokio::select! {
                     biased;
                     _ = state.shutdown.cancelled() => {
-                        end_stream(&tx, Status::unavailable("server shutting down: reconnect and re-warm"));
+                        end_stream(&tx, Error::Unavailable("server shutting down: reconnect and re-warm".into()).into());
                         break;
                     }
                     _ = tokio::time::sleep_until(idle_until) => {
                         state.metrics.streams_ended.with_label_values(&["idle"]).inc();
-                        end_stream(&tx, Status::deadline_exceeded(format!(
+                        end_stream(&tx, Error::DeadlineExceeded(format!(
                             "no frame for session_idle_s = {} s: stream ended; its tracks are freed",
                             idle.as_secs_f64()
-                        )));
+                        )).into());
                         break;
                     }
                     _ = sweep.tick() => {

@@ -6,10 +6,10 @@ use std::path::Path;
 use serde::Deserialize;
 use tonic::transport::{Certificate, Identity, Server, ServerTlsConfig};
 
-use tpose_core::error::{Error, Result};
+use super::error::{Error, Result};
 
 /// The `[tls]` table; all empty: plaintext (a proxy or mesh in front may terminate TLS).
-#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Deserialize, serde::Serialize)]
 #[serde(default)]
 pub struct Tls {
     /// The server's certificate chain (PEM).
@@ -22,7 +22,7 @@ pub struct Tls {
 
 fn read(key: &str, path: &str) -> Result<Vec<u8>> {
     std::fs::read(Path::new(path)).map_err(|e| {
-        Error::InvalidArgument(format!(
+        Error::ConfigFile(format!(
             "configuration: tls.{key} `{path}` cannot be read: {e}"
         ))
     })
@@ -34,13 +34,13 @@ impl Tls {
         match (self.cert.is_empty(), self.key.is_empty()) {
             (true, true) if self.client_ca.is_empty() => return Ok(None),
             (true, true) => {
-                return Err(Error::InvalidArgument(
+                return Err(Error::ConfigFile(
                     "configuration: tls.client_ca needs tls.cert and tls.key".into(),
                 ));
             }
             (false, false) => {}
             _ => {
-                return Err(Error::InvalidArgument(
+                return Err(Error::ConfigFile(
                     "configuration: tls.cert and tls.key go together".into(),
                 ));
             }
@@ -59,7 +59,7 @@ impl Tls {
         match self.server_config()? {
             None => Ok(server),
             Some(c) => server.tls_config(c).map_err(|e| {
-                Error::InvalidArgument(format!(
+                Error::ConfigFile(format!(
                     "configuration: tls: the certificate or key in `{}` / `{}` is not usable: {e}",
                     self.cert, self.key
                 ))

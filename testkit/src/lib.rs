@@ -10,18 +10,32 @@ pub fn repo_root() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
 }
 
-/// `$TPOSE_DATA` or `../shared/data` beside the repository; panics with a clear message when the
-/// data are missing, because the data-dependent tests must run, never skip.
+/// `$TPOSE_DATA` or `../shared/data` beside the repository ([`tpose_core::data_root`]);
+/// panics with a clear message when the data are missing, because the data-dependent tests
+/// must run, never skip.
 pub fn data_root() -> PathBuf {
-    let root = std::env::var_os("TPOSE_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| repo_root().join("../shared/data"));
+    let root = tpose_core::data_root();
     assert!(
         root.join("eth-ucy").is_dir(),
         "the real data are missing at {} (set TPOSE_DATA)",
         root.display()
     );
     root
+}
+
+/// The default data root holds every data set (what a test of each crate asserts, from the
+/// folder cargo runs that crate's tests in).
+pub fn assert_default_data_root() {
+    let cwd = std::env::current_dir().unwrap_or_default();
+    let root = tpose_core::default_data_root();
+    for set in ["eth-ucy", "atc", "lcas"] {
+        assert!(
+            root.join(set).is_dir(),
+            "the default data root {} (tests run in {}) has no {set}/",
+            root.display(),
+            cwd.display()
+        );
+    }
 }
 
 /// A file of `tests/fixtures/`.

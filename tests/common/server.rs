@@ -20,7 +20,7 @@ pub struct Server {
     pub addr: String,
     pub state: Arc<AppState>,
     pub stop: Option<oneshot::Sender<()>>,
-    pub task: tokio::task::JoinHandle<tpose_core::Result<()>>,
+    pub task: tokio::task::JoinHandle<tpose::server::error::Result<()>>,
 }
 
 pub fn config() -> ServerConfig {
@@ -33,20 +33,15 @@ pub fn config() -> ServerConfig {
 }
 
 pub async fn start(cfg: ServerConfig) -> Server {
-    let registry = Registry::load(&cfg).unwrap_or_else(|e| panic!("{e}"));
-    let state = AppState::new(cfg, registry).unwrap_or_else(|e| panic!("{e}"));
+    let registry = Registry::load(&cfg).unwrap();
+    let state = AppState::new(cfg, registry).unwrap();
     start_with(state).await
 }
 
 /// A server on a real port over `state` (its own registry, e.g. a model with faults put in).
 pub async fn start_with(state: Arc<AppState>) -> Server {
-    let listener = TcpListener::bind("127.0.0.1:0")
-        .await
-        .unwrap_or_else(|e| panic!("{e}"));
-    let addr = format!(
-        "http://{}",
-        listener.local_addr().unwrap_or_else(|e| panic!("{e}"))
-    );
+    let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = format!("http://{}", listener.local_addr().unwrap());
     let (tx, rx) = oneshot::channel::<()>();
     let task = tokio::spawn(tpose::server::serve(listener, state.clone(), async move {
         let _ = rx.await;
@@ -74,7 +69,7 @@ impl Server {
         if let Some(s) = self.stop.take() {
             let _ = s.send(());
         }
-        let r = self.task.await.unwrap_or_else(|e| panic!("{e}"));
+        let r = self.task.await.unwrap();
         assert!(r.is_ok(), "serve ended with {r:?}");
     }
 }
@@ -157,7 +152,7 @@ pub async fn stream(
     let resp = c
         .track(tokio_stream::wrappers::ReceiverStream::new(rx))
         .await
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     let mut s = resp.into_inner();
     let mut tx = Some(tx);
     while let Some(r) = s.next().await {
@@ -180,10 +175,7 @@ pub async fn burst(
     frames: Vec<api::TrackRequest>,
 ) -> Vec<api::TrackResponse> {
     let n = frames.len();
-    let resp = c
-        .track(tokio_stream::iter(frames))
-        .await
-        .unwrap_or_else(|e| panic!("{e}"));
+    let resp = c.track(tokio_stream::iter(frames)).await.unwrap();
     let mut s = resp.into_inner();
     let mut out = Vec::new();
     while let Some(r) = s.next().await {
@@ -199,7 +191,7 @@ pub fn zara1() -> Vec<tpose_core::track::Track> {
         None,
         &LoadOptions::default(),
     )
-    .unwrap_or_else(|e| panic!("{e}"))
+    .unwrap()
     .tracks
 }
 
@@ -218,9 +210,7 @@ pub fn assert_offline_mean(
         seed: 0,
         paper_samples: 0,
     };
-    let mut f = offline
-        .predict(&[hist], &po)
-        .unwrap_or_else(|e| panic!("{e}"));
+    let mut f = offline.predict(&[hist], &po).unwrap();
     let steps = f.pop().map(|f| f.steps).unwrap_or_default();
     for (s, o) in served.steps.iter().zip(&steps) {
         assert!(

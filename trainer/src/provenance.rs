@@ -118,10 +118,10 @@ mod tests {
 
     #[test]
     fn paths_of_another_machine_become_relative_to_this_data_root() {
-        let root = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+        let root = tempfile::tempdir().unwrap();
         let scene = root.path().join("eth-ucy/zara1/train");
-        std::fs::create_dir_all(&scene).unwrap_or_else(|e| panic!("{e}"));
-        std::fs::write(scene.join("a.txt"), "1 1 0 0\n").unwrap_or_else(|e| panic!("{e}"));
+        std::fs::create_dir_all(&scene).unwrap();
+        std::fs::write(scene.join("a.txt"), "1 1 0 0\n").unwrap();
         let (text, found) = relabel(
             "validation: /some/machine/data/eth-ucy/zara1/train + /gone/x.txt",
             root.path(),
@@ -129,7 +129,7 @@ mod tests {
         assert_eq!(text, "validation: eth-ucy/zara1/train + x.txt");
         assert_eq!(found, vec![scene.clone()]);
         assert_eq!(relative_name(&scene, root.path()), "eth-ucy/zara1/train");
-        let d = digests(&found, root.path()).unwrap_or_else(|e| panic!("{e}"));
+        let d = digests(&found, root.path()).unwrap();
         assert_eq!(d.len(), 1);
         assert_eq!(d[0].path, "eth-ucy/zara1/train/a.txt");
         // sha256 of "1 1 0 0\n", as `sha256sum` prints it.

@@ -334,7 +334,7 @@ mod tests {
         // Serving: observe the poses up to the last observed input (9 inputs from pose m − 1 on,
         // after the poses their first needs), roll 12 out.
         let observed = &poses[..=last_observed];
-        let warm = advance(&w, &spec, vec![None], &[observed]).unwrap_or_else(|e| panic!("{e}"));
+        let warm = advance(&w, &spec, vec![None], &[observed]).unwrap();
         if let Some(g) = gate {
             assert_eq!(warm[0].smooth, g > -0.5, "the gate {g} on a jittery walk");
         }
@@ -345,7 +345,7 @@ mod tests {
             sigma_scale: 1.0,
             standstill_step: 0.08,
         };
-        let traj = rollout(&w, &spec, &warm, &[0], &opts).unwrap_or_else(|e| panic!("{e}"));
+        let traj = rollout(&w, &spec, &warm, &[0], &opts).unwrap();
         let first = len - free_inputs(len, predict) - 1; // the step whose output is the first prediction
         for (k, p) in traj[0][0].iter().enumerate() {
             let truth = &poses[observed.len() + k];

@@ -1,5 +1,7 @@
 //! The evaluator on the real data, through the real `tpose-train` binary: the constant-velocity
 //! ETH/UCY anchor, the JSON contract, and clear failures.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use tpose_testkit as common;
 

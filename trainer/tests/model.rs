@@ -1,5 +1,7 @@
 //! The exported model: train/serve parity (burn's step, the plain reference step, tract running
 //! the exported file), and refusal of damaged files.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod real;
 use real::real_inputs;
@@ -73,14 +75,14 @@ fn fitted_model(
         None,
         &LoadOptions::default(),
     )
-    .unwrap_or_else(|e| panic!("{e}"));
+    .unwrap();
     let spec = FeatureSpec::new(Variant::Pose, PositionMode::Relative, 0).fit(&ds.tracks);
     let w = init_weights(spec.dim(), hidden, layers, seed);
     let tract = TractModel::from_bytes(
         "test",
         &onnx_bytes(&w, &meta(&spec, layers, hidden)).unwrap_or_default(),
     )
-    .unwrap_or_else(|e| panic!("{e}"));
+    .unwrap();
     (ds, spec, w, tract)
 }
 
@@ -88,9 +90,7 @@ fn fitted_model(
 /// One step of `model` on `x` from a zero state: a real, non-zero state to step from.
 fn warmed(model: &dyn StepModel, x: &[f32], b: usize) -> StepOutput {
     let zero = vec![0.0; b * model.state_len()];
-    model
-        .step(x, b, &zero, &zero)
-        .unwrap_or_else(|e| panic!("{e}"))
+    model.step(x, b, &zero, &zero).unwrap()
 }
 
 fn assert_steps_agree(what: &str, a: &StepOutput, b: (&[f32], &[f32], &[f32]), tol: f32) {
@@ -112,11 +112,9 @@ fn trainer_reference_and_tract_agree_on_real_inputs() {
     assert_eq!(x.len(), b * spec.dim());
     // Step twice so that the second step starts from a real, non-zero state.
     let zero = vec![0.0; l * b * hd];
-    let first = tract
-        .step(&x, b, &zero, &zero)
-        .unwrap_or_else(|e| panic!("{e}"));
+    let first = tract.step(&x, b, &zero, &zero).unwrap();
     let (h, c) = (first.h, first.c);
-    let t = tract.step(&x, b, &h, &c).unwrap_or_else(|e| panic!("{e}"));
+    let t = tract.step(&x, b, &h, &c).unwrap();
     // A rollout's steps read the state the last one wrote as it is: the same step, exactly.
     assert!(
         matches!(h, BatchState::Tensor(_)),
@@ -124,7 +122,7 @@ fn trainer_reference_and_tract_agree_on_real_inputs() {
     );
     let passed = tract.step_on(&x, b, &h, &c);
     assert_eq!(passed.as_ref().ok(), Some(&t), "step_on differs from step");
-    let r = w.step(&x, b, &h, &c).unwrap_or_else(|e| panic!("{e}"));
+    let r = w.step(&x, b, &h, &c).unwrap();
     let (bp, bh, bc) = burn_step(&w, &x, b, &h, &c);
     assert_steps_agree("tract vs reference", &t, (&r.params, &r.h, &r.c), 1e-4);
     assert_steps_agree("tract vs burn", &t, (&bp, &bh, &bc), 1e-4);
@@ -137,7 +135,7 @@ fn trainer_reference_and_tract_agree_on_real_inputs() {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(3)
         .build()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     let split = SplitStep {
         inner: &tract,
         pool: &pool,
@@ -145,7 +143,7 @@ fn trainer_reference_and_tract_agree_on_real_inputs() {
         max_rows: usize::MAX,
         cores: &Unscheduled { threads: 3 },
     };
-    let s = split.step(&x, b, &h, &c).unwrap_or_else(|e| panic!("{e}"));
+    let s = split.step(&x, b, &h, &c).unwrap();
     assert_steps_agree("split vs whole", &s, (&t.params, &t.h, &t.c), 1e-6);
     let s_on = split.step_on(&x, b, &h, &c);
     assert_eq!(
@@ -159,7 +157,7 @@ fn trainer_reference_and_tract_agree_on_real_inputs() {
         cores: &Unscheduled { threads: 2 },
         ..split
     };
-    let p = short.step(&x, b, &h, &c).unwrap_or_else(|e| panic!("{e}"));
+    let p = short.step(&x, b, &h, &c).unwrap();
     assert_steps_agree("short parts vs whole", &p, (&t.params, &t.h, &t.c), 1e-6);
 }
 
@@ -177,9 +175,7 @@ fn every_plan_agrees_with_the_reference() {
         let t = tract
             .step(&x, b, &warm.h, &warm.c)
             .unwrap_or_else(|e| panic!("batch {b}: {e}"));
-        let r = w
-            .step(&x, b, &warm.h, &warm.c)
-            .unwrap_or_else(|e| panic!("{e}"));
+        let r = w.step(&x, b, &warm.h, &warm.c).unwrap();
         let what = format!("batch {b}: tract vs reference");
         assert_steps_agree(&what, &t, (&r.params, &r.h, &r.c), 1e-4);
     }
@@ -236,8 +232,8 @@ fn damaged_model_files_are_refused_clearly() {
             class(None, vec![1.3, 1.4]),
         ],
     });
-    let back = TractModel::from_bytes("fitted", &onnx_bytes(&w, &fitted).unwrap_or_default())
-        .unwrap_or_else(|e| panic!("{e}"));
+    let back =
+        TractModel::from_bytes("fitted", &onnx_bytes(&w, &fitted).unwrap_or_default()).unwrap();
     assert_eq!(back.meta, fitted);
     let mut broken = fitted.clone();
     broken.regions = Some(RegionCalibration {
@@ -259,10 +255,10 @@ fn damaged_model_files_are_refused_clearly() {
     assert!(e.contains("tpose.regions"), "{e}");
     // Rewriting the metadata keeps the graph and its weights byte for byte.
     let dir = std::env::temp_dir().join(format!("tpose-rewrite-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::create_dir_all(&dir).unwrap();
     let (from, to) = (dir.join("a.onnx"), dir.join("b.onnx"));
-    std::fs::write(&from, &good).unwrap_or_else(|e| panic!("{e}"));
-    tpose_core::model::rewrite_meta(&from, &to, &fitted).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::write(&from, &good).unwrap();
+    tpose_core::model::rewrite_meta(&from, &to, &fitted).unwrap();
     let graph = |p: &std::path::Path| {
         let bytes = std::fs::read(p).unwrap_or_default();
         <tpose_pb::ModelProto as prost::Message>::decode(bytes.as_slice())
@@ -307,8 +303,7 @@ fn training_batches_and_serving_warm_up_agree() {
     for s in [0usize, 4, 9] {
         // Serving: warm on poses 0..=s+1 (the feature of pose s+1 is the last one fed).
         let hist: Vec<&[tpose_core::pose::Pose]> = seqs.iter().map(|q| &q[..s + 2]).collect();
-        let warm =
-            advance(&tract, &spec, vec![None; hist.len()], &hist).unwrap_or_else(|e| panic!("{e}"));
+        let warm = advance(&tract, &spec, vec![None; hist.len()], &hist).unwrap();
         for (j, wst) in warm.iter().enumerate() {
             let r = &raw[(s * seqs.len() + j) * 7..][..7];
             let p = &wst.params;
@@ -331,7 +326,7 @@ fn onnxruntime_runs_the_exported_file_like_tract() {
         None,
         &LoadOptions::default(),
     )
-    .unwrap_or_else(|e| panic!("{e}"));
+    .unwrap();
     let spec = FeatureSpec::new(Variant::Pose, PositionMode::Relative, 0).fit(&ds.tracks);
     let (l, hd, b) = (3, 128, 8);
     let w = init_weights(spec.dim(), hd, l, 5);
@@ -341,15 +336,13 @@ fn onnxruntime_runs_the_exported_file_like_tract() {
         *v = ((i * 7919) % 1000) as f32 / 1000.0 - 0.5;
     }
     let bytes = onnx_bytes(&w, &meta(&spec, l, hd)).unwrap_or_default();
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().unwrap();
     let model = dir.path().join("m.onnx");
-    std::fs::write(&model, &bytes).unwrap_or_else(|e| panic!("{e}"));
-    let tract = TractModel::from_bytes("m", &bytes).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::write(&model, &bytes).unwrap();
+    let tract = TractModel::from_bytes("m", &bytes).unwrap();
     let x = real_inputs(&spec, b);
     let warm = warmed(&tract, &x, b);
-    let want = tract
-        .step(&x, b, &warm.h, &warm.c)
-        .unwrap_or_else(|e| panic!("{e}"));
+    let want = tract.step(&x, b, &warm.h, &warm.c).unwrap();
     let nest2 =
         |v: &[f32], cols: usize| -> Vec<Vec<f32>> { v.chunks(cols).map(<[f32]>::to_vec).collect() };
     let nest3 =
@@ -361,14 +354,14 @@ fn onnxruntime_runs_the_exported_file_like_tract() {
     });
     let inp = dir.path().join("in.json");
     let out = dir.path().join("out.json");
-    std::fs::write(&inp, input.to_string()).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::write(&inp, input.to_string()).unwrap();
     let root = common::repo_root();
     let python = common::python_venv();
     let run = Command::new(&python)
         .arg(root.join("tests/py/ort_step.py"))
         .args([&model, &inp, &out])
         .output()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     assert!(
         run.status.success(),
         "onnxruntime: {}",

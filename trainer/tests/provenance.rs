@@ -1,6 +1,8 @@
 //! What the shipped models record of their data: paths relative to the data root and digests
 //! that match the real files; and `tpose-train relabel` rewrites that record keeping the graph
 //! and weights, so the step's outputs stay bit for bit.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -13,9 +15,8 @@ use tpose_train::provenance::sha256_file;
 fn shipped_models() -> Vec<PathBuf> {
     let mut out = Vec::new();
     for dir in ["models", "models/eth-ucy"] {
-        for e in std::fs::read_dir(common::repo_root().join(dir)).unwrap_or_else(|e| panic!("{e}"))
-        {
-            let p = e.unwrap_or_else(|e| panic!("{e}")).path();
+        for e in std::fs::read_dir(common::repo_root().join(dir)).unwrap() {
+            let p = e.unwrap().path();
             if p.extension().is_some_and(|x| x == "onnx") {
                 out.push(p);
             }
@@ -31,9 +32,7 @@ fn shipped_models_name_their_data_relative_to_the_data_root_with_true_digests() 
     let models = shipped_models();
     assert!(models.len() >= 18, "{models:?}");
     for path in models {
-        let meta = TractModel::load(&path)
-            .unwrap_or_else(|e| panic!("{e}"))
-            .meta;
+        let meta = TractModel::load(&path).unwrap().meta;
         for text in [&meta.data, &meta.split] {
             assert!(
                 !text.split(' ').any(|w| w.starts_with('/')),
@@ -58,13 +57,9 @@ fn shipped_models_name_their_data_relative_to_the_data_root_with_true_digests() 
 fn outputs(model: &TractModel, batch: usize) -> Vec<Vec<f32>> {
     let x = real::real_inputs(&model.meta.features, batch);
     let zeros = vec![0.0f32; model.layers() * batch * model.hidden()];
-    let first = model
-        .step(&x, batch, &zeros, &zeros)
-        .unwrap_or_else(|e| panic!("{e}"));
+    let first = model.step(&x, batch, &zeros, &zeros).unwrap();
     // A second step from the state the first wrote.
-    let second = model
-        .step(&x, batch, &first.h, &first.c)
-        .unwrap_or_else(|e| panic!("{e}"));
+    let second = model.step(&x, batch, &first.h, &first.c).unwrap();
     vec![
         first.params,
         first.h.to_vec(),
@@ -76,27 +71,27 @@ fn outputs(model: &TractModel, batch: usize) -> Vec<Vec<f32>> {
 #[test]
 fn relabel_rewrites_another_machines_paths_and_keeps_the_step_bit_for_bit() {
     let shipped = common::repo_root().join("models/default.onnx");
-    let original = TractModel::load(&shipped).unwrap_or_else(|e| panic!("{e}"));
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let original = TractModel::load(&shipped).unwrap();
+    let dir = tempfile::tempdir().unwrap();
     let copy = dir.path().join("default.onnx");
     // As a model trained elsewhere recorded its data before: absolute paths, no digests.
     let mut meta = original.meta.clone();
     meta.data = "/another/machine/data/eth-ucy/zara1/train".into();
     meta.split = "validation: /another/machine/data/eth-ucy/zara1/val".into();
     meta.data_files.clear();
-    rewrite_meta(&shipped, &copy, &meta).unwrap_or_else(|e| panic!("{e}"));
+    rewrite_meta(&shipped, &copy, &meta).unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_tpose-train"))
         .env("TPOSE_DATA", common::data_root())
         .arg("relabel")
         .arg(&copy)
         .output()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let relabelled = TractModel::load(&copy).unwrap_or_else(|e| panic!("{e}"));
+    let relabelled = TractModel::load(&copy).unwrap();
     assert_eq!(relabelled.meta.data, "eth-ucy/zara1/train");
     assert_eq!(relabelled.meta.split, "validation: eth-ucy/zara1/val");
     let files: Vec<&str> = relabelled

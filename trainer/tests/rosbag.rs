@@ -1,6 +1,8 @@
 //! Robot bags as data: a rosbag2 bag (MCAP storage) written by PyPI `rosbags` from zara1's real
 //! tracks, as spencer_tracking_msgs/TrackedPersons, loads through `--format rosbag2` as the same
 //! tracks as the original file; a bag without the topic, or with another type on it, says so.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::process::Command;
 
@@ -13,7 +15,7 @@ const EPOCH_S: f64 = 1_700_000_000.0;
 #[test]
 fn a_rosbags_bag_of_zara1_loads_as_zara1() {
     let data = tpose_testkit::data_root().join("eth-ucy/zara1/test/crowds_zara01.txt");
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().unwrap();
     let bag = dir.path().join("zara1_bag");
     let out = Command::new(tpose_testkit::python_venv())
         .arg(tpose_testkit::repo_root().join("tests/py/ros2_bag.py"))
@@ -22,7 +24,7 @@ fn a_rosbags_bag_of_zara1_loads_as_zara1() {
         .arg("100000")
         .arg(&bag)
         .output()
-        .unwrap_or_else(|e| panic!("{e}"));
+        .unwrap();
     assert!(
         out.status.success(),
         "{}",
@@ -35,15 +37,15 @@ fn a_rosbags_bag_of_zara1_loads_as_zara1() {
     };
     let format =
         DataFormat::with_topic(DataFormat::parse("rosbag2").ok(), Some("/tracked_persons"));
-    let format = format.unwrap_or_else(|e| panic!("{e}"));
+    let format = format.unwrap();
     let from_bag = load_all(
         std::slice::from_ref(&bag),
         format.as_ref(),
         &opts,
         LogPart::All,
     );
-    let from_bag = from_bag.unwrap_or_else(|e| panic!("{e}"));
-    let original = load(&data, Some(Format::EthUcy), &opts).unwrap_or_else(|e| panic!("{e}"));
+    let from_bag = from_bag.unwrap();
+    let original = load(&data, Some(Format::EthUcy), &opts).unwrap();
     assert!(from_bag.absolute_time);
     assert_eq!(from_bag.tracks.len(), original.tracks.len());
     let key = |id: &str| {
@@ -77,7 +79,7 @@ fn a_rosbags_bag_of_zara1_loads_as_zara1() {
     assert!(poses > 5000, "{poses}");
 
     let other = DataFormat::with_topic(DataFormat::parse("rosbag2").ok(), Some("/people"));
-    let other = other.unwrap_or_else(|e| panic!("{e}"));
+    let other = other.unwrap();
     let err = load_all(&[bag], other.as_ref(), &opts, LogPart::All);
     assert!(
         err.as_ref()

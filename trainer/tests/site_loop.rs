@@ -3,6 +3,8 @@
 //! log's older part; `compare` scores both on its most recent part and gives a verdict (exit 0
 //! or 3, the same as its JSON); `promote` installs the candidate atomically and the running
 //! server's watch picks it up without a client reconnecting.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -30,17 +32,12 @@ async fn start(
     Arc<AppState>,
     String,
     tokio::sync::oneshot::Sender<()>,
-    tokio::task::JoinHandle<tpose_core::Result<()>>,
+    tokio::task::JoinHandle<tpose::server::error::Result<()>>,
 ) {
-    let registry = Registry::load(&cfg).unwrap_or_else(|e| panic!("{e}"));
-    let state = AppState::new(cfg, registry).unwrap_or_else(|e| panic!("{e}"));
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
-        .await
-        .unwrap_or_else(|e| panic!("{e}"));
-    let addr = format!(
-        "http://{}",
-        listener.local_addr().unwrap_or_else(|e| panic!("{e}"))
-    );
+    let registry = Registry::load(&cfg).unwrap();
+    let state = AppState::new(cfg, registry).unwrap();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = format!("http://{}", listener.local_addr().unwrap());
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let task = tokio::spawn(tpose::server::serve(listener, state.clone(), async move {
         let _ = rx.await;
@@ -61,8 +58,7 @@ async fn client(addr: &str) -> api::predictor_client::PredictorClient<tonic::tra
 /// zara1's frames (every track's poses grouped by time).
 fn zara1_frames() -> Vec<api::TrackRequest> {
     let path = tpose_testkit::data_root().join("eth-ucy/zara1/test/crowds_zara01.txt");
-    let ds = load(&path, Some(Format::EthUcy), &LoadOptions::default())
-        .unwrap_or_else(|e| panic!("{e}"));
+    let ds = load(&path, Some(Format::EthUcy), &LoadOptions::default()).unwrap();
     let mut by_time: std::collections::BTreeMap<i64, Vec<api::Observation>> = Default::default();
     for t in &ds.tracks {
         for p in &t.poses {
@@ -88,10 +84,7 @@ fn zara1_frames() -> Vec<api::TrackRequest> {
 }
 
 fn run(args: &[&str]) -> std::process::Output {
-    Command::new(train_bin())
-        .args(args)
-        .output()
-        .unwrap_or_else(|e| panic!("{e}"))
+    Command::new(train_bin()).args(args).output().unwrap()
 }
 
 fn s(p: &Path) -> String {
@@ -100,10 +93,10 @@ fn s(p: &Path) -> String {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn log_train_compare_promote_and_the_server_reloads() {
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("log");
     let served = dir.path().join("serving.onnx");
-    std::fs::copy(default_model(), &served).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::copy(default_model(), &served).unwrap();
     let mut cfg = ServerConfig {
         metrics_listen: String::new(),
         models_watch_s: 0.2,
@@ -123,7 +116,7 @@ async fn log_train_compare_promote_and_the_server_reloads() {
     let mut answers = c
         .track(tokio_stream::wrappers::ReceiverStream::new(rx))
         .await
-        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap()
         .into_inner();
     let mut version = String::new();
     // The version of the frame's predictions (the last one's, when none).
@@ -143,15 +136,14 @@ async fn log_train_compare_promote_and_the_server_reloads() {
                 ..Default::default()
             });
         }
-        tx.send(f).await.unwrap_or_else(|e| panic!("{e}"));
+        tx.send(f).await.unwrap();
         let resp = answers.next().await;
         next(
-            resp.unwrap_or_else(|| panic!("stream ended"))
-                .unwrap_or_else(|e| panic!("{e}")),
+            resp.unwrap_or_else(|| panic!("stream ended")).unwrap(),
             &mut version,
         );
     }
-    let old_version = version_of(&std::fs::read(default_model()).unwrap_or_else(|e| panic!("{e}")));
+    let old_version = version_of(&std::fs::read(default_model()).unwrap());
     assert_eq!(version, old_version);
     // Every frame on disk.
     let on_disk = || tpose_deploylog::read::read_frames(&log).map_or(0, |(f, _)| f.len());
@@ -193,8 +185,7 @@ async fn log_train_compare_promote_and_the_server_reloads() {
         "train: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let summary: serde_json::Value =
-        serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{e}"));
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(
         summary["validation"]["ade"]
             .as_f64()
@@ -241,8 +232,7 @@ async fn log_train_compare_promote_and_the_server_reloads() {
         "0",
         "--json",
     ]);
-    let all: serde_json::Value =
-        serde_json::from_slice(&all.stdout).unwrap_or_else(|e| panic!("{e}"));
+    let all: serde_json::Value = serde_json::from_slice(&all.stdout).unwrap();
     assert!(
         verdict["windows"].as_u64() < all["windows"].as_u64(),
         "{verdict} {all}"
@@ -255,7 +245,7 @@ async fn log_train_compare_promote_and_the_server_reloads() {
         "promote: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let new_version = version_of(&std::fs::read(&cand).unwrap_or_else(|e| panic!("{e}")));
+    let new_version = version_of(&std::fs::read(&cand).unwrap());
     assert_ne!(new_version, old_version);
     let t = std::time::Instant::now();
     let mut k = 0;
@@ -263,11 +253,10 @@ async fn log_train_compare_promote_and_the_server_reloads() {
         let mut f = frames[k % frames.len()].clone();
         f.stamp = frames.last().map_or(0.0, |l| l.stamp) + 0.4 * (k + 1) as f64;
         k += 1;
-        tx.send(f).await.unwrap_or_else(|e| panic!("{e}"));
+        tx.send(f).await.unwrap();
         let resp = answers.next().await;
         next(
-            resp.unwrap_or_else(|| panic!("stream ended"))
-                .unwrap_or_else(|e| panic!("{e}")),
+            resp.unwrap_or_else(|| panic!("stream ended")).unwrap(),
             &mut version,
         );
         if version == new_version {

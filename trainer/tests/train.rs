@@ -1,5 +1,7 @@
 //! Training on a slice of real data: the loss falls, the model beats constant position, and the
 //! seed alone decides the weights.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use tpose_testkit as common;
 
@@ -18,7 +20,7 @@ fn slice(path: &str, every: usize) -> Dataset {
         None,
         &LoadOptions::default(),
     )
-    .unwrap_or_else(|e| panic!("{e}"));
+    .unwrap();
     ds.tracks = ds.tracks.into_iter().step_by(every).collect();
     ds
 }
@@ -56,7 +58,7 @@ fn job<'a>(train_ds: &'a Dataset, val: &'a Dataset) -> TrainJob<'a> {
 }
 
 fn run(cfg: &TrainConfig, train_ds: &Dataset, val: &Dataset) -> Trained {
-    train(cfg, job(train_ds, val), &mut |_| {}).unwrap_or_else(|e| panic!("{e}"))
+    train(cfg, job(train_ds, val), &mut |_| {}).unwrap()
 }
 
 /// Constant position's ADE on `val` (what any trained model must beat).
@@ -65,7 +67,7 @@ fn constant_position_ade(val: &Dataset) -> f64 {
         samples: 0,
         ..EvalOptions::default()
     };
-    let stat = evaluate(val, &ConstantPosition, &opts).unwrap_or_else(|e| panic!("{e}"));
+    let stat = evaluate(val, &ConstantPosition, &opts).unwrap();
     stat.ade.unwrap_or(0.0)
 }
 
@@ -112,7 +114,7 @@ fn a_short_run_learns_and_the_seed_decides_the_weights() {
         assert_eq!(c.inner.len(), 12);
         assert!(c.inner.iter().zip(&c.outer).all(|(i, o)| 0.0 < *i && i < o));
     }
-    let p = as_predictor(&a.weights, &a.meta).unwrap_or_else(|e| panic!("{e}"));
+    let p = as_predictor(&a.weights, &a.meta).unwrap();
     let r = evaluate(
         &thin(&val, 8, 12, 400),
         &p,
@@ -123,7 +125,7 @@ fn a_short_run_learns_and_the_seed_decides_the_weights() {
             ..EvalOptions::default()
         },
     )
-    .unwrap_or_else(|e| panic!("{e}"));
+    .unwrap();
     let per_step = |c: &Option<tpose_core::metrics::Coverage>| {
         c.as_ref().map(|c| c.per_step.clone()).unwrap_or_default()
     };
@@ -214,7 +216,7 @@ fn weight_averaging_exports_the_average_and_leaves_training_alone() {
         epochs2: 0,
         ..small(7)
     };
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let dir = tempfile::tempdir().unwrap();
     let ck_path = dir.path().join("avg.ckpt.json");
     let averaged_cfg = TrainConfig {
         weight_average: 0.9,
@@ -228,8 +230,8 @@ fn weight_averaging_exports_the_average_and_leaves_training_alone() {
         },
         &mut |_| {},
     )
-    .unwrap_or_else(|e| panic!("{e}"));
-    let ck = Checkpoint::load(&ck_path).unwrap_or_else(|e| panic!("{e}"));
+    .unwrap();
+    let ck = Checkpoint::load(&ck_path).unwrap();
     let avg = ck
         .average
         .unwrap_or_else(|| panic!("no average in the checkpoint"));
@@ -240,7 +242,7 @@ fn weight_averaging_exports_the_average_and_leaves_training_alone() {
         "the average is not the last batch's weights"
     );
     // … and what was validated: its ADE through the serving path is the logged one.
-    let p = as_predictor(&averaged.weights, &averaged.meta).unwrap_or_else(|e| panic!("{e}"));
+    let p = as_predictor(&averaged.weights, &averaged.meta).unwrap();
     let r = evaluate(
         &thin(&val, 8, 12, cfg.val_windows),
         &p,
@@ -249,7 +251,7 @@ fn weight_averaging_exports_the_average_and_leaves_training_alone() {
             ..EvalOptions::default()
         },
     )
-    .unwrap_or_else(|e| panic!("{e}"));
+    .unwrap();
     let ade = r.ade.unwrap_or(f64::NAN);
     assert!(
         (ade - averaged.log[0].val_ade).abs() < 1e-6,
@@ -269,4 +271,11 @@ fn weight_averaging_exports_the_average_and_leaves_training_alone() {
         &val,
     );
     assert!(err.contains("--weight-average"), "{err}");
+}
+
+/// The data's default folder holds from the folder cargo runs this crate's tests in, with no
+/// `TPOSE_DATA` (the README's test command as a new user runs it).
+#[test]
+fn default_data_root_resolves_from_this_crates_folder() {
+    tpose_testkit::assert_default_data_root();
 }

@@ -88,6 +88,9 @@ impl fmt::Display for Format {
 /// `max_gap_s` default, one rule for training, evaluation and serving.
 pub const MAX_GAP_S: f64 = 2.0;
 
+/// The ETH/UCY scenes, one fold each, in the order papers list them.
+pub const ETH_UCY_FOLDS: [&str; 5] = ["eth", "hotel", "univ", "zara1", "zara2"];
+
 /// How raw files become tracks.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LoadOptions {

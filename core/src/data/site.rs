@@ -8,8 +8,7 @@
 use std::path::{Path, PathBuf};
 
 use super::split::band_by_person;
-use super::{Dataset, Format, LoadOptions, load};
-use crate::eval::ETH_UCY_FOLDS;
+use super::{Dataset, ETH_UCY_FOLDS, Format, LoadOptions, load};
 use crate::{Error, Result};
 
 /// The sites, by the names of their folders under the data root.

@@ -75,7 +75,7 @@ fn spec_survives_json() {
     let spec = FeatureSpec::new(Variant::TPose, PositionMode::Absolute, 32400);
     let json = serde_json::to_string(&spec).unwrap_or_default();
     assert!(json.contains("\"tpose\"") && json.contains("\"absolute\""));
-    let back: FeatureSpec = serde_json::from_str(&json).unwrap_or_else(|e| panic!("{e}"));
+    let back: FeatureSpec = serde_json::from_str(&json).unwrap();
     assert_eq!(back, spec);
     let mut bad = spec.clone();
     bad.version = 99;

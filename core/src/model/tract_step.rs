@@ -326,7 +326,7 @@ mod tests {
         // If tract renamed the pass these plans leave out or wrap, all three would be alike: say
         // so here rather than lose the speed without notice.
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/default.onnx");
-        let load = |choice| TractModel::load_with(&path, choice).unwrap_or_else(|e| panic!("{e}"));
+        let load = |choice| TractModel::load_with(&path, choice).unwrap();
         let nodes = |p: &Plan| p.runnable.model().nodes().len();
         let by_size = load(PlanChoice::BySize);
         let usual = load(PlanChoice::Only(Products::TractUsual));
@@ -336,6 +336,58 @@ mod tests {
         assert!(
             0 < whole && whole < cut && cut < usual,
             "nodes: whole {whole}, cut {cut}, tract's usual {usual}"
+        );
+    }
+}
+
+#[cfg(test)]
+mod batch_invariance {
+    use super::*;
+
+    /// Row 0's outputs, as bits, when it is stepped in a batch of `n` rows (the other rows
+    /// varied by `salt`).
+    fn row0(m: &TractModel, n: usize, salt: u32) -> Vec<u32> {
+        let (f, l, hd) = (m.input_dim(), m.layers(), m.hidden());
+        let val = |i: usize, r: usize| {
+            let s = if r == 0 { 0 } else { salt };
+            (((i * 7919 + r * 104_729 + s as usize * 31) % 1000) as f32 / 500.0) - 1.0
+        };
+        let x: Vec<f32> = (0..n * f).map(|i| val(i % f, i / f)).collect();
+        let mut h = vec![0f32; l * n * hd];
+        let mut c = vec![0f32; l * n * hd];
+        for li in 0..l {
+            for r in 0..n {
+                for k in 0..hd {
+                    h[(li * n + r) * hd + k] = val(k + 1000, r) * 0.5;
+                    c[(li * n + r) * hd + k] = val(k + 2000, r);
+                }
+            }
+        }
+        let o = m.step(&x, n, &h, &c).unwrap();
+        let mut bits: Vec<u32> = o.params[..7].iter().map(|v| v.to_bits()).collect();
+        let hs: &[f32] = &o.h;
+        bits.extend((0..l).flat_map(|li| hs[li * n * hd..][..hd].iter().map(|v| v.to_bits())));
+        bits
+    }
+
+    #[test]
+    fn a_rows_outputs_do_not_depend_on_its_batch() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/default.onnx");
+        let m = TractModel::load(&path).unwrap();
+        let want = row0(&m, 20, 1);
+        let mut differ = Vec::new();
+        for n in [
+            1, 2, 3, 7, 8, 16, 19, 20, 21, 40, 64, 100, 127, 128, 129, 200, 256, 300, 1024,
+        ] {
+            for salt in [1, 2] {
+                if row0(&m, n, salt) != want {
+                    differ.push((n, salt));
+                }
+            }
+        }
+        assert!(
+            differ.is_empty(),
+            "batch sizes whose row 0 differs: {differ:?}"
         );
     }
 }

@@ -19,7 +19,6 @@ use super::track::TrackState;
 use super::validate::bad_time;
 use tpose_api as api;
 use tpose_api::error::Code;
-use tpose_core::data::split::fnv1a;
 use tpose_core::pose::Pose;
 use tpose_core::rollout::WarmState;
 
@@ -356,8 +355,27 @@ fn log_errors(resp: &api::TrackResponse) {
     }
 }
 
-/// The seed of one track's sampling: the request's seed and the track id, so that a track's
-/// prediction does not depend on which other tracks share its frame.
-pub fn track_seed(seed: u64, track_id: &str) -> u64 {
-    seed ^ fnv1a(track_id)
+/// The seed of one prediction's draws: a function of what the promise names (the request's
+/// seed, the model version, the track and the time the prediction starts from, the last grid
+/// pose of its history) and of nothing else: not of the other tracks of its frame or batch, not
+/// of how many predictions came before. FNV-1a over those, then SplitMix64's finaliser so that
+/// neighbouring stamps give unrelated streams.
+pub fn prediction_seed(seed: u64, model_version: &str, track_id: &str, t: f64) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |bytes: &[u8]| {
+        for &b in bytes {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    };
+    eat(&seed.to_le_bytes());
+    eat(model_version.as_bytes());
+    eat(&[0xff]);
+    eat(track_id.as_bytes());
+    eat(&[0xff]);
+    eat(&t.to_bits().to_le_bytes());
+    let mut z = h.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
 }

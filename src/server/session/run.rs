@@ -1,8 +1,7 @@
 //! Running a frame's jobs through the model: new grid poses fed in one batched call per step,
 //! every warm track's rollout in one batched call per step, and the states committed.
 
-use super::{Job, MIN_ROWS_PER_THREAD, Session, error, track_seed};
-use crate::server::accuracy;
+use super::{Job, MIN_ROWS_PER_THREAD, Session, error, prediction_seed};
 use crate::server::answer::prediction;
 use crate::server::batch::BatchKey;
 use crate::server::metrics::Timed;
@@ -99,7 +98,7 @@ impl Session {
         for job in &mut jobs {
             let feed = std::mem::take(&mut job.feed);
             job.track.push_grid(&feed, ring_len);
-            accuracy::score(&mut job.track, &self.state.metrics);
+            job.track.scores.score(&job.track.ring, &self.state.metrics);
         }
         let ready: Vec<usize> = (0..jobs.len())
             .filter(|&j| !failed[j] && jobs[j].track.warm.is_some())
@@ -110,7 +109,11 @@ impl Session {
             .collect();
         let seeds: Vec<u64> = ready
             .iter()
-            .map(|&j| track_seed(opts.seed, &jobs[j].id))
+            .zip(&warm)
+            .map(|(&j, w)| {
+                let t = w.recent.as_slice().last().map_or(0.0, |p| p.t);
+                prediction_seed(opts.seed, &model.version, &jobs[j].id, t)
+            })
             .collect();
         let ro = RolloutOptions {
             horizon: opts.horizon,
@@ -152,7 +155,8 @@ impl Session {
                     let class = (speed, w.smooth);
                     let p = prediction(model, jobs[j].track.grid_steps, class, r, opts);
                     results[jobs[j].index].result = Some(if finite_prediction(&p) {
-                        accuracy::record(&mut jobs[j].track, &p);
+                        let t = &mut jobs[j].track;
+                        t.scores.record(&t.ring, &p);
                         api::track_result::Result::Prediction(p)
                     } else {
                         api::track_result::Result::Error(error(

@@ -10,7 +10,7 @@ pub fn real_inputs(spec: &FeatureSpec, batch: usize) -> Vec<f32> {
         None,
         &LoadOptions::default(),
     )
-    .unwrap_or_else(|e| panic!("{e}"));
+    .unwrap();
     let mut x = Vec::new();
     // More rows than the scene has tracks repeat them (the large plans' batches).
     for tr in ds.tracks.iter().cycle().take(batch) {

@@ -75,9 +75,9 @@ mod tests {
     #[test]
     fn every_node_of_the_plan_is_timed() {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/default.onnx");
-        let m = TractModel::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        let m = TractModel::load(&path).unwrap();
         for batch in [1, 20, 256] {
-            let nodes = m.profile(batch, 3).unwrap_or_else(|e| panic!("{e}"));
+            let nodes = m.profile(batch, 3).unwrap();
             // Every node the plan evaluates, once each (constants are not evaluated).
             let order = m.plans.for_batch(batch).runnable.order_without_consts();
             assert_eq!(nodes.len(), order.len(), "batch {batch}: {nodes:?}");
