@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 use serde_json::Value;
-use tpose_ros2::config::BridgeConfig;
+use tpose_ros2::config::{BridgeConfig, LOADER};
 use tpose_testkit::repo_root;
 
 fn file(rel: &str) -> PathBuf {
@@ -22,23 +22,78 @@ fn docs(rel: &str) -> Vec<Value> {
         .collect()
 }
 
-/// The bridge's configuration from `TPOSE_ROS2__KEY` = value pairs, as its loader reads them.
+/// The bridge's configuration from `TPOSE_ROS2__KEY` = value pairs, read by its own loader as
+/// the environment.
 fn bridge(vars: &[(String, String)]) -> BridgeConfig {
-    let overrides: Vec<(String, String)> = vars
-        .iter()
-        .filter_map(|(k, v)| {
-            let key = k
-                .strip_prefix("TPOSE_ROS2__")?
-                .to_lowercase()
-                .replace("__", ".");
-            Some((key, v.clone()))
-        })
-        .collect();
     assert!(
-        !overrides.is_empty(),
+        vars.iter().any(|(k, _)| k.starts_with("TPOSE_ROS2__")),
         "no TPOSE_ROS2__ variable in {vars:?}"
     );
-    BridgeConfig::load(Some(&file("ros2/tests/empty.toml")), &overrides).unwrap()
+    LOADER
+        .load_from(Some(&file("ros2/tests/empty.toml")), vars.to_vec(), &[])
+        .unwrap()
+}
+
+/// The bridge's binary with `args` and `env`: its exit code and what it said.
+fn bridge_binary(args: &[&str], env: &[(&str, &str)]) -> (Option<i32>, String) {
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_tpose-ros2"));
+    c.args(["--config", "ros2/tests/empty.toml"])
+        .args(args)
+        .current_dir(repo_root());
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    let out = c.output().unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn a_misspelt_bridge_key_fails_the_start_with_the_nearest_known_key() {
+    for (args, env, words) in [
+        (
+            vec!["--set", "robott=r1"],
+            vec![],
+            vec!["`robott`", "`robot`", "command line"],
+        ),
+        (
+            vec![],
+            vec![("TPOSE_ROS2__INPUT_TOPC", "/t")],
+            vec!["TPOSE_ROS2__INPUT_TOPC", "`input_topic`"],
+        ),
+        (
+            vec!["--set", "options.sampels=5"],
+            vec![],
+            vec!["`options.sampels`", "`options.samples`"],
+        ),
+        (
+            vec!["--set", "reconnect_s=NaN"],
+            vec![],
+            vec!["reconnect_s"],
+        ),
+        (
+            vec!["--set", "rewarm_poses=0"],
+            vec![],
+            vec!["rewarm_poses"],
+        ),
+    ] {
+        let (code, err) = bridge_binary(&args, &env);
+        assert_eq!(code, Some(2), "{args:?} {env:?}: {err}");
+        for w in words {
+            assert!(err.contains(w), "{args:?} {env:?}: `{w}` not in {err}");
+        }
+    }
+    // The server's variables beside it are not the bridge's keys (a robot's pod shares them).
+    let c: BridgeConfig = LOADER
+        .load_from(
+            Some(&file("ros2/tests/empty.toml")),
+            vec![("TPOSE_LIMITS__MAX_SESSIONS".to_string(), "3".to_string())],
+            &[],
+        )
+        .unwrap();
+    assert_eq!(c, BridgeConfig::default());
 }
 
 fn port(addr: &str) -> String {
