@@ -1,32 +1,123 @@
-//! Admitting a frame's poses: each checked (id, duplicates, values, time, the session's track
-//! limit, a re-warm history) and turned into a job with the grid poses the model must see, or an
-//! in-band error for that track alone.
+//! Admission: a frame checked whole before any work (options, stamp, frame id, pose count,
+//! answer size, model rows), then each of its poses (id, duplicates, values, time, the session's
+//! track limit and its client's quota, a re-warm history), turned into a job with the grid poses
+//! the model must see, or an in-band error for that track alone.
 
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 
 use tokio::time::Instant;
 
-use super::{Job, MAX_TRACK_ID_BYTES, Session, error};
+use super::{Job, error};
+use crate::server::answer::response_bound;
+use crate::server::config::ServerConfig;
 use crate::server::options::Options;
-use crate::server::registry::ServedModel;
+use crate::server::quota::ClientUsage;
+use crate::server::registry::{Registry, ServedModel};
 use crate::server::track::{TrackState, new_grid_poses};
-use crate::server::validate::{bad_pose, rewarm_history};
+use crate::server::validate::{bad_pose, bad_time, rewarm_history};
 use tpose_api as api;
 use tpose_api::error::Code;
 use tpose_core::pose::Pose;
 use tpose_core::track::Observation;
 
-impl Session {
+/// Longest track id accepted.
+pub const MAX_TRACK_ID_BYTES: usize = 128;
+
+/// Longest frame id accepted (and echoed).
+pub const MAX_FRAME_ID_BYTES: usize = 128;
+
+/// Model rows a frame costs with options `opts`: every pose's re-warm history and new pose fed
+/// once, and its rollout (steps × trajectories). Counted before any work.
+pub fn frame_rows(req: &api::TrackRequest, opts: &Options) -> usize {
+    let rollout = opts.horizon.saturating_mul(opts.mode.trajectories());
+    fed_rows(req).saturating_add(req.poses.len().saturating_mul(rollout))
+}
+
+/// The rows of a frame that is taken in but not rolled out (a newer one waits).
+pub(super) fn fed_rows(req: &api::TrackRequest) -> usize {
+    req.poses.iter().map(|o| 1 + o.history.len()).sum()
+}
+
+/// The frame's options (the session's `defaults` overlaid with its own) and the checks of the
+/// whole frame, before any work: its options, stamp, frame id, pose count, answer size and
+/// model rows, against the models of `registry`. The error is the frame's.
+pub(super) fn check_frame(
+    defaults: &Options,
+    cfg: &ServerConfig,
+    registry: &Registry,
+    req: &api::TrackRequest,
+) -> Result<Options, api::Error> {
+    let opts = defaults
+        .overlay(req.options.as_ref(), cfg, registry)
+        .map_err(|m| error(Code::InvalidOptions, m))?;
+    if req.frame_id.len() > MAX_FRAME_ID_BYTES {
+        return Err(error(
+            Code::LimitExceeded,
+            format!(
+                "frame_id is {} bytes: limit {MAX_FRAME_ID_BYTES}",
+                req.frame_id.len()
+            ),
+        ));
+    }
+    if let Some(m) = bad_time(req.stamp) {
+        return Err(error(Code::InvalidPose, format!("stamp {m}")));
+    }
+    let max_poses = cfg.limits.max_frame_poses;
+    if req.poses.len() > max_poses {
+        return Err(error(
+            Code::LimitExceeded,
+            format!(
+                "{} poses in one frame: limit max_frame_poses = {max_poses}",
+                req.poses.len()
+            ),
+        ));
+    }
+    let max_bytes = cfg.limits.max_response_bytes;
+    let bound = response_bound(req, &opts);
+    if bound > max_bytes {
+        return Err(error(
+            Code::LimitExceeded,
+            format!(
+                "the answer to {} poses could take {bound} bytes: limit \
+                 limits.max_response_bytes = {max_bytes}; ask fewer steps or samples, leave \
+                 return_samples off or split the frame",
+                req.poses.len()
+            ),
+        ));
+    }
+    let max_rows = cfg.limits.max_rows_per_frame;
+    let rows = frame_rows(req, &opts);
+    if rows > max_rows {
+        return Err(error(
+            Code::LimitExceeded,
+            format!(
+                "the frame costs {rows} model rows (poses and histories fed, steps × \
+                 samples rolled out): limit limits.max_rows_per_frame = {max_rows}; ask \
+                 fewer steps or samples, send shorter histories or split the frame"
+            ),
+        ));
+    }
+    Ok(opts)
+}
+
+/// What admitting a frame's poses reads of its session.
+pub(super) struct Admission<'a> {
+    pub cfg: &'a ServerConfig,
+    pub tracks: &'a HashMap<String, TrackState>,
+    pub client: &'a ClientUsage,
+}
+
+impl Admission<'_> {
     /// Checks every pose; returns the jobs of the valid ones and writes errors for the others.
     pub(super) fn admit(
-        &mut self,
+        &self,
         req: &api::TrackRequest,
         opts: &Options,
         model: &ServedModel,
         now: Instant,
         results: &mut [api::TrackResult],
     ) -> Vec<Job> {
-        let cfg = &self.state.cfg;
+        let cfg = self.cfg;
         let dt = model.meta().dt;
         let min_step = 0.2 * dt;
         let mut seen = HashSet::new();

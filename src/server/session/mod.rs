@@ -1,26 +1,37 @@
-//! A session: one client's stream of frames and its tracks. `process` answers one frame
-//! (`admit` turns its poses into jobs, `run` puts them through the model) on an inference
-//! thread, never on tokio's workers.
+//! A session: one client's stream of frames and its tracks. `process` answers one frame on an
+//! inference thread, never on tokio's workers, through four rooms, each a value in, a value
+//! out: [`admit`] (the frame and each pose checked, jobs made), [`feed`] (new grid poses into
+//! the warm states), [`rollout`] (the predictions, batched) and [`answer`] (`Prediction`s); the
+//! session then commits the tracks' states.
 
 mod admit;
-mod run;
+mod answer;
+mod feed;
+mod rollout;
 
 use std::collections::HashMap;
 use std::sync::Arc;
 
 use tokio::time::Instant;
 
-use super::answer::response_bound;
+use super::metrics::Timed;
 use super::options::Options;
 use super::quota::ClientUsage;
 use super::registry::{Registry, ServedModel};
+use super::schedule::MAX_ROWS_PER_TURN;
 use super::state::AppState;
 use super::track::TrackState;
-use super::validate::bad_time;
+use admit::{Admission, check_frame, fed_rows};
+use rollout::Rollout;
 use tpose_api as api;
 use tpose_api::error::Code;
+use tpose_core::error::Error;
+use tpose_core::model::SplitStep;
 use tpose_core::pose::Pose;
 use tpose_core::rollout::WarmState;
+
+pub use admit::{MAX_FRAME_ID_BYTES, MAX_TRACK_ID_BYTES, frame_rows};
+pub use rollout::prediction_seed;
 
 /// A step is split over idle inference threads only in parts of at least this many rows of a
 /// one-layer model (a model of L layers: a L-th of it, its rows cost L times as much). A
@@ -28,24 +39,6 @@ use tpose_core::rollout::WarmState;
 /// whole (split in the one-layer model, its p50 was 2.6 ms against 2.0, on an Intel Xeon with two
 /// cores); the three-layer model splits from 22 rows, two tracks' samples.
 pub const MIN_ROWS_PER_THREAD: usize = 32;
-
-/// Longest track id accepted.
-pub const MAX_TRACK_ID_BYTES: usize = 128;
-
-/// Longest frame id accepted (and echoed).
-pub const MAX_FRAME_ID_BYTES: usize = 128;
-
-/// Model rows a frame costs with options `opts`: every pose's re-warm history and new pose fed
-/// once, and its rollout (steps × trajectories). Counted before any work.
-pub fn frame_rows(req: &api::TrackRequest, opts: &Options) -> usize {
-    let rollout = opts.horizon.saturating_mul(opts.mode.trajectories());
-    fed_rows(req).saturating_add(req.poses.len().saturating_mul(rollout))
-}
-
-/// The rows of a frame that is taken in but not rolled out (a newer one waits).
-fn fed_rows(req: &api::TrackRequest) -> usize {
-    req.poses.iter().map(|o| 1 + o.history.len()).sum()
-}
 
 /// The frame id an answer echoes: none for one over [`MAX_FRAME_ID_BYTES`].
 fn echoed(frame_id: &str) -> String {
@@ -192,59 +185,7 @@ impl Session {
         req: &api::TrackRequest,
         registry: &Registry,
     ) -> Result<Options, api::Error> {
-        let cfg = &self.state.cfg;
-        let opts = self
-            .defaults
-            .overlay(req.options.as_ref(), cfg, registry)
-            .map_err(|m| error(Code::InvalidOptions, m))?;
-        if req.frame_id.len() > MAX_FRAME_ID_BYTES {
-            return Err(error(
-                Code::LimitExceeded,
-                format!(
-                    "frame_id is {} bytes: limit {MAX_FRAME_ID_BYTES}",
-                    req.frame_id.len()
-                ),
-            ));
-        }
-        if let Some(m) = bad_time(req.stamp) {
-            return Err(error(Code::InvalidPose, format!("stamp {m}")));
-        }
-        let max_poses = cfg.limits.max_frame_poses;
-        if req.poses.len() > max_poses {
-            return Err(error(
-                Code::LimitExceeded,
-                format!(
-                    "{} poses in one frame: limit max_frame_poses = {max_poses}",
-                    req.poses.len()
-                ),
-            ));
-        }
-        let max_bytes = cfg.limits.max_response_bytes;
-        let bound = response_bound(req, &opts);
-        if bound > max_bytes {
-            return Err(error(
-                Code::LimitExceeded,
-                format!(
-                    "the answer to {} poses could take {bound} bytes: limit \
-                     limits.max_response_bytes = {max_bytes}; ask fewer steps or samples, leave \
-                     return_samples off or split the frame",
-                    req.poses.len()
-                ),
-            ));
-        }
-        let max_rows = cfg.limits.max_rows_per_frame;
-        let rows = frame_rows(req, &opts);
-        if rows > max_rows {
-            return Err(error(
-                Code::LimitExceeded,
-                format!(
-                    "the frame costs {rows} model rows (poses and histories fed, steps × \
-                     samples rolled out): limit limits.max_rows_per_frame = {max_rows}; ask \
-                     fewer steps or samples, send shorter histories or split the frame"
-                ),
-            ));
-        }
-        Ok(opts)
+        check_frame(&self.defaults, &self.state.cfg, registry, req)
     }
 
     fn process_inner(
@@ -300,8 +241,13 @@ impl Session {
                 result: None,
             })
             .collect();
-        let jobs = self.admit(req, &opts, &model, now, &mut resp.results);
-        self.run(jobs, &opts, &model, predict, &mut resp.results);
+        let admission = Admission {
+            cfg: &self.state.cfg,
+            tracks: &self.tracks,
+            client: &self.client,
+        };
+        let jobs = admission.admit(req, &opts, &model, now, &mut resp.results);
+        self.model_work(jobs, &opts, &model, predict, &mut resp.results);
         for r in &resp.results {
             if let Some(api::track_result::Result::Error(e)) = &r.result {
                 let code = Code::try_from(e.code).map_or("unknown", |c| c.as_str_name());
@@ -317,6 +263,109 @@ impl Session {
 }
 
 impl Session {
+    /// Feeds, rolls out and answers a frame's jobs on its model, one batched call per step
+    /// (each part of a step waits for this client's turn on a core), then commits their states.
+    /// With `predict` false (a newer frame waits) the poses are taken in and answered `SKIPPED`.
+    fn model_work(
+        &mut self,
+        mut jobs: Vec<Job>,
+        opts: &Options,
+        model: &ServedModel,
+        predict: bool,
+        results: &mut [api::TrackResult],
+    ) {
+        let meta = model.meta();
+        let cores = self
+            .state
+            .cores
+            .frame(self.client.name.clone(), self.cancel.clone());
+        let layers = meta.layers.max(1);
+        let timed = Timed {
+            inner: &*model.step,
+            metrics: &self.state.metrics,
+        };
+        let split = SplitStep {
+            inner: &timed,
+            pool: &self.state.pool,
+            min_rows: if self.state.cfg.split_steps {
+                MIN_ROWS_PER_THREAD.div_ceil(layers)
+            } else {
+                usize::MAX
+            },
+            max_rows: (MAX_ROWS_PER_TURN / layers).max(1),
+            cores: &cores,
+        };
+        let failed = match feed::feed(&split, &meta.features, &mut jobs, results) {
+            Ok(failed) => failed,
+            Err(e) => {
+                self.count_cancelled(&e);
+                return;
+            }
+        };
+        feed::keep_grid(&mut jobs, self.state.cfg.ring_len, &self.state.metrics);
+        let ready: Vec<usize> = (0..jobs.len())
+            .filter(|&j| !failed[j] && jobs[j].track.warm.is_some())
+            .collect();
+        let warm: Vec<WarmState> = ready
+            .iter()
+            .filter_map(|&j| jobs[j].track.warm.clone())
+            .collect();
+        if !predict {
+            for &j in &ready {
+                results[jobs[j].index].result = Some(api::track_result::Result::Error(error(
+                    Code::Skipped,
+                    "a newer frame of this stream was waiting: the pose is taken in, the \
+                     newest frame is predicted",
+                )));
+            }
+        } else if !warm.is_empty() {
+            let ids: Vec<&str> = ready.iter().map(|&j| jobs[j].id.as_str()).collect();
+            let rollout = Rollout {
+                step: &split,
+                cores: &cores,
+                // With the client's other frames that are ready now.
+                batcher: self.state.cfg.batch_rollouts.then_some(&self.state.batcher),
+                client: self.client.name.clone(),
+            };
+            match rollout.run(model, opts, &warm, &ids) {
+                Ok(rolled) => {
+                    answer::answer(&mut jobs, &ready, &warm, rolled, model, opts, results)
+                }
+                Err(e) => {
+                    self.count_cancelled(&e);
+                    for &j in &ready {
+                        results[jobs[j].index].result = Some(api::track_result::Result::Error(
+                            error(Code::Internal, e.to_string()),
+                        ));
+                    }
+                }
+            }
+        }
+        let needs = meta.features.min_history();
+        for (job, failed) in jobs.into_iter().zip(failed) {
+            if failed {
+                continue;
+            }
+            let r = &mut results[job.index];
+            if r.result.is_none() {
+                r.result = Some(api::track_result::Result::Error(error(
+                    Code::WarmingUp,
+                    format!(
+                        "{} grid step(s) of {} s seen; the model needs {needs}",
+                        job.track.grid_steps, meta.dt
+                    ),
+                )));
+            }
+            self.tracks.insert(job.id, job.track);
+        }
+    }
+
+    fn count_cancelled(&self, e: &Error) {
+        if matches!(e, Error::Cancelled(_)) {
+            self.state.metrics.frames_cancelled.inc();
+        }
+    }
+
     /// Frees the tracks not seen for `track_ttl_s` (the stream's sweeper calls it between
     /// frames, so an idle track is freed without waiting for the next frame).
     pub fn expire_idle(&mut self, now: Instant) {
@@ -353,29 +402,4 @@ fn log_errors(resp: &api::TrackResponse) {
             tracing::info!(code = name(e.code), track = %r.track_id, message = %e.message, "track error");
         }
     }
-}
-
-/// The seed of one prediction's draws: a function of what the promise names (the request's
-/// seed, the model version, the track and the time the prediction starts from, the last grid
-/// pose of its history) and of nothing else: not of the other tracks of its frame or batch, not
-/// of how many predictions came before. FNV-1a over those, then SplitMix64's finaliser so that
-/// neighbouring stamps give unrelated streams.
-pub fn prediction_seed(seed: u64, model_version: &str, track_id: &str, t: f64) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    let mut eat = |bytes: &[u8]| {
-        for &b in bytes {
-            h ^= u64::from(b);
-            h = h.wrapping_mul(0x0000_0100_0000_01b3);
-        }
-    };
-    eat(&seed.to_le_bytes());
-    eat(model_version.as_bytes());
-    eat(&[0xff]);
-    eat(track_id.as_bytes());
-    eat(&[0xff]);
-    eat(&t.to_bits().to_le_bytes());
-    let mut z = h.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
 }
