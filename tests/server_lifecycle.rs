@@ -121,5 +121,5 @@ async fn model_info_health_and_shutdown() {
         .await
         .unwrap_or_else(|_| panic!("serve did not return"))
         .unwrap();
-    assert!(state.shutdown.is_cancelled());
+    assert!(state.stop.shutdown.is_cancelled());
 }

@@ -61,6 +61,19 @@ fn the_core_links_no_network_and_the_api_no_model() {
     }
 }
 
+#[test]
+fn the_trainer_reads_logs_and_bags_without_a_network_stack_or_a_loader() {
+    // The deployment log's messages and the robot bags' types come without the gRPC side.
+    let trainer = normal_deps("tpose-train");
+    assert!(trainer.iter().any(|n| n == "tpose-ros2"), "{trainer:?}");
+    for net in ["tonic", "tokio", "hyper", "config"] {
+        assert!(
+            !trainer.iter().any(|n| n == net),
+            "tpose-train links {net}: {trainer:?}"
+        );
+    }
+}
+
 /// The data's default folder holds from the folder cargo runs this crate's tests in, with no
 /// `TPOSE_DATA` (the README's test command as a new user runs it).
 #[test]

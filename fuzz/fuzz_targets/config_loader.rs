@@ -6,6 +6,7 @@
 
 use libfuzzer_sys::fuzz_target;
 use tpose::server::config::ServerConfig;
+use tpose_config::Validate;
 
 fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else {

@@ -26,16 +26,7 @@ pub enum Reliability {
     Reliable,
 }
 
-/// Prediction options sent with every frame (the server's defaults where left out).
-#[derive(Debug, Clone, Default, PartialEq, Deserialize, Serialize)]
-pub struct Options {
-    pub model: Option<String>,
-    pub horizon_s: Option<f64>,
-    pub samples: Option<u32>,
-    /// sampled | mean | paper.
-    pub mode: Option<String>,
-    pub seed: Option<u64>,
-}
+pub use crate::options::Options;
 
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(default)]

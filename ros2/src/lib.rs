@@ -7,7 +7,9 @@
 //! PredictedPoses, MarkerArray: [`msg::output`]) → publishers ([`bridge`], feature `dds`) or a
 //! bag ([`bag`], [`replay`]).
 //!
-//! - [`config`]: typed configuration, layered as the server's.
+//! - [`config`]: typed configuration, layered as the server's (feature `client`, with
+//!   [`stream`] and [`replay`]: the gRPC side; without it, messages and bags only, what the
+//!   trainer reads robot bags with); [`options`]: the prediction options of every frame.
 //! - [`names`]: ROS 2 topic names and their DDS mangling.
 
 #![forbid(unsafe_code)]
@@ -16,17 +18,22 @@ pub mod answer;
 pub mod bag;
 #[cfg(feature = "dds")]
 pub mod bridge;
+#[cfg(feature = "client")]
 pub mod config;
 pub mod msg;
 pub mod names;
+pub mod options;
+#[cfg(feature = "client")]
 pub mod replay;
 pub mod session;
+#[cfg(feature = "client")]
 pub mod stream;
 
 /// What can go wrong, by where.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     /// The bridge's own configuration (a key and what is wrong with it).
+    #[cfg(feature = "client")]
     #[error(transparent)]
     Settings(#[from] tpose_config::Error),
     #[error("configuration: {0}")]

@@ -7,9 +7,9 @@ use std::collections::{BTreeMap, BTreeSet, VecDeque};
 
 use tpose_api as api;
 
-use crate::config::Options;
 use crate::msg::input::{People, TrackedPersons};
 use crate::msg::{Header, Time};
+use crate::options::Options;
 
 /// Yaw variance (rad²) at or above which a tracker marks the orientation unknown (SPENCER
 /// writes 99999).

@@ -68,7 +68,7 @@ async fn watch_models(state: Arc<AppState>) {
     loop {
         tokio::select! {
             _ = tick.tick() => {}
-            _ = state.shutdown.cancelled() => return,
+            _ = state.stop.shutdown.cancelled() => return,
         }
         let s = state.clone();
         let _ = tokio::task::spawn_blocking(move || s.reload_models("watch")).await;
@@ -89,7 +89,7 @@ pub async fn reload_on_sighup(state: Arc<AppState>) {
     loop {
         tokio::select! {
             r = hup.recv() => if r.is_none() { return },
-            _ = state.shutdown.cancelled() => return,
+            _ = state.stop.shutdown.cancelled() => return,
         }
         let s = state.clone();
         let _ = tokio::task::spawn_blocking(move || s.reload_models("SIGHUP")).await;
@@ -165,7 +165,7 @@ pub async fn serve(
     let svc = service::PredictorService {
         state: state.clone(),
     };
-    let token = state.shutdown.clone();
+    let token = state.stop.shutdown.clone();
     let grace = Duration::from_secs_f64(state.cfg.shutdown_grace_s);
     let drain_health = health.clone();
     let drain_metrics = state.metrics.clone();
@@ -183,7 +183,7 @@ pub async fn serve(
     let max_message = state.cfg.limits.max_message_bytes;
     // Everything but health is behind the tokens (when there are any).
     let auth = auth::Authenticate {
-        tokens: state.tokens.clone(),
+        tokens: state.admission.tokens.clone(),
     };
     let intercepted = |s| tonic::service::interceptor::InterceptedService::new(s, auth.clone());
     let reflection = state.cfg.auth.reflection;
@@ -218,14 +218,14 @@ pub async fn serve(
             tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),
             signal,
         );
-    let cancelled = state.shutdown.clone();
+    let cancelled = state.stop.shutdown.clone();
     tokio::pin!(server);
     let served = tokio::select! {
         r = &mut server => r.map_err(Error::Transport),
         _ = async { cancelled.cancelled().await; tokio::time::sleep(grace).await } => {
             tracing::warn!("grace period over: stopping with streams still open");
             // What is still in the model stops at its next part.
-            state.abandon.cancel();
+            state.stop.abandon.cancel();
             Ok(())
         }
     };

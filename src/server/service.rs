@@ -70,15 +70,20 @@ impl api::predictor_server::Predictor for PredictorService {
     ) -> Result<Response<TrackStream>, Status> {
         let client = client_of(&req);
         let state = self.state.clone();
-        let usage = state.quotas.client(&client);
+        let usage = state.admission.quotas.client(&client);
         let refused = |m: String| refuse(&state, "Track", Error::Exhausted(m));
         let quota_guard = usage.open_session().map_err(refused)?;
-        let permit = state.sessions.clone().try_acquire_owned().map_err(|_| {
-            refused(format!(
-                "limit max_sessions = {} reached: no more Track streams",
-                state.cfg.limits.max_sessions
-            ))
-        })?;
+        let permit = state
+            .admission
+            .sessions
+            .clone()
+            .try_acquire_owned()
+            .map_err(|_| {
+                refused(format!(
+                    "limit max_sessions = {} reached: no more Track streams",
+                    state.cfg.limits.max_sessions
+                ))
+            })?;
         let rx = stream::open(
             state.clone(),
             req.into_inner(),
@@ -103,13 +108,13 @@ impl api::predictor_server::Predictor for PredictorService {
         let frame = predict_as_frame(req).map_err(|m| refused(Error::InvalidArgument(m)))?;
         // Bounded, and checked before it waits for the model: a flood of Predicts is refused at
         // once rather than queued, and a bad one never takes an inference permit.
-        let Ok(_permit) = state.predicts.clone().try_acquire_owned() else {
+        let Ok(_permit) = state.admission.predicts.clone().try_acquire_owned() else {
             return Err(refused(Error::Exhausted(format!(
                 "limit limits.max_predicts_in_flight = {} reached: retry later",
                 state.cfg.limits.max_predicts_in_flight
             ))));
         };
-        let session = Session::for_client(state.clone(), state.quotas.client(&client));
+        let session = Session::for_client(state.clone(), state.admission.quotas.client(&client));
         session.check(&frame).map_err(|e| refused(in_band(e)))?;
         // Its log lines name the client, as a stream's do.
         let (_, mut answers) =
@@ -242,7 +247,7 @@ impl api::predictor_server::Predictor for PredictorService {
 /// Whether the caller may reload models: a client of `auth.admin_clients` when clients are
 /// configured, else a caller on loopback.
 fn admin_allowed<T>(state: &AppState, req: &Request<T>) -> Result<(), String> {
-    if !state.tokens.is_empty() {
+    if !state.admission.tokens.is_empty() {
         let client = client_of(req);
         return if state.cfg.auth.admin_clients.contains(&client) {
             Ok(())

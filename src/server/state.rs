@@ -16,35 +16,57 @@ use super::registry::Registry;
 use super::reload::Models;
 use super::schedule::FairCores;
 
-/// Shared server state.
+/// Shared server state, by concern.
 #[derive(Debug)]
 pub struct AppState {
     pub cfg: ServerConfig,
+    /// This replica's name (GetModelInfo, `x-tpose-replica`, the log).
+    pub replica: String,
     /// The models serving now (a reload swaps them; a frame keeps the ones it started with).
     pub models: Models,
     pub metrics: Arc<Metrics>,
+    /// Who may come in, and what each may hold.
+    pub admission: Admission,
+    /// Where the model work runs.
+    pub compute: Compute,
+    /// The two stages of shutdown.
+    pub stop: Stop,
+    /// The deployment log (`log.dir`), when on.
+    pub log: Option<tpose_deploylog::DeployLog>,
+}
+
+/// Identity, the server-wide permits and the clients' quotas.
+#[derive(Debug)]
+pub struct Admission {
+    /// The bearer tokens accepted (empty: authentication off).
+    pub tokens: Arc<Tokens>,
     /// One permit per open Track stream (`limits.max_sessions`); the permit lives in the stream.
     pub sessions: Arc<Semaphore>,
     /// One permit per Predict call in flight (`limits.max_predicts_in_flight`).
     pub predicts: Arc<Semaphore>,
+    /// What each client holds against its quota.
+    pub quotas: QuotaBook,
+}
+
+/// The cores and what shares them.
+#[derive(Debug)]
+pub struct Compute {
     /// The `inference_threads` cores, shared fairly between clients part by part.
     pub cores: FairCores,
     /// The rollouts of a client's frames that are ready together, batched.
     pub batcher: Batcher,
     /// The threads besides a frame's own that take parts of its steps while others are idle.
     pub pool: rayon::ThreadPool,
+}
+
+/// Shutdown, in two stages.
+#[derive(Debug)]
+pub struct Stop {
     /// Cancelled at shutdown: streams end with UNAVAILABLE after their in-flight frame.
     pub shutdown: CancellationToken,
     /// Cancelled when the shutdown grace is over: frames still in the model stop at their next
     /// part. Each session's own token (cancelled when its stream ends) is a child of it.
     pub abandon: CancellationToken,
-    pub replica: String,
-    /// The bearer tokens accepted (empty: authentication off).
-    pub tokens: Arc<Tokens>,
-    /// What each client holds against its quota.
-    pub quotas: QuotaBook,
-    /// The deployment log (`log.dir`), when on.
-    pub log: Option<tpose_deploylog::DeployLog>,
 }
 
 impl AppState {
@@ -85,16 +107,22 @@ impl AppState {
         Ok(Arc::new(AppState {
             log,
             models,
-            tokens,
-            quotas: QuotaBook::new(cfg.quotas.clone(), metrics.clone()),
-            pool,
-            sessions: Arc::new(Semaphore::new(cfg.limits.max_sessions)),
-            cores: FairCores::new(cfg.inference_threads),
-            batcher: Batcher::default(),
-            predicts: Arc::new(Semaphore::new(cfg.limits.max_predicts_in_flight)),
+            admission: Admission {
+                tokens,
+                quotas: QuotaBook::new(cfg.quotas.clone(), metrics.clone()),
+                sessions: Arc::new(Semaphore::new(cfg.limits.max_sessions)),
+                predicts: Arc::new(Semaphore::new(cfg.limits.max_predicts_in_flight)),
+            },
+            compute: Compute {
+                cores: FairCores::new(cfg.inference_threads),
+                batcher: Batcher::default(),
+                pool,
+            },
+            stop: Stop {
+                shutdown: CancellationToken::new(),
+                abandon: CancellationToken::new(),
+            },
             metrics,
-            shutdown: CancellationToken::new(),
-            abandon: CancellationToken::new(),
             replica,
             cfg,
         }))

@@ -190,7 +190,7 @@ pub(super) fn open(
             loop {
                 let msg = tokio::select! {
                     biased;
-                    _ = state.shutdown.cancelled() => {
+                    _ = state.stop.shutdown.cancelled() => {
                         end_stream(&tx, Error::Unavailable("server shutting down: reconnect and re-warm".into()).into());
                         break;
                     }

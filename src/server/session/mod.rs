@@ -86,14 +86,14 @@ struct Job {
 impl Session {
     /// A session of the anonymous client.
     pub fn new(state: Arc<AppState>) -> Self {
-        let client = state.quotas.client("anonymous");
+        let client = state.admission.quotas.client("anonymous");
         Self::for_client(state, client)
     }
 
     /// A session counted against `client`'s quotas.
     pub fn for_client(state: Arc<AppState>, client: Arc<ClientUsage>) -> Self {
         let defaults = Options::defaults(&state.cfg, &state.registry());
-        let cancel = state.abandon.child_token();
+        let cancel = state.stop.abandon.child_token();
         Session {
             id: format!("{:032x}", rand::random::<u128>()),
             client,
@@ -277,6 +277,7 @@ impl Session {
         let meta = model.meta();
         let cores = self
             .state
+            .compute
             .cores
             .frame(self.client.name.clone(), self.cancel.clone());
         let layers = meta.layers.max(1);
@@ -286,7 +287,7 @@ impl Session {
         };
         let split = SplitStep {
             inner: &timed,
-            pool: &self.state.pool,
+            pool: &self.state.compute.pool,
             min_rows: if self.state.cfg.split_steps {
                 MIN_ROWS_PER_THREAD.div_ceil(layers)
             } else {
@@ -324,7 +325,11 @@ impl Session {
                 step: &split,
                 cores: &cores,
                 // With the client's other frames that are ready now.
-                batcher: self.state.cfg.batch_rollouts.then_some(&self.state.batcher),
+                batcher: self
+                    .state
+                    .cfg
+                    .batch_rollouts
+                    .then_some(&self.state.compute.batcher),
                 client: self.client.name.clone(),
             };
             match rollout.run(model, opts, &warm, &ids) {
