@@ -53,10 +53,8 @@ fn load_configmap(
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("tpose.toml");
     std::fs::write(&path, toml).unwrap();
-    let key = rcgen::KeyPair::generate().unwrap();
-    let cert = rcgen::CertificateParams::new(vec!["tpose-headless.tpose.svc".to_string()])
-        .and_then(|p| p.self_signed(&key))
-        .unwrap();
+    tpose_testkit::write_certificates(dir.path(), &[("tls", &["tpose-headless.tpose.svc"])]);
+    let pem = |name: &str| std::fs::read_to_string(dir.path().join(name)).unwrap();
     let put = |name: &str, text: &str| {
         let p = dir.path().join(name);
         std::fs::write(&p, text).unwrap();
@@ -64,8 +62,8 @@ fn load_configmap(
     };
     let overrides = [
         ("auth.tokens_file".to_string(), put("tokens.toml", tokens)),
-        ("tls.cert".to_string(), put("tls.crt", &cert.pem())),
-        ("tls.key".to_string(), put("tls.key", &key.serialize_pem())),
+        ("tls.cert".to_string(), put("tls.crt", &pem("tls.pem"))),
+        ("tls.key".to_string(), put("tls.key", &pem("tls-key.pem"))),
     ];
     // The paths as shipped, read as plain TOML (the loader would open the files).
     let text = config::Config::builder()

@@ -9,40 +9,23 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-use rcgen::{BasicConstraints, CertificateParams, IsCa, Issuer, KeyPair};
 use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint, Identity};
 use tpose_api::{self as api, predictor_client::PredictorClient};
 
 use common::server::{config, start};
 use common::{Killer, free_port};
 
-/// A CA, a server certificate for localhost and 127.0.0.1, and a client certificate, as PEM
-/// files in `dir`.
+/// A CA, a server certificate for localhost and 127.0.0.1, and client certificates (`client`:
+/// SAN planner; `stranger`), as PEM files in `dir`.
 fn make_certificates(dir: &Path) -> PathBuf {
-    let ca_key = KeyPair::generate().unwrap();
-    let mut ca_params = CertificateParams::new(Vec::<String>::new()).unwrap();
-    ca_params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
-    let ca_cert = ca_params.self_signed(&ca_key).unwrap();
-    let ca = Issuer::new(ca_params, ca_key);
-    let write = |name: &str, text: String| {
-        std::fs::write(dir.join(name), text).unwrap();
-    };
-    write("ca.pem", ca_cert.pem());
-    for (name, sans) in [
-        (
-            "server",
-            vec!["localhost".to_string(), "127.0.0.1".to_string()],
-        ),
-        ("client", vec!["planner".to_string()]),
-        ("stranger", vec!["stranger".to_string()]),
-    ] {
-        let key = KeyPair::generate().unwrap();
-        let cert = CertificateParams::new(sans)
-            .and_then(|p| p.signed_by(&key, &ca))
-            .unwrap();
-        write(&format!("{name}.pem"), cert.pem());
-        write(&format!("{name}-key.pem"), key.serialize_pem());
-    }
+    tpose_testkit::write_certificates(
+        dir,
+        &[
+            ("server", &["localhost", "127.0.0.1"]),
+            ("client", &["planner"]),
+            ("stranger", &["stranger"]),
+        ],
+    );
     dir.to_path_buf()
 }
 

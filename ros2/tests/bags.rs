@@ -75,23 +75,7 @@ async fn start(
 
 /// A CA and a server certificate for localhost, as PEM files in `dir`.
 fn certificates(dir: &Path) {
-    use rcgen::{BasicConstraints, CertificateParams, IsCa, Issuer, KeyPair};
-    let ca_key = KeyPair::generate().unwrap();
-    let mut ca_params = CertificateParams::new(Vec::<String>::new()).unwrap();
-    ca_params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
-    let ca_cert = ca_params.self_signed(&ca_key).unwrap();
-    let ca = Issuer::new(ca_params, ca_key);
-    let key = KeyPair::generate().unwrap();
-    let cert = CertificateParams::new(vec!["localhost".to_string()])
-        .and_then(|p| p.signed_by(&key, &ca))
-        .unwrap();
-    for (name, text) in [
-        ("ca.pem", ca_cert.pem()),
-        ("server.pem", cert.pem()),
-        ("server-key.pem", key.serialize_pem()),
-    ] {
-        std::fs::write(dir.join(name), text).unwrap();
-    }
+    tpose_testkit::write_certificates(dir, &[("server", &["localhost"])]);
 }
 
 /// As a compose or Kubernetes sidecar meets the server: TLS and a bearer token, both from

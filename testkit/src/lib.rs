@@ -1,7 +1,11 @@
 //! tpose-testkit: what the integration tests of every tpose crate share — where the repository
-//! and the real data are, the tests' Python virtual environment, free ports, and child processes
-//! that die with the test. Dev-only: no shipped binary links it.
+//! and the real data are, the tests' Python virtual environment, free ports, child processes
+//! that die with the test, and TLS certificates ([`write_certificates`]). Dev-only: no shipped binary links it.
 #![forbid(unsafe_code)]
+
+mod certs;
+
+pub use certs::write_certificates;
 
 use std::path::{Path, PathBuf};
 
