@@ -188,6 +188,7 @@ where
         match s.call(req).await {
             Ok(answer) => {
                 counters.answered.fetch_add(1, Ordering::Relaxed);
+                session.answered(&answer);
                 if let Some(e) = &answer.frame_error {
                     tracing::warn!(code = e.code, message = %e.message, "the server refused a frame");
                 }

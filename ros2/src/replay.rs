@@ -40,6 +40,7 @@ pub async fn replay(
     for f in &frames {
         bag.write_raw(topic, &f.type_name, f.log_time, &f.data)?;
         let answer = stream.call(session.request(&f.frame, &options)).await?;
+        session.answered(&answer);
         report.frames += 1;
         report.frame_errors += usize::from(answer.frame_error.is_some());
         for r in &answer.results {
