@@ -112,7 +112,7 @@ async fn realized_errors_agree_with_the_offline_evaluator() {
             "{horizon}: {n} scored, {cv_n} for cv"
         );
         let (live, live_cv) = (sum / n, cv_sum / cv_n);
-        let (off, off_cv) = (lstm.per_step_ade[k], cv.per_step_ade[k]);
+        let (off, off_cv) = (lstm.metrics.per_step_ade[k], cv.metrics.per_step_ade[k]);
         let (i1, i2) = (
             inside(&text, horizon, "1sigma") / n,
             inside(&text, horizon, "2sigma") / n,

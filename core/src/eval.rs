@@ -6,7 +6,7 @@ use std::path::Path;
 
 use crate::data::{Dataset, LoadOptions, LoadReport, load};
 use crate::error::{Error, Result};
-use crate::metrics::{BestOfK, Coverage, MetricsAccumulator};
+use crate::metrics::{BestOfK, Coverage, Metrics, MetricsAccumulator};
 use crate::predictor::{PredictOptions, Predictor};
 use crate::windows::windows;
 
@@ -45,26 +45,13 @@ impl Default for EvalOptions {
 pub struct EvalReport {
     pub dataset: String,
     pub predictor: String,
-    pub windows: usize,
     pub obs: usize,
     pub pred: usize,
     pub dt: f64,
-    pub ade: Option<f64>,
-    pub fde: Option<f64>,
-    pub aede_deg: Option<f64>,
-    pub per_step_ade: Vec<f64>,
-    pub per_step_aede_deg: Option<Vec<f64>>,
-    pub best_of_k: Option<BestOfK>,
-    /// Coverage of the regions the predictor states (calibrated radii, else the Gaussian's).
-    pub coverage_1sigma: Option<Coverage>,
-    pub coverage_2sigma: Option<Coverage>,
-    /// Coverage of the plain 1σ / 2σ ellipses, when the regions are calibrated.
-    pub gaussian_coverage_1sigma: Option<Coverage>,
-    pub gaussian_coverage_2sigma: Option<Coverage>,
-    /// Squared Mahalanobis distance of each true position, `[step][window]`.
-    #[serde(skip)]
-    pub mahalanobis2: Vec<Vec<f64>>,
-    /// Each window's [`crate::region::last_speed`] (m/s), in the same order.
+    /// What was measured (its JSON fields inline in the report's).
+    #[serde(flatten)]
+    pub metrics: Metrics,
+    /// Each window's [`crate::region::last_speed`] (m/s), in the order of the metrics' windows.
     #[serde(skip)]
     pub last_speeds: Vec<f64>,
     /// Whether the predictor's jitter gate smoothed each window's history, in the same order.
@@ -112,25 +99,13 @@ pub fn evaluate(ds: &Dataset, predictor: &dyn Predictor, o: &EvalOptions) -> Res
             smoothed.push(f.smoothed);
         }
     }
-    let m = acc.finish();
     Ok(EvalReport {
         dataset: ds.name.clone(),
         predictor: predictor.name(),
-        windows: m.windows,
         obs: o.obs,
         pred: o.pred,
         dt: ds.dt,
-        ade: m.ade,
-        fde: m.fde,
-        aede_deg: m.aede_deg,
-        per_step_ade: m.per_step_ade,
-        per_step_aede_deg: m.per_step_aede_deg,
-        best_of_k: m.best_of_k,
-        coverage_1sigma: m.coverage_1sigma,
-        coverage_2sigma: m.coverage_2sigma,
-        gaussian_coverage_1sigma: m.gaussian_coverage_1sigma,
-        gaussian_coverage_2sigma: m.gaussian_coverage_2sigma,
-        mahalanobis2: m.mahalanobis2,
+        metrics: acc.finish(),
         last_speeds,
         smoothed,
         tracks: ds.tracks.len(),
@@ -183,20 +158,20 @@ pub fn benchmark_eth_ucy(
         let v: Option<Vec<f64>> = scenes.iter().map(f).collect();
         v.map(|v| v.iter().sum::<f64>() / v.len() as f64)
     };
-    let best_of_k = scenes[0].best_of_k.as_ref().and_then(|b| {
+    let best_of_k = scenes[0].metrics.best_of_k.as_ref().and_then(|b| {
         Some(BestOfK {
             k: b.k,
-            ade: mean(&|r| r.best_of_k.as_ref().map(|b| b.ade))?,
-            fde: mean(&|r| r.best_of_k.as_ref().map(|b| b.fde))?,
+            ade: mean(&|r| r.metrics.best_of_k.as_ref().map(|b| b.ade))?,
+            fde: mean(&|r| r.metrics.best_of_k.as_ref().map(|b| b.fde))?,
         })
     });
     let average = Average {
-        ade: mean(&|r| r.ade),
-        fde: mean(&|r| r.fde),
-        aede_deg: mean(&|r| r.aede_deg),
+        ade: mean(&|r| r.metrics.ade),
+        fde: mean(&|r| r.metrics.fde),
+        aede_deg: mean(&|r| r.metrics.aede_deg),
         best_of_k,
-        coverage_1sigma: mean(&|r| r.coverage_1sigma.as_ref().map(|c| c.all)),
-        coverage_2sigma: mean(&|r| r.coverage_2sigma.as_ref().map(|c| c.all)),
+        coverage_1sigma: mean(&|r| r.metrics.coverage_1sigma.as_ref().map(|c| c.all)),
+        coverage_2sigma: mean(&|r| r.metrics.coverage_2sigma.as_ref().map(|c| c.all)),
     };
     Ok(BenchmarkReport {
         benchmark: "eth-ucy".into(),
@@ -217,24 +192,30 @@ impl EvalReport {
         let _ = writeln!(
             s,
             "{} on {}: {} windows from {} tracks, observe {} predict {} at {} s",
-            self.predictor, self.dataset, self.windows, self.tracks, self.obs, self.pred, self.dt
+            self.predictor,
+            self.dataset,
+            self.metrics.windows,
+            self.tracks,
+            self.obs,
+            self.pred,
+            self.dt
         );
         let _ = writeln!(s, "  load: {}", self.load);
         let _ = writeln!(
             s,
             "  ADE {} m   FDE {} m   AEDE {}°",
-            cell(self.ade, 3),
-            cell(self.fde, 3),
-            cell(self.aede_deg, 1)
+            cell(self.metrics.ade, 3),
+            cell(self.metrics.fde, 3),
+            cell(self.metrics.aede_deg, 1)
         );
-        if let Some(b) = &self.best_of_k {
+        if let Some(b) = &self.metrics.best_of_k {
             let _ = writeln!(
                 s,
                 "  best-of-{}: ADE {:.3} m   FDE {:.3} m",
                 b.k, b.ade, b.fde
             );
         }
-        let calibrated = self.gaussian_coverage_1sigma.is_some();
+        let calibrated = self.metrics.gaussian_coverage_1sigma.is_some();
         let _ = writeln!(
             s,
             "  step  t(s)   ADE(m)  AEDE(°)  in 1σ   in 2σ{}",
@@ -245,29 +226,30 @@ impl EvalReport {
             }
         );
         let pct = |c: &Option<Coverage>, h: usize| c.as_ref().map(|c| 100.0 * c.per_step[h]);
-        for h in 0..self.per_step_ade.len() {
-            let aede = self.per_step_aede_deg.as_ref().map(|v| v[h]);
+        for h in 0..self.metrics.per_step_ade.len() {
+            let aede = self.metrics.per_step_aede_deg.as_ref().map(|v| v[h]);
             let _ = write!(
                 s,
                 "  {:>4}  {:>5.1}  {:>6.3}  {:>7}  {:>6}  {:>6}",
                 h + 1,
                 (h + 1) as f64 * self.dt,
-                self.per_step_ade[h],
+                self.metrics.per_step_ade[h],
                 cell(aede, 1),
-                cell(pct(&self.coverage_1sigma, h), 1),
-                cell(pct(&self.coverage_2sigma, h), 1)
+                cell(pct(&self.metrics.coverage_1sigma, h), 1),
+                cell(pct(&self.metrics.coverage_2sigma, h), 1)
             );
             if calibrated {
                 let _ = write!(
                     s,
                     "                   {:>6}  {:>6}",
-                    cell(pct(&self.gaussian_coverage_1sigma, h), 1),
-                    cell(pct(&self.gaussian_coverage_2sigma, h), 1)
+                    cell(pct(&self.metrics.gaussian_coverage_1sigma, h), 1),
+                    cell(pct(&self.metrics.gaussian_coverage_2sigma, h), 1)
                 );
             }
             let _ = writeln!(s);
         }
-        if let (Some(c1), Some(c2)) = (&self.coverage_1sigma, &self.coverage_2sigma) {
+        if let (Some(c1), Some(c2)) = (&self.metrics.coverage_1sigma, &self.metrics.coverage_2sigma)
+        {
             let _ = writeln!(
                 s,
                 "  coverage: {:.1} % in 1σ (calibrated 39.3 %), {:.1} % in 2σ (86.5 %){}",
@@ -281,8 +263,8 @@ impl EvalReport {
             );
         }
         if let (Some(c1), Some(c2)) = (
-            &self.gaussian_coverage_1sigma,
-            &self.gaussian_coverage_2sigma,
+            &self.metrics.gaussian_coverage_1sigma,
+            &self.metrics.gaussian_coverage_2sigma,
         ) {
             let _ = writeln!(
                 s,
@@ -326,16 +308,16 @@ impl BenchmarkReport {
         };
         for r in &self.scenes {
             let a = Average {
-                ade: r.ade,
-                fde: r.fde,
-                aede_deg: r.aede_deg,
-                best_of_k: r.best_of_k.clone(),
-                coverage_1sigma: r.coverage_1sigma.as_ref().map(|c| c.all),
-                coverage_2sigma: r.coverage_2sigma.as_ref().map(|c| c.all),
+                ade: r.metrics.ade,
+                fde: r.metrics.fde,
+                aede_deg: r.metrics.aede_deg,
+                best_of_k: r.metrics.best_of_k.clone(),
+                coverage_1sigma: r.metrics.coverage_1sigma.as_ref().map(|c| c.all),
+                coverage_2sigma: r.metrics.coverage_2sigma.as_ref().map(|c| c.all),
             };
-            row(&mut s, &r.dataset, r.windows.to_string(), &a);
+            row(&mut s, &r.dataset, r.metrics.windows.to_string(), &a);
         }
-        let total: usize = self.scenes.iter().map(|r| r.windows).sum();
+        let total: usize = self.scenes.iter().map(|r| r.metrics.windows).sum();
         row(&mut s, "average", total.to_string(), &self.average);
         s
     }

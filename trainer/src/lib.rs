@@ -314,8 +314,8 @@ pub fn train(
         let scored = average.weights(&weights);
         let r = validate(scored, &meta, &val, cfg.val_obs, cfg.val_pred, 0)?;
         let (ade, fde) = (
-            r.ade.unwrap_or(f64::INFINITY),
-            r.fde.unwrap_or(f64::INFINITY),
+            r.metrics.ade.unwrap_or(f64::INFINITY),
+            r.metrics.fde.unwrap_or(f64::INFINITY),
         );
         if ade < best_ade {
             best_ade = ade;
@@ -359,20 +359,20 @@ pub fn train(
     meta.sigma_scale = scale;
     // The 1σ / 2σ regions of the sampled prediction, fitted on the windows just scored.
     meta.regions = Some(RegionCalibration::fit(
-        &report.mahalanobis2,
+        &report.metrics.mahalanobis2,
         &report.last_speeds,
         &report.smoothed,
         validate::CALIBRATION_SAMPLES,
     )?);
     meta.validation = ValidationMetrics {
-        windows: report.windows,
+        windows: report.metrics.windows,
         obs: cfg.val_obs,
         pred: cfg.val_pred,
-        ade: report.ade.unwrap_or(f64::NAN),
-        fde: report.fde.unwrap_or(f64::NAN),
-        aede_deg: report.aede_deg,
-        coverage_1sigma: report.coverage_1sigma.as_ref().map(|c| c.all),
-        coverage_2sigma: report.coverage_2sigma.as_ref().map(|c| c.all),
+        ade: report.metrics.ade.unwrap_or(f64::NAN),
+        fde: report.metrics.fde.unwrap_or(f64::NAN),
+        aede_deg: report.metrics.aede_deg,
+        coverage_1sigma: report.metrics.coverage_1sigma.as_ref().map(|c| c.all),
+        coverage_2sigma: report.metrics.coverage_2sigma.as_ref().map(|c| c.all),
     };
     meta.training
         .insert("best_epoch".into(), best_epoch.to_string());

@@ -124,12 +124,12 @@ pub fn plot(path: &Path, shown: &[(Window<'_>, Forecast)], reports: &[EvalReport
     }
     let horizon = reports
         .iter()
-        .map(|r| r.per_step_ade.len())
+        .map(|r| r.metrics.per_step_ade.len())
         .max()
         .unwrap_or(1);
     let top = reports
         .iter()
-        .flat_map(|r| r.per_step_ade.iter().copied())
+        .flat_map(|r| r.metrics.per_step_ade.iter().copied())
         .fold(0.1, f64::max);
     let dt = reports.first().map_or(1.0, |r| r.dt);
     let mut b = ChartBuilder::on(&right);
@@ -158,6 +158,7 @@ pub fn plot(path: &Path, shown: &[(Window<'_>, Forecast)], reports: &[EvalReport
     ];
     for (r, color) in reports.iter().zip(colors.iter().cycle()) {
         let pts = r
+            .metrics
             .per_step_ade
             .iter()
             .enumerate()

@@ -42,6 +42,7 @@ pub fn baseline_on_validation(val: &Dataset, cfg: &TrainConfig) -> Result<f64> {
     };
     Ok(
         evaluate(&v, &tpose_core::predictor::ConstantVelocity, &opts)?
+            .metrics
             .ade
             .unwrap_or(f64::NAN),
     )
@@ -85,9 +86,14 @@ pub fn calibrate(
         let mut m = meta.clone();
         m.sigma_scale = scale;
         let r = validate(w, &m, val, obs, pred, CALIBRATION_SAMPLES)?;
-        let c2 = r.coverage_2sigma.as_ref().map(|c| c.all).ok_or_else(|| {
-            Error::InvalidArgument("no validation windows to calibrate on".into())
-        })?;
+        let c2 = r
+            .metrics
+            .coverage_2sigma
+            .as_ref()
+            .map(|c| c.all)
+            .ok_or_else(|| {
+                Error::InvalidArgument("no validation windows to calibrate on".into())
+            })?;
         Ok((c2, r))
     };
     let (mut lo, mut hi) = ((0.25f64).ln(), (4.0f64).ln());

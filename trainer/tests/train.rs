@@ -68,7 +68,7 @@ fn constant_position_ade(val: &Dataset) -> f64 {
         ..EvalOptions::default()
     };
     let stat = evaluate(val, &ConstantPosition, &opts).unwrap();
-    stat.ade.unwrap_or(0.0)
+    stat.metrics.ade.unwrap_or(0.0)
 }
 
 /// The message a configuration that must not train is refused with.
@@ -129,10 +129,10 @@ fn a_short_run_learns_and_the_seed_decides_the_weights() {
     let per_step = |c: &Option<tpose_core::metrics::Coverage>| {
         c.as_ref().map(|c| c.per_step.clone()).unwrap_or_default()
     };
-    let n = r.windows as f64;
+    let n = r.metrics.windows as f64;
     for (want, got) in [
-        (GAUSSIAN2_1SIGMA, per_step(&r.coverage_1sigma)),
-        (GAUSSIAN2_2SIGMA, per_step(&r.coverage_2sigma)),
+        (GAUSSIAN2_1SIGMA, per_step(&r.metrics.coverage_1sigma)),
+        (GAUSSIAN2_2SIGMA, per_step(&r.metrics.coverage_2sigma)),
     ] {
         assert_eq!(got.len(), 12);
         for g in got {
@@ -143,7 +143,10 @@ fn a_short_run_learns_and_the_seed_decides_the_weights() {
         }
     }
     let all = |c: &Option<tpose_core::metrics::Coverage>| c.as_ref().map_or(f64::NAN, |c| c.all);
-    let (fitted, plain) = (all(&r.coverage_1sigma), all(&r.gaussian_coverage_1sigma));
+    let (fitted, plain) = (
+        all(&r.metrics.coverage_1sigma),
+        all(&r.metrics.gaussian_coverage_1sigma),
+    );
     assert!(
         (fitted - GAUSSIAN2_1SIGMA).abs() < 0.5 * (plain - GAUSSIAN2_1SIGMA).abs(),
         "1σ: regions {fitted}, plain ellipses {plain}"
@@ -252,7 +255,7 @@ fn weight_averaging_exports_the_average_and_leaves_training_alone() {
         },
     )
     .unwrap();
-    let ade = r.ade.unwrap_or(f64::NAN);
+    let ade = r.metrics.ade.unwrap_or(f64::NAN);
     assert!(
         (ade - averaged.log[0].val_ade).abs() < 1e-6,
         "{ade} vs {}",

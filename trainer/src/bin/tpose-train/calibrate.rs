@@ -59,7 +59,7 @@ pub fn run_calibrate(a: &CalibrateArgs) -> Result<()> {
     };
     let r = evaluate(&ds, &p, &opts)?;
     let regions = tpose_core::region::RegionCalibration::fit(
-        &r.mahalanobis2,
+        &r.metrics.mahalanobis2,
         &r.last_speeds,
         &r.smoothed,
         opts.samples,
@@ -69,10 +69,10 @@ pub fn run_calibrate(a: &CalibrateArgs) -> Result<()> {
         "model": a.model,
         "out": out,
         "data": ds.name,
-        "windows": r.windows,
+        "windows": r.metrics.windows,
         // The plain ellipses' coverage (the stated regions' when the model has none yet).
-        "gaussian_coverage_1sigma": r.gaussian_coverage_1sigma.as_ref().or(r.coverage_1sigma.as_ref()).map(|c| c.all),
-        "gaussian_coverage_2sigma": r.gaussian_coverage_2sigma.as_ref().or(r.coverage_2sigma.as_ref()).map(|c| c.all),
+        "gaussian_coverage_1sigma": r.metrics.gaussian_coverage_1sigma.as_ref().or(r.metrics.coverage_1sigma.as_ref()).map(|c| c.all),
+        "gaussian_coverage_2sigma": r.metrics.gaussian_coverage_2sigma.as_ref().or(r.metrics.coverage_2sigma.as_ref()).map(|c| c.all),
         "regions": regions,
     });
     meta.regions = Some(regions);

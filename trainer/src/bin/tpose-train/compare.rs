@@ -48,15 +48,18 @@ pub struct CompareArgs {
 
 /// Σ |coverage − nominal| over 1σ and 2σ, in points; `None` without regions.
 fn calibration_error(r: &EvalReport) -> Option<f64> {
-    let (c1, c2) = (r.coverage_1sigma.as_ref()?, r.coverage_2sigma.as_ref()?);
+    let (c1, c2) = (
+        r.metrics.coverage_1sigma.as_ref()?,
+        r.metrics.coverage_2sigma.as_ref()?,
+    );
     Some((100.0 * c1.all - NOMINAL.0).abs() + (100.0 * c2.all - NOMINAL.1).abs())
 }
 
 fn summary(r: &EvalReport) -> serde_json::Value {
     serde_json::json!({
-        "ade": r.ade, "fde": r.fde,
-        "coverage_1sigma": r.coverage_1sigma.as_ref().map(|c| c.all),
-        "coverage_2sigma": r.coverage_2sigma.as_ref().map(|c| c.all),
+        "ade": r.metrics.ade, "fde": r.metrics.fde,
+        "coverage_1sigma": r.metrics.coverage_1sigma.as_ref().map(|c| c.all),
+        "coverage_2sigma": r.metrics.coverage_2sigma.as_ref().map(|c| c.all),
         "calibration_error_points": calibration_error(r),
     })
 }
@@ -85,7 +88,7 @@ pub fn run_compare(a: &CompareArgs) -> Result<bool> {
     let cur = evaluate(&ds, &current, &eo)?;
     let cand = evaluate(&ds, &candidate, &eo)?;
     let cv = evaluate(&ds, &ConstantVelocity, &eo)?;
-    let (Some(ade_cur), Some(ade_cand)) = (cur.ade, cand.ade) else {
+    let (Some(ade_cur), Some(ade_cand)) = (cur.metrics.ade, cand.metrics.ade) else {
         return Err(Error::InvalidArgument(format!(
             "{}: no window of {} + {} steps to score on",
             ds.name, a.obs, a.pred
@@ -100,10 +103,10 @@ pub fn run_compare(a: &CompareArgs) -> Result<bool> {
     let replace = better && calibrated;
     let verdict = serde_json::json!({
         "data": ds.name,
-        "windows": cur.windows,
+        "windows": cur.metrics.windows,
         "current": summary(&cur),
         "candidate": summary(&cand),
-        "constant_velocity": {"ade": cv.ade, "fde": cv.fde},
+        "constant_velocity": {"ade": cv.metrics.ade, "fde": cv.metrics.fde},
         "ade_gain": 1.0 - ade_cand / ade_cur,
         "margin": a.margin,
         "better_by_margin": better,
@@ -114,8 +117,8 @@ pub fn run_compare(a: &CompareArgs) -> Result<bool> {
     eprintln!(
         "{}: candidate ADE {ade_cand:.4} m against {ade_cur:.4} m (constant velocity {}) on {} windows; {}",
         ds.name,
-        cv.ade.map_or("-".into(), |v| format!("{v:.4}")),
-        cur.windows,
+        cv.metrics.ade.map_or("-".into(), |v| format!("{v:.4}")),
+        cur.metrics.windows,
         if replace {
             "it may replace the current model"
         } else if !better {
