@@ -104,27 +104,12 @@ fn misspelt_keys_fail_the_start_with_the_nearest_known_key() {
 /// Every leaf key of the configuration, dotted, from the defaults themselves (so a key added
 /// later is covered), and a named client's quota.
 fn every_key() -> Vec<String> {
-    fn walk(prefix: &str, v: &serde_json::Value, out: &mut Vec<String>) {
-        match v {
-            serde_json::Value::Object(m) if !m.is_empty() => {
-                for (k, child) in m {
-                    let key = if prefix.is_empty() {
-                        k.clone()
-                    } else {
-                        format!("{prefix}.{k}")
-                    };
-                    walk(&key, child, out);
-                }
-            }
-            _ => out.push(prefix.to_string()),
-        }
-    }
-    let mut out = Vec::new();
-    walk(
-        "",
-        &serde_json::to_value(ServerConfig::default()).unwrap(),
-        &mut out,
-    );
+    let known = tpose_config::loader::known_keys(&ServerConfig::default());
+    let mut out: Vec<String> = known
+        .iter()
+        .filter(|k| !known.iter().any(|o| o.starts_with(&format!("{k}."))))
+        .cloned()
+        .collect();
     for k in [
         "sessions",
         "tracks",

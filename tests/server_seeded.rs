@@ -9,7 +9,7 @@ mod common;
 
 use std::collections::BTreeMap;
 
-use common::server::{burst, config, frame, obs, start, stream, zara1};
+use common::server::{burst, config, frame, obs, start, step_fields, stream, zara1};
 use tpose_api::{self as api, track_result::Result as R};
 use tpose_core::pose::Pose;
 
@@ -55,20 +55,7 @@ fn answered(resps: &[api::TrackResponse]) -> BTreeMap<(String, u64), Vec<u64>> {
                 let bits = p
                     .steps
                     .iter()
-                    .flat_map(|s| {
-                        [
-                            s.t,
-                            s.x,
-                            s.y,
-                            s.yaw,
-                            s.cov_xx,
-                            s.cov_xy,
-                            s.cov_yy,
-                            s.yaw_spread,
-                            s.region_radius_1sigma,
-                            s.region_radius_2sigma,
-                        ]
-                    })
+                    .flat_map(step_fields)
                     .map(f64::to_bits)
                     .collect();
                 out.insert((t.track_id.clone(), r.stamp.to_bits()), bits);

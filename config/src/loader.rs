@@ -127,7 +127,7 @@ fn related(a: &str, b: &str) -> bool {
 }
 
 /// Every key the defaults have, tables included, dotted (`limits`, `limits.max_samples`).
-fn known_keys<T: Serialize>(defaults: &T) -> Vec<String> {
+pub fn known_keys<T: Serialize>(defaults: &T) -> Vec<String> {
     fn walk(prefix: &str, v: &serde_json::Value, out: &mut Vec<String>) {
         if let serde_json::Value::Object(m) = v {
             for (k, child) in m {

@@ -38,23 +38,6 @@ pub struct Scorebook {
     last_made: Option<f64>,
 }
 
-impl Scorebook {
-    pub fn open(&self) -> usize {
-        self.open.len()
-    }
-
-    /// Keeps the scored horizons of prediction `p`, made from the last pose of `ring` (the
-    /// track's grid poses), with constant velocity's twin; one prediction per grid step.
-    pub fn record(&mut self, ring: &VecDeque<Pose>, p: &api::Prediction) {
-        record(self, ring, p)
-    }
-
-    /// Scores every open target whose time the track's grid (`ring`) has reached.
-    pub fn score(&mut self, ring: &VecDeque<Pose>, metrics: &Metrics) {
-        score(self, ring, metrics)
-    }
-}
-
 /// The steps scored of a prediction of `n` steps of `dt`: the first at or past 1 s, the first at
 /// or past 2 s, and the last.
 pub fn scored_steps(n: usize, dt: f64) -> Vec<usize> {
@@ -68,33 +51,80 @@ pub fn scored_steps(n: usize, dt: f64) -> Vec<usize> {
     out
 }
 
-fn record(scores: &mut Scorebook, ring: &VecDeque<Pose>, p: &api::Prediction) {
-    let (Some(last), Some(prev)) = (ring.back(), ring.iter().rev().nth(1)) else {
-        return;
-    };
-    if scores.last_made.is_some_and(|t| (t - last.t).abs() < 1e-9) {
-        return;
+impl Scorebook {
+    pub fn open(&self) -> usize {
+        self.open.len()
     }
-    scores.last_made = Some(last.t);
-    let dt = last.t - prev.t;
-    if dt <= 0.0 {
-        return;
+
+    /// Keeps the scored horizons of prediction `p`, made from the last pose of `ring` (the
+    /// track's grid poses), with constant velocity's twin; one prediction per grid step.
+    pub fn record(&mut self, ring: &VecDeque<Pose>, p: &api::Prediction) {
+        let (Some(last), Some(prev)) = (ring.back(), ring.iter().rev().nth(1)) else {
+            return;
+        };
+        if self.last_made.is_some_and(|t| (t - last.t).abs() < 1e-9) {
+            return;
+        }
+        self.last_made = Some(last.t);
+        let dt = last.t - prev.t;
+        if dt <= 0.0 {
+            return;
+        }
+        let v = ((last.x - prev.x) / dt, (last.y - prev.y) / dt);
+        let model: Arc<str> = p.model.as_str().into();
+        let version: Arc<str> = p.model_version.as_str().into();
+        for k in scored_steps(p.steps.len(), p.dt) {
+            let s = &p.steps[k];
+            let lead = s.t - last.t;
+            self.open.push_back(Target {
+                model: model.clone(),
+                version: version.clone(),
+                horizon: format!("{:.1}", (k + 1) as f64 * p.dt).into(),
+                t: s.t,
+                mean: (s.x, s.y),
+                cov: (s.cov_xx, s.cov_xy, s.cov_yy),
+                radii: (s.region_radius_1sigma, s.region_radius_2sigma),
+                cv: (last.x + v.0 * lead, last.y + v.1 * lead),
+            });
+        }
     }
-    let v = ((last.x - prev.x) / dt, (last.y - prev.y) / dt);
-    let model: Arc<str> = p.model.as_str().into();
-    let version: Arc<str> = p.model_version.as_str().into();
-    for k in scored_steps(p.steps.len(), p.dt) {
-        let s = &p.steps[k];
-        let lead = s.t - last.t;
-        scores.open.push_back(Target {
-            model: model.clone(),
-            version: version.clone(),
-            horizon: format!("{:.1}", (k + 1) as f64 * p.dt).into(),
-            t: s.t,
-            mean: (s.x, s.y),
-            cov: (s.cov_xx, s.cov_xy, s.cov_yy),
-            radii: (s.region_radius_1sigma, s.region_radius_2sigma),
-            cv: (last.x + v.0 * lead, last.y + v.1 * lead),
+
+    /// Scores every open target whose time the track's grid (`ring`) has reached.
+    pub fn score(&mut self, ring: &VecDeque<Pose>, metrics: &Metrics) {
+        let (Some(first), Some(last)) = (ring.front().map(|p| p.t), ring.back().map(|p| p.t))
+        else {
+            return;
+        };
+        self.open.retain(|g| {
+            if g.t > last + 1e-9 {
+                return true;
+            }
+            // A truth the ring no longer holds (a track restarted after a gap) is not scored.
+            if g.t >= first - 1e-9
+                && let Some((x, y)) = truth_at(ring, g.t)
+            {
+                let labels = [&*g.model, &*g.version, &*g.horizon];
+                let err = (g.mean.0 - x).hypot(g.mean.1 - y);
+                let cv = (g.cv.0 - x).hypot(g.cv.1 - y);
+                metrics
+                    .realized_error
+                    .with_label_values(&labels)
+                    .observe(err);
+                metrics
+                    .realized_error_cv
+                    .with_label_values(&labels)
+                    .observe(cv);
+                let d2 = mahalanobis2(cov_matrix(g.cov), Vector2::new(x - g.mean.0, y - g.mean.1));
+                for (region, r) in [("1sigma", g.radii.0), ("2sigma", g.radii.1)] {
+                    if inside(d2, r) {
+                        metrics
+                            .realized_inside
+                            .with_label_values(&[&*g.model, &*g.version, &*g.horizon, region])
+                            .inc();
+                    }
+                }
+            }
+            false
         });
     }
 }
@@ -109,43 +139,6 @@ fn truth_at(ring: &VecDeque<Pose>, t: f64) -> Option<(f64, f64)> {
     let a = ring.get(i.checked_sub(1)?)?;
     let s = (t - a.t) / (b.t - a.t);
     Some((a.x + (b.x - a.x) * s, a.y + (b.y - a.y) * s))
-}
-
-fn score(scores: &mut Scorebook, ring: &VecDeque<Pose>, metrics: &Metrics) {
-    let (Some(first), Some(last)) = (ring.front().map(|p| p.t), ring.back().map(|p| p.t)) else {
-        return;
-    };
-    scores.open.retain(|g| {
-        if g.t > last + 1e-9 {
-            return true;
-        }
-        // A truth the ring no longer holds (a track restarted after a gap) is not scored.
-        if g.t >= first - 1e-9
-            && let Some((x, y)) = truth_at(ring, g.t)
-        {
-            let labels = [&*g.model, &*g.version, &*g.horizon];
-            let err = (g.mean.0 - x).hypot(g.mean.1 - y);
-            let cv = (g.cv.0 - x).hypot(g.cv.1 - y);
-            metrics
-                .realized_error
-                .with_label_values(&labels)
-                .observe(err);
-            metrics
-                .realized_error_cv
-                .with_label_values(&labels)
-                .observe(cv);
-            let d2 = mahalanobis2(cov_matrix(g.cov), Vector2::new(x - g.mean.0, y - g.mean.1));
-            for (region, r) in [("1sigma", g.radii.0), ("2sigma", g.radii.1)] {
-                if inside(d2, r) {
-                    metrics
-                        .realized_inside
-                        .with_label_values(&[&*g.model, &*g.version, &*g.horizon, region])
-                        .inc();
-                }
-            }
-        }
-        false
-    });
 }
 
 /// Σ = [[xx, xy], [xy, yy]].

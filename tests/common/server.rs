@@ -252,29 +252,31 @@ pub fn error_code(r: &api::TrackResult) -> Code {
     }
 }
 
-/// The largest difference between two predictions' steps over every field (times, poses,
-/// covariances, spreads, radii); infinite when they have different numbers of steps.
+/// Every number of a predicted step (time, pose, covariance, spread, radii).
+pub fn step_fields(s: &api::PredictedStep) -> [f64; 10] {
+    [
+        s.t,
+        s.x,
+        s.y,
+        s.yaw,
+        s.cov_xx,
+        s.cov_xy,
+        s.cov_yy,
+        s.yaw_spread,
+        s.region_radius_1sigma,
+        s.region_radius_2sigma,
+    ]
+}
+
+/// The largest difference between two predictions' steps over every field
+/// ([`step_fields`]); infinite when they have different numbers of steps.
 pub fn steps_apart(a: &[api::PredictedStep], b: &[api::PredictedStep]) -> f64 {
     if a.len() != b.len() {
         return f64::INFINITY;
     }
-    let fields = |s: &api::PredictedStep| {
-        [
-            s.t,
-            s.x,
-            s.y,
-            s.yaw,
-            s.cov_xx,
-            s.cov_xy,
-            s.cov_yy,
-            s.yaw_spread,
-            s.region_radius_1sigma,
-            s.region_radius_2sigma,
-        ]
-    };
     a.iter()
         .zip(b)
-        .flat_map(|(a, b)| fields(a).into_iter().zip(fields(b)))
+        .flat_map(|(a, b)| step_fields(a).into_iter().zip(step_fields(b)))
         .map(|(a, b)| (a - b).abs())
         .fold(0.0, f64::max)
 }

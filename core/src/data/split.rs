@@ -12,9 +12,17 @@ pub enum Part {
 
 /// FNV-1a: stable across platforms and versions, unlike `DefaultHasher`.
 pub fn fnv1a(s: &str) -> u64 {
-    s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
-        (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3)
-    })
+    fnv1a_extend(FNV1A_OFFSET, s.as_bytes())
+}
+
+/// FNV-1a's starting value.
+pub const FNV1A_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+
+/// FNV-1a of `h` continued over `bytes` (to hash several fields without joining them).
+pub fn fnv1a_extend(h: u64, bytes: &[u8]) -> u64 {
+    bytes
+        .iter()
+        .fold(h, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3))
 }
 
 /// The person a track id belongs to: the id without the `~n` suffix of pieces after gaps.

@@ -8,6 +8,7 @@ use crate::server::batch::{BatchKey, Batcher};
 use crate::server::options::Options;
 use crate::server::registry::ServedModel;
 use crate::server::schedule::ClientCores;
+use tpose_core::data::split::{FNV1A_OFFSET, fnv1a_extend};
 use tpose_core::error::Result;
 use tpose_core::model::StepModel;
 use tpose_core::rollout::{RolloutOptions, TrackRollout, WarmState, rollout_full};
@@ -76,19 +77,16 @@ impl Rollout<'_> {
 /// of how many predictions came before. FNV-1a over those, then SplitMix64's finaliser so that
 /// neighbouring stamps give unrelated streams.
 pub fn prediction_seed(seed: u64, model_version: &str, track_id: &str, t: f64) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    let mut eat = |bytes: &[u8]| {
-        for &b in bytes {
-            h ^= u64::from(b);
-            h = h.wrapping_mul(0x0000_0100_0000_01b3);
-        }
-    };
-    eat(&seed.to_le_bytes());
-    eat(model_version.as_bytes());
-    eat(&[0xff]);
-    eat(track_id.as_bytes());
-    eat(&[0xff]);
-    eat(&t.to_bits().to_le_bytes());
+    let h = [
+        &seed.to_le_bytes()[..],
+        model_version.as_bytes(),
+        &[0xff],
+        track_id.as_bytes(),
+        &[0xff],
+        &t.to_bits().to_le_bytes(),
+    ]
+    .into_iter()
+    .fold(FNV1A_OFFSET, fnv1a_extend);
     let mut z = h.wrapping_add(0x9e37_79b9_7f4a_7c15);
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
