@@ -207,11 +207,12 @@ async fn no_value_of_any_key_panics_or_breaks_the_server() {
     for key in &keys {
         for &raw in EXTREMES {
             // Paths go into a folder of the test's own, not the repository.
-            let value = if key == "log.dir" && !raw.is_empty() {
-                dir.path().join(raw).display().to_string()
-            } else {
-                raw.to_string()
-            };
+            let value =
+                if ["log.dir", "online.state_file"].contains(&key.as_str()) && !raw.is_empty() {
+                    dir.path().join(raw).display().to_string()
+                } else {
+                    raw.to_string()
+                };
             let what = format!("{key}={value:?}");
             let mut flags = vec![
                 ("listen".to_string(), "127.0.0.1:0".to_string()),

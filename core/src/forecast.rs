@@ -51,6 +51,61 @@ pub struct Forecast {
     pub smoothed: bool,
 }
 
+impl Forecast {
+    /// A rollout as a forecast: in sampled mode the samples' per-step mean and covariance, the
+    /// regions `radii(step)` (the model's fitted ones); otherwise the one trajectory with the
+    /// model's accumulated covariance and a Gaussian's 1σ / 2σ regions, no samples.
+    pub fn of_rollout(
+        r: crate::rollout::TrackRollout,
+        mode: crate::rollout::RolloutMode,
+        radii: impl Fn(usize) -> RegionRadii,
+        smoothed: bool,
+    ) -> Forecast {
+        use crate::rollout::RolloutMode;
+        match mode {
+            RolloutMode::Sampled { .. } => {
+                let mut steps = summarize(&r.trajectories);
+                for (h, s) in steps.iter_mut().enumerate() {
+                    s.regions = radii(h);
+                }
+                Forecast {
+                    steps,
+                    samples: r.trajectories,
+                    smoothed,
+                }
+            }
+            RolloutMode::Paper { .. } | RolloutMode::Mean => {
+                let steps = r
+                    .trajectories
+                    .first()
+                    .map(|t| {
+                        t.iter()
+                            .zip(&r.accumulated_cov)
+                            .map(|(p, c)| StepForecast {
+                                t: p.t,
+                                x: p.x,
+                                y: p.y,
+                                yaw: Some(p.yaw),
+                                yaw_spread: None,
+                                position: Some(Gaussian2 {
+                                    mean: Vector2::new(p.x, p.y),
+                                    cov: *c,
+                                }),
+                                regions: RegionRadii::GAUSSIAN,
+                            })
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                Forecast {
+                    steps,
+                    samples: Vec::new(),
+                    smoothed,
+                }
+            }
+        }
+    }
+}
+
 /// Per-step sample mean and covariance of positions, circular mean and spread of yaw.
 /// `samples[k][h]`; every trajectory has the same length and at least one sample is given.
 pub fn summarize(samples: &[Vec<Pose>]) -> Vec<StepForecast> {

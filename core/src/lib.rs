@@ -16,6 +16,9 @@
 //!   the baselines and the LSTM behind it; [`metrics`]: ADE, FDE, AEDE, best-of-K, coverage;
 //!   [`eval`]: the evaluator and the ETH/UCY benchmark; [`calibration`]: fitting the regions on
 //!   validation windows.
+//! - [`online`]: correction at a site from the server's own outcomes (region scales by
+//!   quantile tracking, the mean as a mix of the model and two baselines), and its offline
+//!   replay (rollout → answer → outcome).
 #![forbid(unsafe_code)]
 
 pub mod calibration;
@@ -26,6 +29,7 @@ pub mod features;
 pub mod forecast;
 pub mod metrics;
 pub mod model;
+pub mod online;
 pub mod pose;
 pub mod predictor;
 pub mod region;

@@ -93,6 +93,12 @@ pub fn mahalanobis2(cov: Matrix2<f64>, e: Vector2<f64>) -> f64 {
     }
 }
 
+/// The speed class of a person last seen at `speed` under a model without fitted regions: by
+/// [`SPEED_EDGES`].
+pub fn speed_class(speed: f64) -> u8 {
+    SPEED_EDGES.iter().take_while(|&&e| speed >= e).count() as u8
+}
+
 /// Whether an error at squared Mahalanobis distance `d2` lies inside the region of `radius`.
 pub fn inside(d2: f64, radius: f64) -> bool {
     d2 <= radius * radius
@@ -125,6 +131,21 @@ impl RegionCalibration {
             Some((Some(inner), Some(outer))) => RegionRadii { inner, outer },
             _ => RegionRadii::GAUSSIAN,
         }
+    }
+
+    /// The index of the class [`RegionCalibration::radii`] picks: the unsmoothed classes
+    /// first, then the smoothed ones (the scope of online calibration, [`crate::online`]).
+    pub fn class_index(&self, speed: f64, smoothed: bool) -> u8 {
+        let (classes, offset) = if smoothed && !self.smoothed.is_empty() {
+            (&self.smoothed, self.classes.len())
+        } else {
+            (&self.classes, 0)
+        };
+        let i = classes
+            .iter()
+            .position(|c| c.max_speed.is_none_or(|m| speed < m))
+            .unwrap_or(classes.len().saturating_sub(1));
+        (offset + i).min(u8::MAX as usize) as u8
     }
 
     /// Checks a calibration read from a file.

@@ -58,6 +58,9 @@ async fn start(
     tokio::task::JoinHandle<impl Sized>,
 ) {
     cfg.metrics_listen = String::new();
+    // The bags are compared with a second session's answers to the same poses: with the online
+    // correction on, the anonymous scope they share moves between them.
+    cfg.online.enabled = false;
     cfg.models = vec![ModelEntry {
         name: "default".into(),
         path: Some(repo_root().join("models/default.onnx")),

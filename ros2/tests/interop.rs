@@ -84,6 +84,10 @@ fn a_cyclone_dds_peer_hears_the_bridge_answer_as_the_server_does() {
                 "127.0.0.1:50051",
                 "--metrics-listen",
                 "127.0.0.1:9090",
+                // The peer compares the bridge's answers with its own session's: with the
+                // online correction on, the anonymous scope they share moves between them.
+                "--set",
+                "online.enabled=false",
             ])
             .arg("--model")
             .arg(format!("default={}", model.display()))

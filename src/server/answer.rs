@@ -1,18 +1,18 @@
-//! The API form of a track's rollout: per step the mean pose, the covariance and the yaw spread
-//! (from the samples, or the model's accumulated covariance), the radii of its 1σ / 2σ regions,
-//! and the samples when asked.
+//! The API form of a track's forecast as served: per step the mean pose, the covariance and the
+//! yaw spread (from the samples, or the model's accumulated covariance), the radii of its 1σ /
+//! 2σ regions, what the online correction served, and the samples when asked.
 
 use super::options::Options;
 use super::registry::{ServedModel, VERSION_HEX};
 use tpose_api as api;
-use tpose_core::forecast::summarize;
+use tpose_core::forecast::Forecast;
+use tpose_core::online::serve::ServedStep;
 use tpose_core::pose::Pose;
-use tpose_core::region::RegionRadii;
-use tpose_core::rollout::{RolloutMode, TrackRollout};
+use tpose_core::rollout::RolloutMode;
 
-/// Encoded bytes of one `PredictedStep` at most: ten doubles (tag + 8 bytes) and its own tag and
-/// length.
-const STEP_BYTES: usize = 10 * 9 + 2;
+/// Encoded bytes of one `PredictedStep` at most: fifteen doubles (tag + 8 bytes) and its own
+/// tag and length.
+const STEP_BYTES: usize = 15 * 9 + 2;
 /// Encoded bytes of one sampled `TimedPose` at most: four doubles, tag and length.
 const SAMPLE_POSE_BYTES: usize = 4 * 9 + 2;
 /// Encoded bytes of a result besides its id, model name, steps and samples, at most: the
@@ -20,6 +20,9 @@ const SAMPLE_POSE_BYTES: usize = 4 * 9 + 2;
 const RESULT_BYTES: usize = 384;
 /// Encoded bytes of a prediction's model version: the hex digits, tag and length.
 const VERSION_BYTES: usize = VERSION_HEX + 2;
+/// Encoded bytes of a prediction's online scope at most: a site's name (64 bytes) behind
+/// `site:`, or a client's name (64), tag and length.
+const SCOPE_BYTES: usize = 5 + 64 + 2;
 
 /// An upper bound on the encoded size of the answer to `req` under `opts`, known before any of
 /// it is computed, so that a frame whose answer no client could decode is refused whole.
@@ -30,69 +33,50 @@ pub(crate) fn response_bound(req: &api::TrackRequest, opts: &Options) -> usize {
     } else {
         0
     };
-    let per_track = RESULT_BYTES + opts.model.len() + VERSION_BYTES + h * STEP_BYTES + samples;
+    let per_track =
+        RESULT_BYTES + opts.model.len() + VERSION_BYTES + SCOPE_BYTES + h * STEP_BYTES + samples;
     let ids: usize = req.poses.iter().map(|o| o.track_id.len()).sum();
     64 + req.frame_id.len() + ids + req.poses.len() * per_track
 }
 
-/// The API form of one track's rollout; `speed` is the track's last observed speed (m/s) and
-/// `smoothed` whether the jitter gate smoothed its history, which pick the class of its regions.
+/// The API form of one track's forecast as served (`served`: what the online correction
+/// applied to each step, [`tpose_core::online::serve::correct`]), from the scope `scope`
+/// (empty: the correction is off).
 pub(crate) fn prediction(
     model: &ServedModel,
     steps_seen: u32,
-    (speed, smoothed): (f64, bool),
-    r: TrackRollout,
+    f: &Forecast,
+    served: &[ServedStep],
     opts: &Options,
+    scope: &str,
 ) -> api::Prediction {
-    let meta = &model.meta;
-    let steps: Vec<api::PredictedStep> = match opts.mode {
-        RolloutMode::Sampled { .. } => summarize(&r.trajectories)
-            .into_iter()
-            .enumerate()
-            .map(|(h, s)| {
-                let regions = meta.region_radii(h, speed, smoothed);
-                let g = s
-                    .position
-                    .map(|g| g.cov)
-                    .unwrap_or_else(nalgebra::Matrix2::zeros);
-                api::PredictedStep {
-                    t: s.t,
-                    x: s.x,
-                    y: s.y,
-                    yaw: s.yaw.unwrap_or(0.0),
-                    cov_xx: g[(0, 0)],
-                    cov_xy: g[(0, 1)],
-                    cov_yy: g[(1, 1)],
-                    yaw_spread: s.yaw_spread.unwrap_or(0.0),
-                    region_radius_1sigma: regions.inner,
-                    region_radius_2sigma: regions.outer,
-                }
-            })
-            .collect(),
-        RolloutMode::Paper { .. } | RolloutMode::Mean => r
-            .trajectories
-            .first()
-            .map(|t| {
-                t.iter()
-                    .zip(&r.accumulated_cov)
-                    .map(|(p, c)| api::PredictedStep {
-                        t: p.t,
-                        x: p.x,
-                        y: p.y,
-                        yaw: p.yaw,
-                        cov_xx: c[(0, 0)],
-                        cov_xy: c[(0, 1)],
-                        cov_yy: c[(1, 1)],
-                        yaw_spread: 0.0,
-                        region_radius_1sigma: RegionRadii::GAUSSIAN.inner,
-                        region_radius_2sigma: RegionRadii::GAUSSIAN.outer,
-                    })
-                    .collect()
-            })
-            .unwrap_or_default(),
-    };
+    let steps = f
+        .steps
+        .iter()
+        .zip(served)
+        .map(|(s, c)| {
+            let g = s.position.map_or_else(nalgebra::Matrix2::zeros, |g| g.cov);
+            api::PredictedStep {
+                t: s.t,
+                x: s.x,
+                y: s.y,
+                yaw: s.yaw.unwrap_or(0.0),
+                cov_xx: g[(0, 0)],
+                cov_xy: g[(0, 1)],
+                cov_yy: g[(1, 1)],
+                yaw_spread: s.yaw_spread.unwrap_or(0.0),
+                region_radius_1sigma: s.regions.inner,
+                region_radius_2sigma: s.regions.outer,
+                region_scale_1sigma: c.scale[0],
+                region_scale_2sigma: c.scale[1],
+                weight_model: c.weights[0],
+                weight_cv: c.weights[1],
+                weight_gated: c.weights[2],
+            }
+        })
+        .collect();
     let samples = if opts.return_samples && matches!(opts.mode, RolloutMode::Sampled { .. }) {
-        r.trajectories
+        f.samples
             .iter()
             .map(|t| api::Trajectory {
                 poses: t.iter().map(timed_pose).collect(),
@@ -104,10 +88,11 @@ pub(crate) fn prediction(
     api::Prediction {
         model: model.name.clone(),
         model_version: model.version.to_string(),
-        dt: meta.dt,
+        dt: model.meta.dt,
         steps,
         samples,
         observed_steps: steps_seen,
+        online_scope: scope.to_string(),
     }
 }
 
@@ -149,6 +134,11 @@ mod tests {
             yaw_spread: v,
             region_radius_1sigma: v,
             region_radius_2sigma: v,
+            region_scale_1sigma: v,
+            region_scale_2sigma: v,
+            weight_model: v,
+            weight_cv: v,
+            weight_gated: v,
         };
         let pose = api::TimedPose {
             t: v,
@@ -171,6 +161,7 @@ mod tests {
                 ],
                 observed_steps: u32::MAX,
                 model_version: "f".repeat(VERSION_HEX),
+                online_scope: format!("site:{}", "s".repeat(64)),
             })),
         };
         let poses: Vec<api::Observation> = (0..3)

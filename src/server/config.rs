@@ -146,6 +146,8 @@ pub struct ServerConfig {
     pub log_format: String,
     /// tract's kernels: auto | native | avx2 (`tpose_core::model::kernels`).
     pub kernels: String,
+    /// The online correction from the server's own outcomes (`super::online`).
+    pub online: super::online::OnlineSettings,
 }
 
 impl Default for ServerConfig {
@@ -181,6 +183,7 @@ impl Default for ServerConfig {
             models_watch_s: 0.0,
             log_format: "pretty".into(),
             kernels: "auto".into(),
+            online: super::online::OnlineSettings::default(),
         }
     }
 }
@@ -359,6 +362,19 @@ impl Validate for ServerConfig {
         }
         self.quotas.validate()?;
         self.log.validate()?;
+        self.online.validate()?;
+        if let Some(c) = self
+            .online
+            .sites
+            .values()
+            .flatten()
+            .find(|c| !tokens.is_empty() && !tokens.knows(c))
+        {
+            return Err(Error::invalid(
+                "online.sites",
+                format!("names `{c}`, which is no configured client"),
+            ));
+        }
         if let Err(e) = tpose_core::model::kernels::Kernels::parse(&self.kernels) {
             return Err(Error::invalid("kernels", e.to_string()));
         }

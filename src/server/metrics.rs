@@ -1,8 +1,8 @@
 //! Prometheus metrics of the service (served as text by `http.rs`, on their own port).
 
 use prometheus::{
-    Encoder, Histogram, HistogramOpts, HistogramVec, IntCounter, IntCounterVec, IntGauge,
-    IntGaugeVec, Opts, Registry, TextEncoder,
+    CounterVec, Encoder, Histogram, HistogramOpts, HistogramVec, IntCounter, IntCounterVec,
+    IntGauge, IntGaugeVec, Opts, Registry, TextEncoder,
 };
 use tpose_core::error::Result;
 use tpose_core::model::{BatchState, StepModel, StepOutput};
@@ -52,6 +52,24 @@ pub struct Metrics {
     pub realized_error: HistogramVec,
     pub realized_error_cv: HistogramVec,
     pub realized_inside: IntCounterVec,
+    /// The online correction, per model, version and predicted step (1-based), pooled over
+    /// scopes and speed classes: outcomes scored, those inside the served regions, and sums
+    /// over outcomes of the served scales, the mean's weights and the realized errors of the
+    /// served mean and of each predictor (a mean is the sum's rate over the outcomes').
+    pub online: OnlineMetrics,
+}
+
+/// The online correction's series (see [`Metrics::online`]).
+#[derive(Debug, Clone)]
+pub struct OnlineMetrics {
+    pub outcomes: IntCounterVec,
+    pub inside: IntCounterVec,
+    pub scale_sum: CounterVec,
+    pub weight_sum: CounterVec,
+    pub error_sum: CounterVec,
+    /// Scopes held, and evicted for the bound.
+    pub scopes: IntGauge,
+    pub evicted: IntGauge,
 }
 
 fn must<T>(r: prometheus::Result<T>) -> T {
@@ -206,8 +224,62 @@ impl Metrics {
             ),
             &["model", "version", "horizon", "region"],
         ));
+        let labels = ["model", "version", "step"];
+        let with = |extra: &'static str| ["model", "version", "step", extra];
+        let online = OnlineMetrics {
+            outcomes: must(IntCounterVec::new(
+                Opts::new(
+                    "tpose_online_outcomes_total",
+                    "predicted steps whose truth arrived, by predicted step",
+                ),
+                &labels,
+            )),
+            inside: must(IntCounterVec::new(
+                Opts::new(
+                    "tpose_online_inside_total",
+                    "of them, the truths inside the served 1sigma / 2sigma region",
+                ),
+                &with("region"),
+            )),
+            scale_sum: must(CounterVec::new(
+                Opts::new(
+                    "tpose_online_scale_sum",
+                    "summed factors on the fitted radii that were served (over outcomes)",
+                ),
+                &with("region"),
+            )),
+            weight_sum: must(CounterVec::new(
+                Opts::new(
+                    "tpose_online_weight_sum",
+                    "summed weights of the served mean's predictors: model, cv, gated",
+                ),
+                &with("expert"),
+            )),
+            error_sum: must(CounterVec::new(
+                Opts::new(
+                    "tpose_online_error_sum_m",
+                    "summed realized errors (m) of the served mean and of each predictor",
+                ),
+                &with("predictor"),
+            )),
+            scopes: must(IntGauge::new(
+                "tpose_online_scopes",
+                "scopes (clients, sites) holding online state",
+            )),
+            evicted: must(IntGauge::new(
+                "tpose_online_scopes_evicted",
+                "scopes evicted for online.max_scopes since start",
+            )),
+        };
         for m in [
             Box::new(requests.clone()) as Box<dyn prometheus::core::Collector>,
+            Box::new(online.outcomes.clone()),
+            Box::new(online.inside.clone()),
+            Box::new(online.scale_sum.clone()),
+            Box::new(online.weight_sum.clone()),
+            Box::new(online.error_sum.clone()),
+            Box::new(online.scopes.clone()),
+            Box::new(online.evicted.clone()),
             Box::new(realized_error.clone()),
             Box::new(realized_error_cv.clone()),
             Box::new(realized_inside.clone()),
@@ -260,6 +332,7 @@ impl Metrics {
             realized_error,
             realized_error_cv,
             realized_inside,
+            online,
         }
     }
 

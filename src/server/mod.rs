@@ -12,6 +12,7 @@ pub mod config;
 pub mod error;
 mod http;
 pub mod metrics;
+pub mod online;
 pub mod options;
 pub mod quota;
 pub mod registry;
@@ -72,6 +73,29 @@ async fn watch_models(state: Arc<AppState>) {
         }
         let s = state.clone();
         let _ = tokio::task::spawn_blocking(move || s.reload_models("watch")).await;
+    }
+}
+
+/// Saves the online state every `online.save_interval_s` until shutdown (the last save is
+/// `serve`'s, after the streams have ended).
+async fn save_online(state: Arc<AppState>) {
+    let mut tick = tokio::time::interval(Duration::from_secs_f64(state.cfg.online.save_interval_s));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    tick.tick().await;
+    loop {
+        tokio::select! {
+            _ = tick.tick() => {}
+            _ = state.stop.shutdown.cancelled() => return,
+        }
+        save_online_now(&state).await;
+    }
+}
+
+async fn save_online_now(state: &Arc<AppState>) {
+    let s = state.clone();
+    let saved = tokio::task::spawn_blocking(move || s.online.as_ref().map(|o| o.save())).await;
+    if let Ok(Some(Err(e))) = saved {
+        tracing::warn!(error = %e, "online state not saved");
     }
 }
 
@@ -161,6 +185,9 @@ pub async fn serve(
     if state.cfg.models_watch_s > 0.0 {
         http_port.spawn(watch_models(state.clone()));
     }
+    if state.cfg.online.state_file.is_some() && state.online.is_some() {
+        http_port.spawn(save_online(state.clone()));
+    }
 
     let svc = service::PredictorService {
         state: state.clone(),
@@ -229,6 +256,7 @@ pub async fn serve(
             Ok(())
         }
     };
+    save_online_now(&state).await;
     // The log's queued frames are written and its file closed with its summary.
     if state.log.is_some() {
         let s = state.clone();

@@ -144,11 +144,19 @@ impl api::predictor_server::Predictor for PredictorService {
 
     async fn get_model_info(
         &self,
-        _req: Request<api::GetModelInfoRequest>,
+        req: Request<api::GetModelInfoRequest>,
     ) -> Result<Response<api::GetModelInfoResponse>, Status> {
         let s = &self.state;
         count(s, "GetModelInfo", "Ok");
         let registry = s.registry();
+        // A client sees its own scope's online state; an admin client (authentication on)
+        // every scope's.
+        let client = client_of(&req);
+        let admin = !s.admission.tokens.is_empty() && s.cfg.auth.admin_clients.contains(&client);
+        let online = s.online.as_ref().map(|o| {
+            let scope = o.scope_of(&client);
+            o.snapshot((!admin).then_some(&*scope))
+        });
         let models = registry
             .all()
             .map(|m| {
@@ -199,6 +207,10 @@ impl api::predictor_server::Predictor for PredictorService {
                         .path
                         .as_ref()
                         .map(|p| p.display().to_string())
+                        .unwrap_or_default(),
+                    online: online
+                        .as_ref()
+                        .map(|snap| super::online::info_cells(snap, &m.version))
                         .unwrap_or_default(),
                 }
             })

@@ -33,6 +33,8 @@ pub struct AppState {
     pub stop: Stop,
     /// The deployment log (`log.dir`), when on.
     pub log: Option<tpose_deploylog::DeployLog>,
+    /// The online correction (`online.enabled`).
+    pub online: Option<super::online::Online>,
 }
 
 /// Identity, the server-wide permits and the clients' quotas.
@@ -104,8 +106,10 @@ impl AppState {
         } else {
             None
         };
+        let online = super::online::Online::start(&cfg.online)?;
         Ok(Arc::new(AppState {
             log,
+            online,
             models,
             admission: Admission {
                 tokens,

@@ -24,12 +24,16 @@ pub struct Server {
 }
 
 pub fn config() -> ServerConfig {
-    // The built-in models: the committed files, compiled into the server.
-    ServerConfig {
+    // The built-in models: the committed files, compiled into the server. The online
+    // correction off: these tests compare answers with the model's own (offline, seeded, across
+    // sessions), which the correction moves as it learns; `tests/server_online.rs` tests it on.
+    let mut cfg = ServerConfig {
         metrics_listen: String::new(),
         listen: "127.0.0.1:0".into(),
         ..ServerConfig::default()
-    }
+    };
+    cfg.online.enabled = false;
+    cfg
 }
 
 pub async fn start(cfg: ServerConfig) -> Server {

@@ -72,6 +72,15 @@ impl ModelMeta {
             .map_or(RegionRadii::GAUSSIAN, |c| c.radii(step, speed, smoothed))
     }
 
+    /// The speed class of the regions [`ModelMeta::region_radii`] picks (the scope of online
+    /// calibration); by [`crate::region::SPEED_EDGES`] without fitted regions.
+    pub fn region_class(&self, speed: f64, smoothed: bool) -> u8 {
+        self.regions.as_ref().map_or_else(
+            || crate::region::speed_class(speed),
+            |c| c.class_index(speed, smoothed),
+        )
+    }
+
     /// The key/value pairs written into the ONNX file.
     pub fn to_props(&self) -> Result<Vec<(String, String)>> {
         let mut props = vec![

@@ -50,6 +50,11 @@ impl LstmPredictor {
         &self.meta
     }
 
+    /// The step model it runs.
+    pub fn step_model(&self) -> &dyn StepModel {
+        self.model.as_ref()
+    }
+
     fn options(&self, opts: &PredictOptions, mode: RolloutMode) -> RolloutOptions {
         RolloutOptions {
             horizon: opts.horizon,

@@ -18,6 +18,9 @@ use crate::features::{FeatureSpec, Variant};
 use crate::model::{BatchState, PARAMS, StepModel};
 use crate::pose::{Pose, quat_to_yaw, wrap_angle};
 
+mod seed;
+
+pub use seed::prediction_seed;
 use warm::gather;
 pub use warm::{RECENT, RecentPoses, WarmState, advance, zero_state};
 

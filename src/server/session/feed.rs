@@ -2,8 +2,11 @@
 //! its warm state; then each track's ring of grid poses, and the live scoring of its earlier
 //! predictions against them.
 
+use std::sync::Arc;
+
 use super::{Job, error};
 use crate::server::metrics::Metrics;
+use crate::server::online::Online;
 use tpose_api as api;
 use tpose_api::error::Code;
 use tpose_core::error::Error;
@@ -64,12 +67,24 @@ pub(super) fn feed(
 }
 
 /// Each job's fed poses into its track's ring (`ring_len` kept), and its earlier predictions
-/// scored against them.
-pub(super) fn keep_grid(jobs: &mut [Job], ring_len: usize, metrics: &Metrics) {
+/// scored against them, learnt from in the session's scope when the correction is on (one
+/// lock of the book for the frame).
+pub(super) fn keep_grid(
+    jobs: &mut [Job],
+    ring_len: usize,
+    metrics: &Metrics,
+    online: Option<(&Online, &Arc<str>)>,
+) {
+    let mut book = online.map(|(o, _)| o.book());
     for job in jobs {
         let feed = std::mem::take(&mut job.feed);
         job.track.push_grid(&feed, ring_len);
-        job.track.scores.score(&job.track.ring, metrics);
+        let learn = book.as_deref_mut().zip(online.map(|(_, s)| &**s));
+        job.track.scores.score(&job.track.ring, metrics, learn);
+    }
+    if let Some(b) = &book {
+        metrics.online.scopes.set(b.len() as i64);
+        metrics.online.evicted.set(b.evicted() as i64);
     }
 }
 

@@ -31,7 +31,7 @@ use tpose_core::pose::Pose;
 use tpose_core::rollout::WarmState;
 
 pub use admit::{MAX_FRAME_ID_BYTES, MAX_TRACK_ID_BYTES, frame_rows};
-pub use rollout::prediction_seed;
+pub use tpose_core::rollout::prediction_seed;
 
 /// A step is split over idle inference threads only in parts of at least this many rows of a
 /// one-layer model (a model of L layers: a L-th of it, its rows cost L times as much). A
@@ -65,6 +65,8 @@ pub struct Session {
     id: String,
     /// The client whose quotas this session counts against.
     client: Arc<ClientUsage>,
+    /// The scope of the online correction it learns in and is served from (None: off).
+    scope: Option<Arc<str>>,
     tracks: HashMap<String, TrackState>,
     defaults: Options,
     frames: u64,
@@ -94,7 +96,9 @@ impl Session {
     pub fn for_client(state: Arc<AppState>, client: Arc<ClientUsage>) -> Self {
         let defaults = Options::defaults(&state.cfg, &state.registry());
         let cancel = state.stop.abandon.child_token();
+        let scope = state.online.as_ref().map(|o| o.scope_of(&client.name));
         Session {
+            scope,
             id: format!("{:032x}", rand::random::<u128>()),
             client,
             state,
@@ -303,7 +307,13 @@ impl Session {
                 return;
             }
         };
-        feed::keep_grid(&mut jobs, self.state.cfg.ring_len, &self.state.metrics);
+        let online = self.state.online.as_ref().zip(self.scope.as_ref());
+        feed::keep_grid(
+            &mut jobs,
+            self.state.cfg.ring_len,
+            &self.state.metrics,
+            online,
+        );
         let ready: Vec<usize> = (0..jobs.len())
             .filter(|&j| !failed[j] && jobs[j].track.warm.is_some())
             .collect();
@@ -333,9 +343,9 @@ impl Session {
                 client: self.client.name.clone(),
             };
             match rollout.run(model, opts, &warm, &ids) {
-                Ok(rolled) => {
-                    answer::answer(&mut jobs, &ready, &warm, rolled, model, opts, results)
-                }
+                Ok(rolled) => answer::answer(
+                    &mut jobs, &ready, &warm, rolled, model, opts, online, results,
+                ),
                 Err(e) => {
                     self.count_cancelled(&e);
                     for &j in &ready {

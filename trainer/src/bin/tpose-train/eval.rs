@@ -81,6 +81,21 @@ pub struct EvalArgs {
     /// …and which side: val (the held-out persons) or train.
     #[arg(long, default_value = "val", value_parser = ["val", "train"])]
     part: String,
+    /// Replay the data in time order through the model (--predictor MODEL.onnx) as the server
+    /// serves it, with its online correction (regions' scales, the mean's mix), and report the
+    /// shares inside, errors and areas after the warm-up, per step, and the learning curve.
+    #[arg(long)]
+    online: bool,
+    /// With --online: replay without the correction (the fitted radii, the model's mean).
+    #[arg(long, requires = "online")]
+    fitted: bool,
+    /// With --online: the share of predictions, from the start, left out of the scores.
+    #[arg(long, default_value_t = 0.3, requires = "online")]
+    warmup: f64,
+    /// With --online: the correction's settings as KEY=VALUE (the server's `[online]` keys of
+    /// tpose_core::online::OnlineConfig, e.g. scale_rate=0.1; repeat it); defaults for the rest.
+    #[arg(long, requires = "online")]
+    online_set: Vec<String>,
     /// Draw four windows (observed, true, predicted, samples, 1σ ellipses) and the error per
     /// step of this predictor and of constant velocity into a PNG.
     #[arg(long)]
@@ -110,6 +125,9 @@ pub fn run_eval(a: &EvalArgs) -> Result<()> {
         paper_samples: a.paper_samples,
         ..EvalOptions::default()
     };
+    if a.online {
+        return run_online(a, &load_opts);
+    }
     if let Some(site) = &a.site {
         if site == "eth-ucy" && a.site_part == SitePart::Test {
             let template = a.predictor.clone();
@@ -184,6 +202,108 @@ pub fn run_eval(a: &EvalArgs) -> Result<()> {
                 print!("{}", r.table());
             }
         }
+    }
+    Ok(())
+}
+
+/// `eval --online`: the replay of [`tpose_core::online::replay`].
+fn run_online(a: &EvalArgs, load_opts: &LoadOptions) -> Result<()> {
+    use sha2::Digest;
+    use tpose_core::online::OnlineConfig;
+    use tpose_core::online::replay::{ReplayOptions, replay};
+    let path = PathBuf::from(&a.predictor);
+    let bytes = std::fs::read(&path).map_err(|e| Error::Io {
+        path: path.clone(),
+        source: e,
+    })?;
+    let version: String = sha2::Sha256::digest(&bytes)
+        .iter()
+        .take(6)
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    let model = tpose_core::predictor::LstmPredictor::load(&path)?;
+    let meta = model.meta();
+    let load_opts = LoadOptions {
+        dt: Some(meta.dt),
+        ..load_opts.clone()
+    };
+    let ds = match &a.site {
+        Some(site) => load_site(&data_root(), site, a.site_part, &load_opts)?,
+        None => {
+            let format = DataFormat::with_topic(a.format.clone(), a.topic.as_deref())?;
+            load_all(&a.data, format.as_ref(), &load_opts, LogPart::All)?
+        }
+    };
+    let mut table = serde_json::Map::new();
+    for kv in &a.online_set {
+        let (k, v) = kv
+            .split_once('=')
+            .ok_or_else(|| Error::InvalidArgument(format!("--online-set {kv}: KEY=VALUE")))?;
+        let v: f64 = v.trim().parse().map_err(|_| {
+            Error::InvalidArgument(format!("--online-set {kv}: the value is not a number"))
+        })?;
+        let known = serde_json::to_value(OnlineConfig::default()).unwrap_or_default();
+        if known.get(k.trim()).is_none() {
+            return Err(Error::InvalidArgument(format!(
+                "--online-set {kv}: no such key (the keys: {})",
+                known
+                    .as_object()
+                    .map(|o| o.keys().cloned().collect::<Vec<_>>().join(", "))
+                    .unwrap_or_default()
+            )));
+        }
+        table.insert(k.trim().to_string(), serde_json::json!(v));
+    }
+    let cfg: OnlineConfig = serde_json::from_value(serde_json::Value::Object(table))
+        .map_err(|e| Error::InvalidArgument(format!("--online-set: {e}")))?;
+    cfg.validate()?;
+    let o = ReplayOptions {
+        horizon: a.pred,
+        samples: a.samples,
+        seed: a.seed,
+        online: (!a.fitted).then_some(cfg),
+        warmup: a.warmup,
+        ..ReplayOptions::default()
+    };
+    let r = replay(&ds, model.step_model(), meta, &version, &o)?;
+    if a.json {
+        println!("{}", json(&r)?);
+    } else {
+        println!(
+            "{} · {} · online {} · {} predictions (first {:.0} % warm-up)",
+            r.dataset,
+            a.predictor,
+            if r.online { "on" } else { "off" },
+            r.predictions,
+            100.0 * a.warmup
+        );
+        println!(
+            "| step | in 1σ % | in 2σ % | ADE served | model | cv | gated | 2σ area served / fitted / oracle (m²) |"
+        );
+        println!("|---|---|---|---|---|---|---|---|");
+        for s in r.steps.iter().chain([&r.pooled]) {
+            println!(
+                "| {} | {:.1} | {:.1} | {:.3} | {:.3} | {:.3} | {:.3} | {:.2} / {:.2} / {:.2} |",
+                if s.step == 0 {
+                    "all".to_string()
+                } else {
+                    s.step.to_string()
+                },
+                100.0 * s.inside_1sigma,
+                100.0 * s.inside_2sigma,
+                s.ade_served,
+                s.ade_model,
+                s.ade_cv,
+                s.ade_gated,
+                s.area_2sigma_served,
+                s.area_2sigma_fitted,
+                s.area_2sigma_oracle
+            );
+        }
+        println!(
+            "whole path inside 2σ: {:.1} %",
+            100.0 * r.path_inside_2sigma
+        );
     }
     Ok(())
 }
