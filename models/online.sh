@@ -16,6 +16,12 @@ export TPOSE_DATA="${TPOSE_DATA:-../shared/data}"
 LOO="${1:-target/cross-site}"
 RES=models/online
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-target}"
+for s in eth-ucy atc lcas; do
+  [ -f "$LOO/loo-$s-files-long.onnx" ] || {
+    echo "$LOO/loo-$s-files-long.onnx is missing: models/cross-site.sh $LOO trains it" >&2
+    exit 1
+  }
+done
 cargo build --release --locked --bin tpose-server --bin tpose-train --example site_replay
 B="$CARGO_TARGET_DIR/release"
 mkdir -p "$RES/raw"

@@ -55,15 +55,27 @@ impl OnlineSettings {
             1.0,
             check::MAX_SECONDS,
         )?;
-        if self
-            .state_file
-            .as_ref()
-            .is_some_and(|p| p.as_os_str().is_empty())
-        {
-            return Err(Error::invalid(
-                "online.state_file",
-                "is empty (leave it out: not kept)",
-            ));
+        if let Some(p) = &self.state_file {
+            if p.as_os_str().is_empty() {
+                return Err(Error::invalid(
+                    "online.state_file",
+                    "is empty (leave it out: not kept)",
+                ));
+            }
+            if p.is_dir() {
+                return Err(Error::invalid(
+                    "online.state_file",
+                    format!("{} is a folder, not a file", p.display()),
+                ));
+            }
+            // Saved beside itself (a temporary file, then a rename): its folder must exist.
+            let folder = p.parent().filter(|f| !f.as_os_str().is_empty());
+            if folder.is_some_and(|f| !f.is_dir()) {
+                return Err(Error::invalid(
+                    "online.state_file",
+                    format!("{}: its folder does not exist", p.display()),
+                ));
+            }
         }
         let mut seen: BTreeMap<&str, &str> = BTreeMap::new();
         for (site, clients) in &self.sites {
