@@ -57,15 +57,11 @@ impl ExpertWeights {
             return;
         }
         let loss = errors.map(|e| (e / scale).clamp(0.0, 1.0));
-        let logw: Vec<f64> = (0..3)
-            .map(|i| self.w[i].max(1e-300).ln() - rate * loss[i])
-            .collect();
+        let logw: [f64; 3] = std::array::from_fn(|i| self.w[i].max(1e-300).ln() - rate * loss[i]);
         let top = logw.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let raw: Vec<f64> = logw.iter().map(|l| (l - top).exp()).collect();
+        let raw = logw.map(|l| (l - top).exp());
         let s: f64 = raw.iter().sum();
-        for i in 0..3 {
-            self.w[i] = (1.0 - share) * raw[i] / s + share / 3.0;
-        }
+        self.w = raw.map(|r| (1.0 - share) * r / s + share / 3.0);
     }
 }
 
