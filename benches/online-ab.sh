@@ -9,6 +9,7 @@ for on in true false; do
   $B/tpose-server --listen 127.0.0.1:50571 --metrics-listen "" --set online.enabled=$on >/dev/null 2>&1 &
   pid=$!
   for _ in $(seq 50); do $B/tpose-server healthcheck 127.0.0.1:50571 2>/dev/null && break; sleep 0.2; done
+  echo "online=$on round $round"
   $B/tpose-load --addr http://127.0.0.1:50571 --streams 1 --tracks 20 --rate 2.5 --seconds 12 --label "online=$on r$round" --json
   $B/tpose-load --addr http://127.0.0.1:50571 --streams 40 --tracks 10 --rate 2.5 --seconds 12 --label "online=$on r$round 400 tracks" --json
   kill $pid; wait $pid 2>/dev/null
