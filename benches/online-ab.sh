@@ -3,7 +3,7 @@
 # tracks) and 400 tracks (40 streams × 10), 2.5 Hz, K = 20, 12 steps, 12 s each (tpose-load).
 # Needs `cargo build --release --bin tpose-server --bin tpose-load`.
 cd "$(dirname "$0")/.."
-B=target/release
+B="${CARGO_TARGET_DIR:-target}/release"
 for round in 1 2; do
 for on in true false; do
   $B/tpose-server --listen 127.0.0.1:50571 --metrics-listen "" --set online.enabled=$on >/dev/null 2>&1 &
