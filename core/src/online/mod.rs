@@ -97,7 +97,7 @@ impl Default for OnlineConfig {
             min_scale: 0.25,
             max_scale: 4.0,
             weight_rate: 0.5,
-            weight_share: 0.02,
+            weight_share: 0.005,
             loss_scale_m: 2.0,
             prior_model: 1.0,
         }
