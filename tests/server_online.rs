@@ -11,7 +11,7 @@ mod common;
 
 use std::collections::{BTreeMap, HashMap};
 
-use common::server::{Server, config, frame, obs, start};
+use common::server::{Server, config, frame, obs, start, step_fields};
 use tokio_stream::StreamExt;
 use tonic::Request;
 use tonic::transport::Channel;
@@ -280,27 +280,19 @@ async fn a_client_sending_fabricated_poses_moves_only_its_own_state() {
     assert_eq!(scopes, ["good", "hostile"]);
     assert!(predictions(&ghosts).count() > 0);
     assert!(predictions(&ghosts).all(|p| p.online_scope == "hostile"));
-    let fields = |p: &api::Prediction| -> Vec<[f64; 15]> {
+    // Every number of every step: the model's and what the correction served.
+    let fields = |p: &api::Prediction| -> Vec<([f64; 10], [f64; 5])> {
         p.steps
             .iter()
             .map(|s| {
-                [
-                    s.t,
-                    s.x,
-                    s.y,
-                    s.yaw,
-                    s.cov_xx,
-                    s.cov_xy,
-                    s.cov_yy,
-                    s.yaw_spread,
-                    s.region_radius_1sigma,
-                    s.region_radius_2sigma,
+                let served = [
                     s.region_scale_1sigma,
                     s.region_scale_2sigma,
                     s.weight_model,
                     s.weight_cv,
                     s.weight_gated,
-                ]
+                ];
+                (step_fields(s), served)
             })
             .collect()
     };

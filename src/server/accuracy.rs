@@ -70,7 +70,7 @@ impl Scorebook {
         let (Some(first), Some(now)) = (ring.front().map(|p| p.t), ring.back().map(|p| p.t)) else {
             return;
         };
-        let model = self.model.clone().unwrap_or_else(|| "".into());
+        let model = self.model.as_deref().unwrap_or("");
         for p in self.open.iter_mut() {
             let mut outs: Vec<Outcome> = Vec::new();
             // A truth the ring no longer holds (a track restarted after a gap) is not scored.
@@ -79,9 +79,12 @@ impl Scorebook {
                 |t| (t >= first - 1e-9).then(|| position_at(ring, t)).flatten(),
                 |o| outs.push(o),
             );
+            if outs.is_empty() {
+                continue;
+            }
             let histogrammed = scored_steps(p.steps(), p.dt());
             for o in &outs {
-                count(metrics, &model, p, o, histogrammed.contains(&o.step));
+                count(metrics, model, p, o, histogrammed.contains(&o.step));
                 if let Some((book, scope)) = learn.as_mut() {
                     book.learn(scope, p, o);
                 }

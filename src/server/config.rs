@@ -362,19 +362,7 @@ impl Validate for ServerConfig {
         }
         self.quotas.validate()?;
         self.log.validate()?;
-        self.online.validate()?;
-        if let Some(c) = self
-            .online
-            .sites
-            .values()
-            .flatten()
-            .find(|c| !tokens.is_empty() && !tokens.knows(c))
-        {
-            return Err(Error::invalid(
-                "online.sites",
-                format!("names `{c}`, which is no configured client"),
-            ));
-        }
+        self.online.validate(&tokens)?;
         if let Err(e) = tpose_core::model::kernels::Kernels::parse(&self.kernels) {
             return Err(Error::invalid("kernels", e.to_string()));
         }

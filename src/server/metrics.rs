@@ -1,8 +1,9 @@
 //! Prometheus metrics of the service (served as text by `http.rs`, on their own port).
 
+pub use super::online::metrics::OnlineMetrics;
 use prometheus::{
-    CounterVec, Encoder, Histogram, HistogramOpts, HistogramVec, IntCounter, IntCounterVec,
-    IntGauge, IntGaugeVec, Opts, Registry, TextEncoder,
+    Encoder, Histogram, HistogramOpts, HistogramVec, IntCounter, IntCounterVec, IntGauge,
+    IntGaugeVec, Opts, Registry, TextEncoder,
 };
 use tpose_core::error::Result;
 use tpose_core::model::{BatchState, StepModel, StepOutput};
@@ -59,20 +60,7 @@ pub struct Metrics {
     pub online: OnlineMetrics,
 }
 
-/// The online correction's series (see [`Metrics::online`]).
-#[derive(Debug, Clone)]
-pub struct OnlineMetrics {
-    pub outcomes: IntCounterVec,
-    pub inside: IntCounterVec,
-    pub scale_sum: CounterVec,
-    pub weight_sum: CounterVec,
-    pub error_sum: CounterVec,
-    /// Scopes held, and evicted for the bound.
-    pub scopes: IntGauge,
-    pub evicted: IntGauge,
-}
-
-fn must<T>(r: prometheus::Result<T>) -> T {
+pub(super) fn must<T>(r: prometheus::Result<T>) -> T {
     // Metric names and labels are constants of this file: a failure is a bug here, caught by
     // the tests, never input-dependent.
     match r {
@@ -224,62 +212,9 @@ impl Metrics {
             ),
             &["model", "version", "horizon", "region"],
         ));
-        let labels = ["model", "version", "step"];
-        let with = |extra: &'static str| ["model", "version", "step", extra];
-        let online = OnlineMetrics {
-            outcomes: must(IntCounterVec::new(
-                Opts::new(
-                    "tpose_online_outcomes_total",
-                    "predicted steps whose truth arrived, by predicted step",
-                ),
-                &labels,
-            )),
-            inside: must(IntCounterVec::new(
-                Opts::new(
-                    "tpose_online_inside_total",
-                    "of them, the truths inside the served 1sigma / 2sigma region",
-                ),
-                &with("region"),
-            )),
-            scale_sum: must(CounterVec::new(
-                Opts::new(
-                    "tpose_online_scale_sum",
-                    "summed factors on the fitted radii that were served (over outcomes)",
-                ),
-                &with("region"),
-            )),
-            weight_sum: must(CounterVec::new(
-                Opts::new(
-                    "tpose_online_weight_sum",
-                    "summed weights of the served mean's predictors: model, cv, gated",
-                ),
-                &with("expert"),
-            )),
-            error_sum: must(CounterVec::new(
-                Opts::new(
-                    "tpose_online_error_sum_m",
-                    "summed realized errors (m) of the served mean and of each predictor",
-                ),
-                &with("predictor"),
-            )),
-            scopes: must(IntGauge::new(
-                "tpose_online_scopes",
-                "scopes (clients, sites) holding online state",
-            )),
-            evicted: must(IntGauge::new(
-                "tpose_online_scopes_evicted",
-                "scopes evicted for online.max_scopes since start",
-            )),
-        };
+        let online = OnlineMetrics::new();
         for m in [
             Box::new(requests.clone()) as Box<dyn prometheus::core::Collector>,
-            Box::new(online.outcomes.clone()),
-            Box::new(online.inside.clone()),
-            Box::new(online.scale_sum.clone()),
-            Box::new(online.weight_sum.clone()),
-            Box::new(online.error_sum.clone()),
-            Box::new(online.scopes.clone()),
-            Box::new(online.evicted.clone()),
             Box::new(realized_error.clone()),
             Box::new(realized_error_cv.clone()),
             Box::new(realized_inside.clone()),
@@ -303,7 +238,10 @@ impl Metrics {
             Box::new(streams_ended.clone()),
             Box::new(step_seconds.clone()),
             Box::new(batch_size.clone()),
-        ] {
+        ]
+        .into_iter()
+        .chain(online.collectors())
+        {
             must(registry.register(m));
         }
         Metrics {

@@ -60,10 +60,11 @@ async fn set_health(
         .set(i64::from(status == tonic_health::ServingStatus::Serving));
 }
 
-/// Reloads the model files every `models_watch_s` until shutdown (aborted with the HTTP port
-/// when `serve` returns).
-async fn watch_models(state: Arc<AppState>) {
-    let mut tick = tokio::time::interval(Duration::from_secs_f64(state.cfg.models_watch_s));
+/// Runs `job` on a blocking thread every `period` (the first one period after the start) until
+/// shutdown (aborted with the HTTP port when `serve` returns): the model files' watch, the
+/// online state's saves.
+async fn every(state: Arc<AppState>, period: Duration, job: fn(&AppState)) {
+    let mut tick = tokio::time::interval(period);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     tick.tick().await;
     loop {
@@ -72,29 +73,13 @@ async fn watch_models(state: Arc<AppState>) {
             _ = state.stop.shutdown.cancelled() => return,
         }
         let s = state.clone();
-        let _ = tokio::task::spawn_blocking(move || s.reload_models("watch")).await;
+        let _ = tokio::task::spawn_blocking(move || job(&s)).await;
     }
 }
 
-/// Saves the online state every `online.save_interval_s` until shutdown (the last save is
-/// `serve`'s, after the streams have ended).
-async fn save_online(state: Arc<AppState>) {
-    let mut tick = tokio::time::interval(Duration::from_secs_f64(state.cfg.online.save_interval_s));
-    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    tick.tick().await;
-    loop {
-        tokio::select! {
-            _ = tick.tick() => {}
-            _ = state.stop.shutdown.cancelled() => return,
-        }
-        save_online_now(&state).await;
-    }
-}
-
-async fn save_online_now(state: &Arc<AppState>) {
-    let s = state.clone();
-    let saved = tokio::task::spawn_blocking(move || s.online.as_ref().map(|o| o.save())).await;
-    if let Ok(Some(Err(e))) = saved {
+/// Saves the online state, if it is kept (blocking); a failure is logged, the server goes on.
+fn save_online(state: &AppState) {
+    if let Some(Err(e)) = state.online.as_ref().map(|o| o.save()) {
         tracing::warn!(error = %e, "online state not saved");
     }
 }
@@ -183,10 +168,14 @@ pub async fn serve(
     .await;
     tracing::info!(addr = ?listener.local_addr().ok(), replica = %state.replica, "serving");
     if state.cfg.models_watch_s > 0.0 {
-        http_port.spawn(watch_models(state.clone()));
+        let period = Duration::from_secs_f64(state.cfg.models_watch_s);
+        http_port.spawn(every(state.clone(), period, |s| {
+            s.reload_models("watch");
+        }));
     }
     if state.cfg.online.state_file.is_some() && state.online.is_some() {
-        http_port.spawn(save_online(state.clone()));
+        let period = Duration::from_secs_f64(state.cfg.online.save_interval_s);
+        http_port.spawn(every(state.clone(), period, save_online));
     }
 
     let svc = service::PredictorService {
@@ -256,7 +245,8 @@ pub async fn serve(
             Ok(())
         }
     };
-    save_online_now(&state).await;
+    let s = state.clone();
+    let _ = tokio::task::spawn_blocking(move || save_online(&s)).await;
     // The log's queued frames are written and its file closed with its summary.
     if state.log.is_some() {
         let s = state.clone();

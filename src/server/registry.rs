@@ -6,16 +6,12 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::SystemTime;
 
-use sha2::{Digest, Sha256};
-
 use super::builtin::builtin;
 use super::config::{ModelEntry, ServerConfig};
 use tpose_core::error::{Error, Result};
 use tpose_core::model::kernels;
 use tpose_core::model::{ModelMeta, StepModel, TractModel};
-
-/// Hex digits of the sha256 that name a model's version.
-pub const VERSION_HEX: usize = 12;
+pub use tpose_core::model::{VERSION_HEX, version_of};
 
 /// A model ready to serve: its metadata and the step that runs it (tract's plan of the file;
 /// any [`StepModel`] can serve, which is how the tests put faults inside inference).
@@ -28,16 +24,6 @@ pub struct ServedModel {
     pub loaded_at: SystemTime,
     /// The file it was read from (`None`: built in, or given by the embedding program).
     pub path: Option<PathBuf>,
-}
-
-/// A model's version: the start of the sha256 of its bytes, in hex.
-pub fn version_of(bytes: &[u8]) -> String {
-    let digest = Sha256::digest(bytes);
-    digest
-        .iter()
-        .take(VERSION_HEX / 2)
-        .map(|b| format!("{b:02x}"))
-        .collect()
 }
 
 impl ServedModel {

@@ -14,6 +14,7 @@ mod plans;
 mod split;
 mod step;
 mod tract_step;
+mod version;
 mod weights;
 
 pub use export::{export_onnx, onnx_bytes, rewrite_meta};
@@ -23,6 +24,7 @@ pub use plans::{EXACT_BATCHES, PlanChoice, Products, WHOLE_PRODUCTS_BELOW};
 pub use split::{Cores, SplitStep, Unscheduled};
 pub use step::{BatchState, StepModel, StepOutput};
 pub use tract_step::{NodeTime, TractModel};
+pub use version::{VERSION_HEX, version_of};
 pub use weights::{LstmWeights, init_weights};
 
 /// Width of the embedding and of the LSTM state.

@@ -80,14 +80,6 @@ impl OnlineBook {
         self.evicted
     }
 
-    /// Cells held in all.
-    pub fn cells(&self) -> usize {
-        self.scopes
-            .values()
-            .flat_map(|s| s.versions.iter().map(|(_, c)| c.len()))
-            .sum()
-    }
-
     /// What `scope` serves for a prediction of `steps` steps of `version` in `mode` and speed
     /// class `class`: its cells' state, or the prior of a cell not yet made. Reads only.
     pub fn served(

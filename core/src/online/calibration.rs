@@ -44,7 +44,7 @@ impl ScaleTracker {
         level: f64,
         rate: f64,
         (min_scale, max_scale): (f64, f64),
-    ) -> bool {
+    ) {
         let (lo, hi) = (min_scale.ln(), max_scale.ln());
         let score = if fitted > 0.0 && d.is_finite() {
             (d / fitted).ln().clamp(lo, hi)
@@ -53,13 +53,11 @@ impl ScaleTracker {
         } else {
             lo
         };
-        let inside = d <= fitted * served_scale;
         let miss = if score > served_scale.ln() { 1.0 } else { 0.0 };
         // Steps are at most 1 (validated), so clipping the iterate one unit past the score's
         // bounds never binds for a tracker fed only by this update; it bounds a state read
         // from a file.
         self.log_scale = (self.log_scale + rate * (miss - (1.0 - level))).clamp(lo - 1.0, hi + 1.0);
-        inside
     }
 }
 
@@ -89,7 +87,8 @@ mod tests {
             let d = distances(spread, 20_000);
             for (i, &d) in d.iter().enumerate() {
                 let served = t.scale();
-                let hit = t.update(d, 2.0, served, 0.865, 0.05, (0.25, 4.0));
+                let hit = d <= 2.0 * served;
+                t.update(d, 2.0, served, 0.865, 0.05, (0.25, 4.0));
                 if i >= 10_000 && hit {
                     inside += 1;
                 }

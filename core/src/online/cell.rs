@@ -74,7 +74,7 @@ impl Cell {
     pub fn update_scales(&mut self, o: &Outcome, cfg: &OnlineConfig) {
         let bounds = (cfg.min_scale, cfg.max_scale);
         for (i, level) in cfg.levels().into_iter().enumerate() {
-            let hit = self.regions[i].update(
+            self.regions[i].update(
                 o.distance,
                 o.fitted[i],
                 o.scale[i],
@@ -82,7 +82,7 @@ impl Cell {
                 cfg.scale_step(self.outcomes),
                 bounds,
             );
-            self.inside[i] += u64::from(hit);
+            self.inside[i] += u64::from(o.inside(i));
         }
         self.outcomes += 1;
     }

@@ -6,6 +6,7 @@
 //! reads only that scope: a client sending fabricated poses moves its own regions and mean,
 //! nobody else's. The book's bounds (scopes, versions, cells) cap what a client can allocate.
 
+pub mod metrics;
 pub mod settings;
 
 use std::collections::HashMap;
@@ -67,10 +68,6 @@ impl Online {
     /// (every update writes plain numbers), so the lock is taken back rather than poisoned.
     pub fn book(&self) -> MutexGuard<'_, OnlineBook> {
         self.book.lock().unwrap_or_else(|e| e.into_inner())
-    }
-
-    pub fn config(&self) -> OnlineConfig {
-        *self.book().config()
     }
 
     /// What `scope` serves for each of `asks`: (class, steps) of predictions of `version` in

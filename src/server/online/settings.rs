@@ -9,6 +9,8 @@ use serde::{Deserialize, Serialize};
 use tpose_config::{Error, Result, check};
 use tpose_core::online::OnlineConfig;
 
+use crate::server::auth::Tokens;
+
 /// Scopes of online state held at most by default: the least recently used is evicted.
 pub const DEFAULT_MAX_SCOPES: usize = 1024;
 
@@ -43,8 +45,9 @@ impl Default for OnlineSettings {
 }
 
 impl OnlineSettings {
-    /// Checks every value; the error names the key.
-    pub fn validate(&self) -> Result<()> {
+    /// Checks every value, and that the sites name configured clients (with authentication on,
+    /// `tokens`); the error names the key.
+    pub fn validate(&self, tokens: &Tokens) -> Result<()> {
         self.learning
             .check()
             .map_err(|(field, why)| Error::invalid(format!("online.learning.{field}"), why))?;
@@ -86,6 +89,12 @@ impl OnlineSettings {
                 ));
             }
             for c in clients {
+                if !tokens.is_empty() && !tokens.knows(c) {
+                    return Err(Error::invalid(
+                        "online.sites",
+                        format!("names `{c}`, which is no configured client"),
+                    ));
+                }
                 if let Some(other) = seen.insert(c, site) {
                     return Err(Error::invalid(
                         "online.sites",

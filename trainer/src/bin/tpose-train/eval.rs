@@ -208,7 +208,6 @@ pub fn run_eval(a: &EvalArgs) -> Result<()> {
 
 /// `eval --online`: the replay of [`tpose_core::online::replay`].
 fn run_online(a: &EvalArgs, load_opts: &LoadOptions) -> Result<()> {
-    use sha2::Digest;
     use tpose_core::online::OnlineConfig;
     use tpose_core::online::replay::{ReplayOptions, replay};
     let path = PathBuf::from(&a.predictor);
@@ -216,11 +215,7 @@ fn run_online(a: &EvalArgs, load_opts: &LoadOptions) -> Result<()> {
         path: path.clone(),
         source: e,
     })?;
-    let version: String = sha2::Sha256::digest(&bytes)
-        .iter()
-        .take(6)
-        .map(|b| format!("{b:02x}"))
-        .collect();
+    let version = tpose_core::model::version_of(&bytes);
     let model = tpose_core::predictor::LstmPredictor::load(&path)?;
     let meta = model.meta();
     let load_opts = LoadOptions {
