@@ -8,11 +8,8 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use tokio::sync::mpsc;
-use tokio_stream::wrappers::ReceiverStream;
-use tonic::Request;
-
-use tpose_api::{self as api, predictor_client::PredictorClient, track_result::Result as R};
+use tpose_client::api::{self, track_result::Result as R};
+use tpose_client::{ClientConfig, Tracker};
 use tpose_core::pose::Pose;
 
 /// What load to offer.
@@ -98,7 +95,8 @@ const REWARM_POSES: usize = 40;
 /// One stream: `people` tracks from `tracks[first..]`, each replaced by the next unused track
 /// when it ends (and named as ended), a frame per period, starting after `phase`. With
 /// `spec.reconnect`, a stream that fails is opened again and its first frame re-warms every
-/// track with its recent poses, as a robot client does after a replica is lost.
+/// track with its recent poses (the client library's [`Tracker`]), as a robot client does after
+/// a replica is lost.
 async fn one_stream(
     spec: Arc<LoadSpec>,
     tracks: Arc<Vec<Vec<Pose>>>,
@@ -118,136 +116,80 @@ async fn one_stream(
         t.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         t
     });
+    let config = ClientConfig {
+        token: spec.token.clone(),
+        session_key: Some(format!("load-{first}")),
+        ..ClientConfig::new(spec.addr.clone())
+    };
+    let mut tracker = Tracker::new(config, stream_options(&spec), REWARM_POSES);
     let mut k = 0usize;
-    let mut rewarm = false;
-    'connection: while Instant::now() < end {
-        let Ok(mut client) = PredictorClient::connect(spec.addr.clone()).await else {
+    while Instant::now() < end {
+        // Connected before the clock starts: a frame's latency is the server's, not a handshake.
+        if tracker.connect().await.is_err() {
             if spec.reconnect {
                 tokio::time::sleep(Duration::from_millis(100)).await;
                 continue;
             }
             out.failed = true;
             return out;
-        };
-        let (tx, rx) = mpsc::channel(2);
-        let mut unstarted = Some(rx);
-        let mut inbound = None;
-        while Instant::now() < end {
-            if let Some(t) = tick.as_mut() {
-                t.tick().await;
-            }
-            let mut frame = next_frame(&spec, &tracks, &mut slots, k);
-            // A new stream: the options again, and each track's recent poses.
-            let rewarmed = std::mem::take(&mut rewarm);
-            if rewarmed {
-                frame.options = first_options(&spec);
-                for (o, s) in frame.poses.iter_mut().zip(&slots) {
-                    let Some(t) = tracks.get(s.0) else { continue };
-                    let now = s.1.saturating_sub(1);
-                    o.history = t[now.saturating_sub(REWARM_POSES)..now]
-                        .iter()
-                        .map(|p| api::TimedPose {
-                            t: p.t,
-                            x: p.x,
-                            y: p.y,
-                            yaw: Some(p.yaw),
-                        })
-                        .collect();
-                }
-                // The replayed times of a slot restart with each track; the stamps go on.
-                for o in frame.poses.iter_mut() {
-                    let shift = frame.stamp - spec.dt * o.history.len() as f64;
-                    for (j, h) in o.history.iter_mut().enumerate() {
-                        h.t = shift + spec.dt * j as f64;
-                    }
-                }
-            }
-            let long_history: Vec<bool> =
-                frame.poses.iter().map(|o| o.history.len() >= 3).collect();
-            let sent = Instant::now();
-            let failed = 'frame: {
-                if tx.send(frame).await.is_err() {
-                    break 'frame true;
-                }
-                // The call starts after its first frame is queued: some servers (grpcio) send
-                // the response headers only with the first answer.
-                if let Some(rx) = unstarted.take() {
-                    let mut req = Request::new(ReceiverStream::new(rx));
-                    if let Ok(key) = format!("load-{first}").parse() {
-                        req.metadata_mut().insert("x-session-key", key);
-                    }
-                    if let Some(Ok(v)) = spec.token.as_ref().map(|t| format!("Bearer {t}").parse())
-                    {
-                        req.metadata_mut().insert("authorization", v);
-                    }
-                    match client.track(req).await {
-                        Ok(r) => inbound = Some(r.into_inner()),
-                        Err(_) => break 'frame true,
-                    }
-                }
-                let Some(stream) = inbound.as_mut() else {
-                    break 'frame true;
-                };
-                match stream.message().await {
-                    Ok(Some(r)) => {
-                        out.latencies_ms.push(sent.elapsed().as_secs_f64() * 1e3);
-                        for (i, t) in r.results.iter().enumerate() {
-                            match &t.result {
-                                Some(R::Prediction(_)) => out.predictions += 1,
-                                Some(R::Error(e))
-                                    if e.code == api::error::Code::WarmingUp as i32 =>
-                                {
-                                    // Re-warmed with its recent poses, a track predicts at once.
-                                    if rewarmed && long_history.get(i).copied().unwrap_or(false) {
-                                        out.tracks_lost += 1;
-                                    }
-                                }
-                                _ => out.track_errors += 1,
+        }
+        if let Some(t) = tick.as_mut() {
+            t.tick().await;
+        }
+        let frame = next_frame(&tracks, &mut slots, k, spec.dt);
+        k += 1;
+        let sent = Instant::now();
+        match tracker.send(frame).await {
+            Ok(a) => {
+                out.latencies_ms.push(sent.elapsed().as_secs_f64() * 1e3);
+                let rewarmed = a.new_stream && k > 1;
+                for (i, t) in a.response.results.iter().enumerate() {
+                    match &t.result {
+                        Some(R::Prediction(_)) => out.predictions += 1,
+                        Some(R::Error(e)) if e.code == api::error::Code::WarmingUp as i32 => {
+                            // Re-warmed with its recent poses, a track predicts at once.
+                            if rewarmed && a.history.get(i).is_some_and(|&h| h >= 3) {
+                                out.tracks_lost += 1;
                             }
                         }
-                        false
+                        _ => out.track_errors += 1,
                     }
-                    _ => true,
                 }
-            };
-            k += 1;
-            if failed {
-                if spec.reconnect && Instant::now() < end {
-                    out.reconnects += 1;
-                    rewarm = true;
-                    tokio::time::sleep(Duration::from_millis(100)).await;
-                    continue 'connection;
-                }
+            }
+            Err(_) if spec.reconnect && Instant::now() < end => {
+                out.reconnects += 1;
+                tokio::time::sleep(Duration::from_millis(100)).await;
+            }
+            Err(_) => {
                 out.failed = true;
                 return out;
             }
         }
-        if spec.hold_s > 0.0 {
-            tokio::time::sleep(Duration::from_secs_f64(spec.hold_s)).await;
-        }
-        drop(inbound);
-        break;
     }
+    if spec.hold_s > 0.0 {
+        tokio::time::sleep(Duration::from_secs_f64(spec.hold_s)).await;
+    }
+    drop(tracker);
     out
 }
 
-/// The options a stream's first frame carries.
-fn first_options(spec: &LoadSpec) -> Option<api::PredictionOptions> {
-    Some(api::PredictionOptions {
+/// The options each stream's first frame carries.
+fn stream_options(spec: &LoadSpec) -> api::PredictionOptions {
+    api::PredictionOptions {
         horizon_steps: Some(spec.horizon_steps),
         samples: Some(spec.samples),
         seed: Some(1),
         ..Default::default()
-    })
+    }
 }
 
 /// The next frame of a stream: one pose per slot; a slot whose track ended takes the next
 /// unused track (and the ended id is named).
 fn next_frame(
-    spec: &LoadSpec,
     tracks: &[Vec<Pose>],
     slots: &mut [(usize, usize, usize)],
     k: usize,
+    dt: f64,
 ) -> api::TrackRequest {
     let m = slots.len();
     let n = tracks.len().max(1);
@@ -273,8 +215,8 @@ fn next_frame(
         });
     }
     api::TrackRequest {
-        options: if k == 0 { first_options(spec) } else { None },
-        stamp: spec.dt * k as f64,
+        options: None,
+        stamp: dt * k as f64,
         poses,
         ended_track_ids: ended,
         frame_id: k.to_string(),

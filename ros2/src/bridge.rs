@@ -24,7 +24,6 @@ use crate::msg::RosType;
 use crate::msg::input::{People, TrackedPersons};
 use crate::msg::output::{MarkerArray, PredictedObjects, PredictedPoses};
 use crate::session::{InputFrame, Session, prediction_options};
-use crate::stream::TrackStream;
 use crate::{Error, Result};
 
 /// Tracker messages waiting for the server, at most.
@@ -169,37 +168,27 @@ where
     Fut: std::future::Future<Output = ()>,
 {
     let options = prediction_options(&cfg.options, cfg.samples_as_paths);
-    let mut session = Session::new(cfg.rewarm_poses);
-    let mut stream: Option<TrackStream> = None;
+    let mut session = Session::new();
+    let mut tracker = tpose_client::Tracker::new(cfg.client()?, options.clone(), cfg.rewarm_poses);
     while let Some(frame) = rx.recv().await {
-        if stream.is_none() {
-            match TrackStream::open(cfg).await {
-                Ok(s) => stream = Some(s),
-                Err(e) => {
-                    counters.failed.fetch_add(1, Ordering::Relaxed);
-                    tracing::warn!(error = %e, "the server cannot be reached; the frame is dropped");
-                    tokio::time::sleep(std::time::Duration::from_secs_f64(cfg.reconnect_s)).await;
-                    continue;
-                }
-            }
-        }
-        let Some(s) = stream.as_mut() else { continue };
-        let req = session.request(&frame, &options);
-        match s.call(req).await {
+        match tracker.send(session.request(&frame, &options)).await {
             Ok(answer) => {
+                let answer = answer.response;
                 counters.answered.fetch_add(1, Ordering::Relaxed);
-                session.answered(&answer);
                 if let Some(e) = &answer.frame_error {
                     tracing::warn!(code = e.code, message = %e.message, "the server refused a frame");
                 }
                 publish(outputs(&frame, &answer, cfg.samples_as_paths)).await;
             }
+            Err(e @ tpose_client::Error::Connect { .. }) => {
+                counters.failed.fetch_add(1, Ordering::Relaxed);
+                tracing::warn!(error = %e, "the server cannot be reached; the frame is dropped");
+                tokio::time::sleep(std::time::Duration::from_secs_f64(cfg.reconnect_s)).await;
+            }
             Err(e) => {
                 counters.failed.fetch_add(1, Ordering::Relaxed);
                 counters.reconnects.fetch_add(1, Ordering::Relaxed);
                 tracing::warn!(error = %e, "the stream broke; its tracks re-warm on the next one");
-                stream = None;
-                session.reconnected();
             }
         }
     }

@@ -104,6 +104,19 @@ impl BridgeConfig {
         Ok(LOADER.load(file, overrides)?)
     }
 
+    /// The client library's configuration: the server, TLS, the token and the robot's name as
+    /// the session key.
+    pub fn client(&self) -> Result<tpose_client::ClientConfig> {
+        Ok(tpose_client::ClientConfig {
+            server: self.server.clone(),
+            tls_ca: self.tls_ca.clone(),
+            tls_domain: self.tls_domain.clone(),
+            token: self.bearer()?,
+            session_key: Some(self.robot.clone()),
+            ..tpose_client::ClientConfig::default()
+        })
+    }
+
     /// The bearer token, from `token` or `token_file` (trimmed).
     pub fn bearer(&self) -> Result<Option<String>> {
         match (&self.token, &self.token_file) {

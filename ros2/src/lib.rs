@@ -3,12 +3,12 @@
 //! with ROS 2's own type names and topic mangling.
 //!
 //! Data flow, one way: tracker message ([`msg::input`]) → [`session`] (a `Track` frame; ended
-//! tracks; re-warm rings) → [`stream`] (the server) → [`answer`] (PredictedObjects,
+//! tracks) → `tpose_client::Tracker` (the server; reconnects, re-warm rings) → [`answer`] (PredictedObjects,
 //! PredictedPoses, MarkerArray: [`msg::output`]) → publishers ([`bridge`], feature `dds`) or a
 //! bag ([`bag`], [`replay`]).
 //!
 //! - [`config`]: typed configuration, layered as the server's (feature `client`, with
-//!   [`stream`] and [`replay`]: the gRPC side; without it, messages and bags only, what the
+//!   [`replay`]: the gRPC side; without it, messages and bags only, what the
 //!   trainer reads robot bags with); [`options`]: the prediction options of every frame.
 //! - [`names`]: ROS 2 topic names and their DDS mangling.
 
@@ -26,8 +26,6 @@ pub mod options;
 #[cfg(feature = "client")]
 pub mod replay;
 pub mod session;
-#[cfg(feature = "client")]
-pub mod stream;
 
 /// What can go wrong, by where.
 #[derive(Debug, thiserror::Error)]
@@ -36,6 +34,10 @@ pub enum Error {
     #[cfg(feature = "client")]
     #[error(transparent)]
     Settings(#[from] tpose_config::Error),
+    /// The stream to the server (`tpose-client`'s error).
+    #[cfg(feature = "client")]
+    #[error("server: {0}")]
+    Client(#[from] tpose_client::Error),
     #[error("configuration: {0}")]
     Config(String),
     #[error("DDS: {0}")]

@@ -8,7 +8,6 @@ use crate::answer::outputs;
 use crate::bag::{OutputTopics, PredictionsBag, read_frames};
 use crate::config::BridgeConfig;
 use crate::session::{Session, prediction_options};
-use crate::stream::TrackStream;
 
 /// What a replay did.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
@@ -33,14 +32,17 @@ pub async fn replay(
         markers: cfg.markers_topic.clone(),
     };
     let options = prediction_options(&cfg.options, cfg.samples_as_paths);
-    let mut session = Session::new(cfg.rewarm_poses);
-    let mut stream = TrackStream::open(cfg).await?;
+    let mut session = Session::new();
+    let mut tracker = tpose_client::Tracker::new(cfg.client()?, options.clone(), cfg.rewarm_poses);
+    tracker.connect().await?;
     let mut bag = PredictionsBag::create(output)?;
     let mut report = ReplayReport::default();
     for f in &frames {
         bag.write_raw(topic, &f.type_name, f.log_time, &f.data)?;
-        let answer = stream.call(session.request(&f.frame, &options)).await?;
-        session.answered(&answer);
+        let answer = tracker
+            .send(session.request(&f.frame, &options))
+            .await?
+            .response;
         report.frames += 1;
         report.frame_errors += usize::from(answer.frame_error.is_some());
         for r in &answer.results {

@@ -18,7 +18,6 @@ use tpose_ros2::bag::read_frames;
 use tpose_ros2::config::{BridgeConfig, Options, Validate};
 use tpose_ros2::replay::replay;
 use tpose_ros2::session::{Session, prediction_options};
-use tpose_ros2::stream::TrackStream;
 use tpose_testkit::{python_venv, repo_root};
 
 fn py(args: &[&std::ffi::OsStr]) {
@@ -149,8 +148,11 @@ async fn a_bag_replays_into_a_predictions_bag_that_mcap_ros2_reads_back() {
 
     // The server's own answers to the same frames, on a stream of the test's own.
     let frames = read_frames(&input, "/tracked_persons", true).unwrap();
-    let mut stream = TrackStream::open(&bridge).await.unwrap();
-    let mut session = Session::new(bridge.rewarm_poses);
+    let mut stream = tpose_client::Client::connect(&bridge.client().unwrap())
+        .await
+        .unwrap()
+        .track();
+    let mut session = Session::new();
     let options = prediction_options(&bridge.options, false);
     let mut want: BTreeMap<String, Vec<Vec<(f64, f64)>>> = BTreeMap::new();
     for f in &frames {

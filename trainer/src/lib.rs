@@ -27,7 +27,7 @@ pub use average::WeightAverage;
 pub use balance::SceneBalance;
 pub use batch::batch_inputs;
 pub use checkpoint::Checkpoint;
-pub use config::TrainConfig;
+pub use config::{DEFAULTS, TrainConfig};
 pub use loss::{sequence_loss, step_loss};
 pub use net::TPoseNet;
 pub use validate::{

@@ -7,7 +7,6 @@ use clap::Args;
 use tpose_core::data::site::{self, SitePart, load_sites};
 use tpose_core::data::split::{Part, split_by_person};
 use tpose_core::data::{LoadOptions, load};
-use tpose_core::features::{PositionMode, Variant};
 use tpose_core::model::export_onnx;
 use tpose_core::{Result, data_root};
 use tpose_train::data::{DataFormat, LogPart, load_all, load_hours};
@@ -53,12 +52,6 @@ pub struct TrainArgs {
     /// Share of persons held out for validation when no --val is given.
     #[arg(long, default_value_t = 0.2)]
     val_fraction: f64,
-    /// 2d | pose | tpose.
-    #[arg(long, default_value = "pose", value_parser = Variant::parse)]
-    variant: Variant,
-    /// relative | absolute.
-    #[arg(long, default_value = "relative", value_parser = PositionMode::parse)]
-    position_mode: PositionMode,
     /// Resampling step in seconds (default: the format's native step).
     #[arg(long)]
     dt: Option<f64>,
@@ -68,92 +61,9 @@ pub struct TrainArgs {
     /// The site's local time minus UTC, in hours (ATC, Osaka: 9); used by tpose.
     #[arg(long, default_value_t = 0.0)]
     utc_offset_hours: f64,
-    #[arg(long, default_value_t = 3)]
-    layers: usize,
-    #[arg(long, default_value_t = 128)]
-    hidden: usize,
-    /// Phase 1 epochs (fixed length).
-    #[arg(long, default_value_t = 20)]
-    epochs: usize,
-    /// Phase 2 epochs (variable lengths in [min-len, seq-len]).
-    #[arg(long, default_value_t = 10)]
-    epochs2: usize,
-    /// Phase 1 learning rate (the paper's 0.005 was unstable here; see the model cards).
-    #[arg(long, default_value_t = 0.001)]
-    lr: f64,
-    /// Phase 2 learning rate (the paper: 0.003).
-    #[arg(long, default_value_t = 0.0006)]
-    lr2: f64,
-    #[arg(long, default_value_t = 0.98)]
-    lr_decay: f64,
-    #[arg(long, default_value_t = 128)]
-    batch: usize,
-    #[arg(long, default_value_t = 20)]
-    seq_len: usize,
-    #[arg(long, default_value_t = 8)]
-    min_len: usize,
-    /// λ of the L2 term on the weights (RMSprop weight decay).
-    #[arg(long, default_value_t = 0.005)]
-    weight_decay: f64,
-    /// Steps between the starts of training slices.
-    #[arg(long, default_value_t = 1)]
-    stride: usize,
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
-    /// Epochs without a better validation ADE before stopping.
-    #[arg(long, default_value_t = 6)]
-    patience: usize,
-    #[arg(long, default_value_t = 8)]
-    val_obs: usize,
-    #[arg(long, default_value_t = 12)]
-    val_pred: usize,
-    /// At most this many validation windows per epoch (0: all).
-    #[arg(long, default_value_t = 3000)]
-    val_windows: usize,
-    /// Rotate each training slice by a random angle about its first pose (augmentation).
-    #[arg(long)]
-    rotate: bool,
-    /// Mirror each training slice with probability ½ (augmentation).
-    #[arg(long)]
-    mirror: bool,
-    /// Run each training slice backwards in time with probability ½ (augmentation).
-    #[arg(long)]
-    reverse: bool,
-    /// Walk each training slice faster or slower by a factor log-uniform in [1/(1+S), 1+S].
-    #[arg(long, default_value_t = 0.0)]
-    speed_jitter: f64,
-    /// Add Gaussian position noise, σ uniform in [0, S] m per slice (headings re-derived).
-    #[arg(long, default_value_t = 0.0)]
-    position_noise: f64,
-    /// Each training scene's (file's) share of an epoch ∝ its slice count to this power:
-    /// 1 every slice once, 0 every scene alike.
-    #[arg(long, default_value_t = 1.0)]
-    scene_balance: f64,
-    /// Slices per epoch, drawn by the scene balance (0: every slice once).
-    #[arg(long, default_value_t = 0)]
-    epoch_slices: usize,
-    /// Base of the model's correction: the mean of the last K displacements (1: constant
-    /// velocity; more for data whose positions jitter, e.g. 6 for L-CAS).
-    #[arg(long, default_value_t = 1)]
-    base_window: usize,
-    /// Jitter gate on the base window: use its mean only for histories whose successive
-    /// changes of displacement correlate below R (jitter anticorrelates them; e.g. -0.1).
-    #[arg(long, allow_hyphen_values = true, value_name = "R")]
-    base_gate: Option<f64>,
-    /// Normalise (dx, dy, qz, qw) with the statistics of the training set turned every way.
-    #[arg(long)]
-    isotropic_norm: bool,
-    /// Rollout training: score the last N positions of every slice predicted from the model's
-    /// own predictions, as the server rolls out (0: teacher forcing only, the paper's).
-    #[arg(long, default_value_t = 0)]
-    rollout_steps: usize,
-    /// Weight of the rollout's mean distance (m) in the loss.
-    #[arg(long, default_value_t = 10.0)]
-    rollout_weight: f64,
-    /// Validate, stop early on and export a moving average of the weights with this decay per
-    /// batch (e.g. 0.99; 0: the weights as trained, the paper's).
-    #[arg(long, default_value_t = 0.0)]
-    weight_average: f64,
+    /// The model and how it learns (tpose_train::TrainConfig, whose defaults these are).
+    #[command(flatten)]
+    model: TrainConfig,
     /// Where to write the model.
     #[arg(long)]
     out: PathBuf,
@@ -275,40 +185,8 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
         &root,
     )?;
     let mut cfg = TrainConfig {
-        variant: a.variant,
-        position_mode: a.position_mode,
         utc_offset_s: (a.utc_offset_hours * 3600.0).round() as i32,
-        layers: a.layers,
-        hidden: a.hidden,
-        batch: a.batch,
-        epochs: a.epochs,
-        lr: a.lr,
-        epochs2: a.epochs2,
-        lr2: a.lr2,
-        lr_decay: a.lr_decay,
-        seq_len: a.seq_len,
-        min_len: a.min_len,
-        weight_decay: a.weight_decay,
-        stride: a.stride,
-        seed: a.seed,
-        patience: a.patience,
-        val_obs: a.val_obs,
-        val_pred: a.val_pred,
-        val_windows: a.val_windows,
-        rotate: a.rotate,
-        mirror: a.mirror,
-        reverse: a.reverse,
-        speed_jitter: a.speed_jitter,
-        position_noise: a.position_noise,
-        scene_balance: a.scene_balance,
-        epoch_slices: a.epoch_slices,
-        base_window: a.base_window,
-        base_gate: a.base_gate,
-        isotropic_norm: a.isotropic_norm,
-        rollout_steps: a.rollout_steps,
-        rollout_weight: a.rollout_weight,
-        weight_average: a.weight_average,
-        ..TrainConfig::default()
+        ..a.model.clone()
     };
     // Fine-tuning: the init model's architecture and features, its normalisation kept (its
     // weights were trained on inputs scaled so) unless --refit-norm.
@@ -409,4 +287,43 @@ pub fn run_train(a: &TrainArgs) -> Result<()> {
     });
     println!("{}", json(&summary)?);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser, Debug)]
+    struct Cli {
+        #[command(flatten)]
+        train: TrainArgs,
+    }
+
+    #[test]
+    fn the_flags_default_to_the_configs_defaults_and_set_its_fields() {
+        let parse = |extra: &[&str]| {
+            let args = [&["tpose-train", "--data", "d", "--out", "m.onnx"], extra].concat();
+            Cli::try_parse_from(args).map(|c| c.train.model)
+        };
+        assert_eq!(parse(&[]).ok(), Some(TrainConfig::default()));
+        let set = parse(&[
+            "--variant",
+            "tpose",
+            "--base-gate",
+            "-0.1",
+            "--rotate",
+            "--lr2",
+            "0.01",
+        ]);
+        let want = TrainConfig {
+            variant: tpose_core::features::Variant::TPose,
+            base_gate: Some(-0.1),
+            rotate: true,
+            lr2: 0.01,
+            ..TrainConfig::default()
+        };
+        assert_eq!(set.ok(), Some(want));
+        assert!(parse(&["--variant", "3d"]).is_err());
+    }
 }
