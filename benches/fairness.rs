@@ -66,7 +66,8 @@ fn spec(
         horizon_steps: 12,
         dt: 0.4,
         hold_s: 0.0,
-        token: Some(token.to_string()),
+        clients: 1,
+        tokens: vec![token.to_string()],
         reconnect: false,
     }
 }

@@ -108,7 +108,8 @@ async fn main() {
         horizon_steps: 12,
         dt: 0.4,
         hold_s: 0.0,
-        token: None,
+        clients: 1,
+        tokens: Vec::new(),
         reconnect: false,
     };
     let one = run(spec(1, 1, 0.0, 4.0), tracks.clone()).await;

@@ -342,3 +342,62 @@ async fn the_binary_takes_tokens_from_the_environment_and_requires_one() {
         tonic::Code::Ok
     );
 }
+
+/// A fleet as the load generator offers it: streams spread over clients, each client sending
+/// its own token (`tpose-load --clients N --tokens-file FILE`). Every client is served as
+/// itself, none refused, and the server counts each one's frames.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_fleet_of_clients_each_with_its_own_token_is_served_as_itself() {
+    let names = ["robot-0", "robot-1", "robot-2"];
+    let tokens: Vec<String> = names.iter().map(|n| format!("{n}-secret")).collect();
+    let mut cfg = config();
+    cfg.auth.clients = names
+        .iter()
+        .zip(&tokens)
+        .map(|(n, t)| ClientToken {
+            name: (*n).into(),
+            sha256: sha256_hex(t),
+        })
+        .collect();
+    let server = start(cfg).await;
+    let _ = server.client().await;
+    let root = tpose_testkit::data_root().join("eth-ucy");
+    let tracks = tpose_load::replay_tracks(&[root.join("zara1/test")], 20).unwrap();
+    let spec = tpose_load::LoadSpec {
+        addr: server.addr.clone(),
+        streams: 6,
+        tracks_per_stream: 2,
+        rate_hz: 5.0,
+        seconds: 2.0,
+        samples: 4,
+        horizon_steps: 6,
+        dt: 0.4,
+        hold_s: 0.0,
+        clients: names.len(),
+        tokens,
+        reconnect: false,
+    };
+    let r = tpose_load::run(spec, std::sync::Arc::new(tracks)).await;
+    assert_eq!((r.stream_errors, r.track_errors), (0, 0), "{r:?}");
+    assert_eq!(r.clients, 3);
+    assert!(r.frames >= 6 * 8, "{r:?}");
+    let text = server.state.metrics.render();
+    for n in names {
+        // Two streams each, so each client's frames are about a third of them.
+        let frames: f64 = text
+            .lines()
+            .find(|l| {
+                l.starts_with("tpose_client_frames_total") && l.contains(&format!("client=\"{n}\""))
+            })
+            .and_then(|l| l.rsplit(' ').next())
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("no frames of {n}:\n{text}"));
+        assert!(
+            frames >= r.frames as f64 / 6.0,
+            "{n}: {frames} of {}",
+            r.frames
+        );
+    }
+    assert!(!text.contains("client=\"anonymous\""), "{text}");
+    server.stop().await;
+}

@@ -29,8 +29,11 @@ pub struct LoadSpec {
     /// Keep every stream (and so its tracks) open this long after the load (s): for measuring
     /// the memory of idle tracks.
     pub hold_s: f64,
-    /// A bearer token to send (`authorization: bearer …`), for servers with `[auth]`.
-    pub token: Option<String>,
+    /// Clients (identities) the streams are spread over, stream `s` being client `s % clients`'s.
+    pub clients: usize,
+    /// Client `i`'s bearer token (`authorization: bearer …`) is `tokens[i]`, for servers with
+    /// `[auth]`; one token: every client's; none: anonymous.
+    pub tokens: Vec<String>,
     /// Open a failed stream again and re-warm its tracks, instead of counting it failed.
     pub reconnect: bool,
 }
@@ -38,6 +41,7 @@ pub struct LoadSpec {
 /// What the load achieved.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct LoadReport {
+    pub clients: usize,
     pub streams: usize,
     pub tracks: usize,
     pub offered_frames_per_s: f64,
@@ -116,9 +120,15 @@ async fn one_stream(
         t.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         t
     });
+    let client = (first / m.max(1)) % spec.clients.max(1);
+    let token = match spec.tokens.as_slice() {
+        [] => None,
+        [one] => Some(one.clone()),
+        many => many.get(client).cloned(),
+    };
     let config = ClientConfig {
-        token: spec.token.clone(),
-        session_key: Some(format!("load-{first}")),
+        token,
+        session_key: Some(format!("load-{client}-{first}")),
         ..ClientConfig::new(spec.addr.clone())
     };
     let mut tracker = Tracker::new(config, stream_options(&spec), REWARM_POSES);
@@ -247,6 +257,7 @@ pub async fn run(spec: LoadSpec, tracks: Arc<Vec<Vec<Pose>>>) -> LoadReport {
         .collect();
     let mut lat = Vec::new();
     let mut report = LoadReport {
+        clients: spec.clients.clamp(1, spec.streams.max(1)),
         streams: spec.streams,
         tracks: spec.streams * spec.tracks_per_stream,
         offered_frames_per_s: spec.streams as f64 * spec.rate_hz,

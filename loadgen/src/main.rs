@@ -4,6 +4,7 @@
 //!
 //!   tpose-load --addr http://127.0.0.1:50051 --streams 20 --tracks 10 --rate 2.5 --seconds 10
 //!   tpose-load --levels 50,100,200,300 --tracks 10 --rate 2.5
+//!   tpose-load --clients 400 --tokens-file tokens.txt --streams 400 --tracks 5 --rate 2.5
 
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -50,13 +51,39 @@ struct Cli {
     /// A label for the rows (e.g. the server's name).
     #[arg(long, default_value = "")]
     label: String,
-    /// Bearer token for a server with `[auth]` (also `$TPOSE_LOAD_TOKEN`).
-    #[arg(long, env = "TPOSE_LOAD_TOKEN")]
+    /// Bearer token for a server with `[auth]` (also `$TPOSE_LOAD_TOKEN`), every client's.
+    #[arg(long, env = "TPOSE_LOAD_TOKEN", conflicts_with = "tokens_file")]
     token: Option<String>,
+    /// Clients (identities) the streams are spread over: stream s is client s mod N's (a
+    /// fleet: one client per robot).
+    #[arg(long, default_value_t = 1)]
+    clients: usize,
+    /// Client i sends the token on line i of this file (at least --clients lines).
+    #[arg(long, value_name = "FILE")]
+    tokens_file: Option<std::path::PathBuf>,
     /// Open a stream that fails again and re-warm its tracks (reported as reconnects, and
     /// tracks_lost: re-warmed tracks that still answered WARMING_UP).
     #[arg(long)]
     reconnect: bool,
+}
+
+/// The first `clients` tokens of `file`, one a line (trimmed; blank lines are not tokens).
+fn read_tokens(file: &std::path::Path, clients: usize) -> Result<Vec<String>, String> {
+    let text = std::fs::read_to_string(file).map_err(|e| e.to_string())?;
+    let tokens: Vec<String> = text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .take(clients)
+        .map(String::from)
+        .collect();
+    if tokens.len() < clients {
+        return Err(format!(
+            "{} tokens for {clients} clients (one a line)",
+            tokens.len()
+        ));
+    }
+    Ok(tokens)
 }
 
 fn row(label: &str, r: &LoadReport) -> String {
@@ -81,6 +108,21 @@ async fn main() -> ExitCode {
         eprintln!("error: --tracks ≥ 1, --seconds > 0 and --rate ≥ 0 are needed");
         return ExitCode::from(2);
     }
+    if cli.clients == 0 {
+        eprintln!("error: --clients ≥ 1 is needed");
+        return ExitCode::from(2);
+    }
+    let tokens = match (&cli.token, &cli.tokens_file) {
+        (Some(t), _) => vec![t.clone()],
+        (None, Some(f)) => match read_tokens(f, cli.clients) {
+            Ok(t) => t,
+            Err(e) => {
+                eprintln!("error: --tokens-file {}: {e}", f.display());
+                return ExitCode::from(2);
+            }
+        },
+        (None, None) => Vec::new(),
+    };
     let root = tpose_core::data_root().join("eth-ucy");
     let tracks = match replay_tracks(&[root.join("zara1/test"), root.join("univ/test")], 20) {
         Ok(t) if !t.is_empty() => Arc::new(t),
@@ -119,7 +161,8 @@ async fn main() -> ExitCode {
             horizon_steps: cli.horizon,
             dt: 0.4,
             hold_s: cli.hold,
-            token: cli.token.clone(),
+            clients: cli.clients,
+            tokens: tokens.clone(),
             reconnect: cli.reconnect,
         };
         let r = run(spec, tracks.clone()).await;
