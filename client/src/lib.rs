@@ -60,3 +60,8 @@ pub use stream::TrackStream;
 /// The `tpose.v1` messages.
 pub use tpose_api as api;
 pub use tracker::{Answer, Tracker};
+
+/// The README's examples, compiled as doc tests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;

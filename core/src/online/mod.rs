@@ -93,9 +93,13 @@ impl Default for OnlineConfig {
             level_1sigma: GAUSSIAN2_1SIGMA,
             level_2sigma: GAUSSIAN2_2SIGMA,
             scale_rate: 0.005,
-            scale_rate_start: 0.1,
-            min_scale: 0.25,
-            max_scale: 4.0,
+            // Tuned on the validation parts (`tpose-train eval --online --site-part val` with the
+            // leave-one-out models): 0.25 held ETH/UCY's standing people's 1σ region at 72 %
+            // (they need a scale below it), 4 and a start of 0.1 held L-CAS's 2σ at 54 % (its
+            // errors need 7× the fitted radii, learnt from a few hundred predictions).
+            scale_rate_start: 0.4,
+            min_scale: 0.05,
+            max_scale: 16.0,
             weight_rate: 0.5,
             weight_share: 0.005,
             loss_scale_m: 2.0,

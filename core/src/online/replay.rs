@@ -89,6 +89,19 @@ pub struct CurvePoint {
     pub ade_model: f64,
 }
 
+/// One speed class's outcomes after the warm-up, all steps together.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct ClassScores {
+    /// The model's region class (`RegionCalibration::class_index`).
+    pub class: u8,
+    pub outcomes: u64,
+    pub inside_1sigma: f64,
+    pub inside_2sigma: f64,
+    /// Mean factors served on the fitted 1σ / 2σ radii.
+    pub scale_1sigma: f64,
+    pub scale_2sigma: f64,
+}
+
 /// What a replay measured.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct ReplayReport {
@@ -100,6 +113,8 @@ pub struct ReplayReport {
     pub steps: Vec<StepScores>,
     /// Share of the scored predictions whose whole path lay inside its 2σ regions.
     pub path_inside_2sigma: f64,
+    /// Per speed class (all steps): where a class's regions end up, and with what scale.
+    pub classes: Vec<ClassScores>,
     pub curve: Vec<CurvePoint>,
 }
 
@@ -110,6 +125,7 @@ struct Sums {
     err: [f64; 4],
     area_served: f64,
     area_fitted: f64,
+    scale: [f64; 2],
 }
 
 impl Sums {
@@ -120,6 +136,9 @@ impl Sums {
         }
         for (s, e) in self.err.iter_mut().zip(o.errors) {
             *s += e;
+        }
+        for (s, x) in self.scale.iter_mut().zip(o.scale) {
+            *s += x;
         }
         let f = o.fitted[1];
         self.area_fitted += o.unit_area * f * f;
@@ -189,6 +208,7 @@ pub fn replay(
     events.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     let mut live: HashMap<usize, Live> = HashMap::new();
     let (mut steps, mut all) = (vec![Sums::default(); o.horizon], Sums::default());
+    let mut classes: std::collections::BTreeMap<u8, Sums> = std::collections::BTreeMap::new();
     let mut stretch = Sums::default();
     let mut curve = Vec::new();
     let mut oracle: Vec<(usize, u8, f64, f64)> = Vec::new();
@@ -251,6 +271,7 @@ pub fn replay(
                     }
                     if counted {
                         all.add(&out);
+                        classes.entry(p.class).or_default().add(&out);
                         if let Some(s) = steps.get_mut(out.step) {
                             s.add(&out);
                         }
@@ -334,6 +355,20 @@ pub fn replay(
             .map(|(h, s)| s.scores(h + 1, oracle_area.get(h).map_or(0.0, |a| a.0)))
             .collect(),
         path_inside_2sigma: whole as f64 / paths.max(1) as f64,
+        classes: classes
+            .iter()
+            .map(|(&class, s)| {
+                let n = s.n.max(1) as f64;
+                ClassScores {
+                    class,
+                    outcomes: s.n,
+                    inside_1sigma: s.inside[0] as f64 / n,
+                    inside_2sigma: s.inside[1] as f64 / n,
+                    scale_1sigma: s.scale[0] / n,
+                    scale_2sigma: s.scale[1] / n,
+                }
+            })
+            .collect(),
         curve,
     })
 }

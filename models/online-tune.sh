@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# How the online correction's scale bounds and first steps were chosen: `tpose-train eval
+# --online` (the server's procedure, offline) on each site's VALIDATION part with its
+# leave-one-out model (models/cross-site.sh), for a few settings of online.learning's
+# scale_rate_start, min_scale and max_scale; never on the test parts.
+#
+# Usage: models/online-tune.sh [CROSS_SITE_OUT]  (default target/cross-site) → models/online/tuning.md
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export TPOSE_DATA="${TPOSE_DATA:-../shared/data}"
+LOO="${1:-target/cross-site}"
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-target}"
+cargo build --release --locked --bin tpose-train
+B="$CARGO_TARGET_DIR/release"
+OUT=models/online/tuning.md
+{
+  echo "# Tuning the online correction on the validation parts"
+  echo
+  echo "Made by \`models/online-tune.sh\`: \`tpose-train eval --online --site S --site-part val\` with"
+  echo "each site's leave-one-out model, after a warm-up of 30 % of the predictions. Shares inside"
+  echo "are pooled and at steps 3 / 5 / 12; areas are the mean 2σ ellipse (m²) served and of the"
+  echo "per-step oracle. Targets 39.3 % and 86.5 %."
+  echo
+  echo "| site (val) | scale_rate_start, min_scale, max_scale | in 1σ % | 1σ at 3 / 5 / 12 | in 2σ % | 2σ at 3 / 5 / 12 | area served / oracle | ADE served ÷ cv |"
+  echo "|---|---|---|---|---|---|---|---|"
+  for site in eth-ucy atc lcas; do
+    for set in "0.1 0.25 4" "0.1 0.05 4" "0.1 0.05 16" "0.3 0.05 16" "0.4 0.05 16"; do
+      read -r start min max <<<"$set"
+      "$B/tpose-train" eval --online --json --site "$site" --site-part val \
+        --predictor "$LOO/loo-$site-files-long.onnx" --online-set "scale_rate_start=$start" \
+        --online-set "min_scale=$min" --online-set "max_scale=$max" 2>/dev/null |
+        python3 models/online_tune_row.py "$site" "$start, $min, $max"
+    done
+  done
+  echo
+  echo "The defaults are the last row's: the only setting that brings every site's val part within"
+  echo "3 points of both targets at every reported step. ETH/UCY's standing people need a 1σ scale"
+  echo "below 0.25 (0.25 held their 1σ region at 72 %), and L-CAS's errors lie far past its fitted radii,"
+  echo "to be learnt from a few hundred predictions; the price is ETH/UCY's 2σ area above the oracle's."
+} > "$OUT"
+echo "wrote $OUT" >&2
