@@ -131,3 +131,57 @@ async fn seeded_answers_are_the_same_in_lockstep_in_a_burst_and_beside_a_twin() 
     }
     s.stop().await;
 }
+
+/// One client's frames in lockstep through the client library (one frame in flight).
+async fn lockstep_as(
+    addr: &str,
+    token: &str,
+    frames: &[api::TrackRequest],
+) -> Vec<api::TrackResponse> {
+    let cfg = tpose_client::ClientConfig {
+        token: Some(token.into()),
+        ..tpose_client::ClientConfig::new(addr)
+    };
+    let mut stream = tpose_client::Client::connect(&cfg).await.unwrap().track();
+    let mut out = Vec::new();
+    for f in frames {
+        out.push(stream.call(f.clone()).await.unwrap());
+    }
+    out
+}
+
+/// Frames of different clients that are ready together roll out in one batch (the batcher
+/// joins another client's batch); a track's answer must not depend on it: two clients sending
+/// the same frames at once each get the answers one of them gets alone, bit for bit.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn seeded_answers_do_not_depend_on_another_clients_frames_beside_them() {
+    use tpose::server::auth::{ClientToken, sha256_hex};
+    let mut cfg = config();
+    cfg.auth.clients = ["a", "b"]
+        .iter()
+        .map(|n| ClientToken {
+            name: (*n).into(),
+            sha256: sha256_hex(&format!("{n}-token")),
+        })
+        .collect();
+    let s = start(cfg).await;
+    let _ = s.client().await;
+    let frames = scene_frames();
+    let alone = answered(&lockstep_as(&s.addr, "a-token", &frames).await);
+    assert!(alone.len() > 100, "{} predictions", alone.len());
+    let (a, b) = tokio::join!(
+        lockstep_as(&s.addr, "a-token", &frames),
+        lockstep_as(&s.addr, "b-token", &frames)
+    );
+    for (name, resps) in [("client a", a), ("client b", b)] {
+        let got = answered(&resps);
+        assert_eq!(got.len(), alone.len(), "{name}");
+        let (common, differ) = compare(&alone, &got);
+        assert!(
+            differ.is_empty(),
+            "beside another client, {name}: {} of {common} differ: {differ:?}",
+            differ.len()
+        );
+    }
+    s.stop().await;
+}

@@ -1,11 +1,19 @@
-//! Rollouts of several frames of one client in one batch, as Triton's dynamic batcher does: a
-//! frame that is ready to roll out joins the client's open batch of the same model and options,
-//! if one is waiting for a core, or opens one. The batch's first frame (its leader) waits for
-//! the client's turn on a core; whatever joined by then is rolled out with it, one model call
-//! per step instead of one per frame, and each frame takes its tracks' rollouts back. An idle
+//! Rollouts of several frames in one batch, as Triton's dynamic batcher does: a frame that is
+//! ready to roll out joins an open batch of the same model version and options, if one is
+//! waiting for a core, or opens one. The batch's first frame (its leader) waits for its
+//! client's turn on a core; whatever joined by then is rolled out with it, one model call per
+//! step instead of one per frame, and each frame takes its tracks' rollouts back. An idle
 //! server batches nothing (the turn comes at once); many small streams, which would otherwise
-//! pay the per-call cost of the model frame by frame, share it. Every track keeps its own random
-//! stream, so a track's rollout does not depend on the frames beside it.
+//! pay the per-call cost of the model frame by frame, share it: a fleet's robots as much as one
+//! client's streams. Every track keeps its own random stream, so a track's rollout does not
+//! depend on the frames beside it.
+//!
+//! Fairness across clients: the leader's turns charge its client for the whole batch, and the
+//! leader then bills every other client its share (rows in proportion to its tracks), so each
+//! client's account in the fair scheduler is what it would be alone. A frame joins another
+//! client's batch only while the batch stays under [`MAX_SHARED_ROWS`] rows a step and only when
+//! the scheduler would serve the leader's client no later than its own, so that sharing never
+//! makes a frame wait behind a client that the scheduler would put after it.
 
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 
@@ -16,7 +24,12 @@ use tpose_core::model::{Cores, StepModel};
 use super::schedule::ClientCores;
 use tpose_core::rollout::{RolloutMode, RolloutOptions, TrackRollout, WarmState, rollout_full};
 
-/// What frames must share to be rolled out together.
+/// The most rows a step of a batch holds with frames of more than one client in it: about 100
+/// tracks of 20 samples, so that a frame never waits behind a long batch of another client's (a
+/// worst-case frame exceeds it alone and shares with nobody).
+pub const MAX_SHARED_ROWS: usize = 2048;
+
+/// A frame's client and what frames must share to be rolled out together.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BatchKey {
     pub client: Arc<str>,
@@ -25,6 +38,17 @@ pub struct BatchKey {
     pub version: Arc<str>,
     pub horizon: usize,
     pub mode: RolloutMode,
+}
+
+impl BatchKey {
+    /// Whether a frame of `other` rolls out the same way: the same model version, horizon and
+    /// mode (and so the same trajectories per track, and the same rows per track).
+    fn rolls_with(&self, other: &BatchKey) -> bool {
+        self.model == other.model
+            && self.version == other.version
+            && self.horizon == other.horizon
+            && self.mode == other.mode
+    }
 }
 
 /// The open batches (a few: one per client, model and options waiting for a core).
@@ -43,6 +67,8 @@ struct Batch {
 struct Inner {
     warm: Vec<WarmState>,
     seeds: Vec<u64>,
+    /// Each frame's client and tracks, the leader's first: who is billed for what.
+    members: Vec<(Arc<str>, usize)>,
     /// The rollouts, one per track in the order they joined; each frame takes its own.
     result: Option<std::result::Result<Vec<Option<TrackRollout>>, Failed>>,
 }
@@ -92,15 +118,27 @@ impl Batcher {
         o: &RolloutOptions,
     ) -> Result<Vec<TrackRollout>> {
         let n = warm.len();
+        let k = o.mode.trajectories();
         let (batch, first, leader) = {
             let mut open = lock(&self.open);
-            match open.iter().find(|(k, _)| *k == key) {
+            let joinable = |lead: &BatchKey, b: &Batch| {
+                if !lead.rolls_with(&key) {
+                    return false;
+                }
+                if lead.client == key.client {
+                    return true;
+                }
+                let rows = (lock(&b.inner).warm.len() + n).saturating_mul(k);
+                rows <= MAX_SHARED_ROWS && cores.served_no_later(&lead.client)
+            };
+            match open.iter().find(|(lead, b)| joinable(lead, b)) {
                 Some((_, b)) => {
                     let b = b.clone();
                     let mut inner = lock(&b.inner);
                     let first = inner.warm.len();
                     inner.warm.extend_from_slice(warm);
                     inner.seeds.extend_from_slice(seeds);
+                    inner.members.push((key.client.clone(), n));
                     drop(inner);
                     (b, first, false)
                 }
@@ -109,6 +147,7 @@ impl Batcher {
                         inner: Mutex::new(Inner {
                             warm: warm.to_vec(),
                             seeds: seeds.to_vec(),
+                            members: vec![(key.client.clone(), n)],
                             result: None,
                         }),
                         done: Condvar::new(),
@@ -123,14 +162,22 @@ impl Batcher {
             // Others join while this frame waits for its client's turn on a core.
             let turn = cores.run(0, &mut || {});
             lock(&self.open).retain(|(_, b)| !Arc::ptr_eq(b, &batch));
-            let (warm, seeds) = {
+            let (warm, seeds, members) = {
                 let mut inner = lock(&batch.inner);
                 (
                     std::mem::take(&mut inner.warm),
                     std::mem::take(&mut inner.seeds),
+                    std::mem::take(&mut inner.members),
                 )
             };
+            let before = cores.charged();
             let rolled = turn.and_then(|()| rollout_full(model, spec, &warm, &seeds, o));
+            // Every track costs the same rows: each other client pays its tracks' share.
+            let rows = cores.charged().saturating_sub(before);
+            let tracks = warm.len().max(1) as u64;
+            for (client, t) in members.iter().filter(|(c, _)| *c != key.client) {
+                cores.bill(client, rows.saturating_mul(*t as u64) / tracks);
+            }
             let mut inner = lock(&batch.inner);
             inner.result = Some(match rolled {
                 Ok(r) => Ok(r.into_iter().map(Some).collect()),

@@ -133,7 +133,8 @@ pub struct ServerConfig {
     /// another core costs about what half a step does (a VM whose idle vCPUs sleep in the
     /// host), it only adds hand-overs: turn it off there.
     pub split_steps: bool,
-    /// Roll out the frames of one client that are ready together in one batch (`batch.rs`).
+    /// Roll out frames that are ready together in one batch, across clients, each billed its
+    /// rows (`batch.rs`).
     pub batch_rollouts: bool,
     /// Answer with gzip clients that accept it (requests in gzip are always understood).
     pub compress_answers: bool,

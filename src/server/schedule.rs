@@ -6,7 +6,7 @@
 //! others instead of with the credit of its pause.
 
 use std::collections::{HashMap, VecDeque};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::Duration;
 
@@ -123,7 +123,39 @@ impl FairCores {
             cores: self,
             client,
             cancel,
+            charged: AtomicU64::new(0),
         }
+    }
+
+    /// Moves `rows` already served to `from` onto `to`'s account (a batch's leader billing
+    /// another client for its tracks). A client that was idle starts level with the clock
+    /// first, as when it asks for a core.
+    fn transfer(&self, from: &str, to: &Arc<str>, rows: u64) {
+        let mut book = self.lock();
+        let clock = book.clock;
+        if let Some(a) = book.clients.get_mut(from) {
+            a.served = a.served.saturating_sub(rows);
+        }
+        let account = book.clients.entry(to.clone()).or_default();
+        if account.waiting.is_empty() && account.running == 0 {
+            account.served = account.served.max(clock);
+        }
+        account.served = account.served.saturating_add(rows);
+    }
+
+    /// Whether a free core would go to `first` no later than to `then`, both asking now.
+    fn no_later(&self, first: &str, then: &str) -> bool {
+        let book = self.lock();
+        let at = |c: &str| {
+            book.clients.get(c).map_or(book.clock, |a| {
+                if a.waiting.is_empty() && a.running == 0 {
+                    a.served.max(book.clock)
+                } else {
+                    a.served
+                }
+            })
+        };
+        at(first) <= at(then)
     }
 
     /// The work runs outside the lock and never panics while holding it, so a poisoned lock
@@ -196,6 +228,8 @@ pub struct ClientCores<'a> {
     cores: &'a FairCores,
     client: Arc<str>,
     cancel: CancellationToken,
+    /// Rows this frame's turns have charged its client so far.
+    charged: AtomicU64,
 }
 
 impl ClientCores<'_> {
@@ -208,6 +242,24 @@ impl ClientCores<'_> {
 
     pub fn is_cancelled(&self) -> bool {
         self.cancel.is_cancelled()
+    }
+
+    /// Rows this frame's turns have charged its client so far.
+    pub fn charged(&self) -> u64 {
+        self.charged.load(Ordering::Acquire)
+    }
+
+    /// Bills `client` for `rows` this frame's client was charged for (its tracks in a batch
+    /// this frame led).
+    pub fn bill(&self, client: &Arc<str>, rows: u64) {
+        if rows > 0 && **client != *self.client {
+            self.cores.transfer(&self.client, client, rows);
+        }
+    }
+
+    /// Whether the scheduler would serve `client` no later than this frame's client.
+    pub fn served_no_later(&self, client: &str) -> bool {
+        self.cores.no_later(client, &self.client)
     }
 }
 
@@ -232,6 +284,7 @@ impl Cores for ClientCores<'_> {
         let Some(_held) = self.cores.take(&self.client, rows, &self.cancel) else {
             return Err(Error::Cancelled("the stream ended".into()));
         };
+        self.charged.fetch_add(rows as u64, Ordering::AcqRel);
         work();
         Ok(())
     }
@@ -285,6 +338,25 @@ mod tests {
             "{order:?}"
         );
         assert_eq!(order.len(), 4);
+    }
+
+    #[test]
+    fn a_bill_moves_rows_between_accounts() {
+        let cores = FairCores::new(1);
+        let (a, b): (Arc<str>, Arc<str>) = ("a".into(), "b".into());
+        let frame = cores.frame(a.clone(), CancellationToken::new());
+        assert!(frame.run(1000, &mut || {}).is_ok());
+        assert_eq!(frame.charged(), 1000);
+        // Before the bill a is ahead of b in rows served; after it, b by 200.
+        assert!(frame.served_no_later(&b));
+        frame.bill(&b, 600);
+        let book = cores.lock();
+        assert_eq!(book.clients.get("a").map(|x| x.served), Some(400));
+        assert_eq!(book.clients.get("b").map(|x| x.served), Some(600));
+        drop(book);
+        assert!(!frame.served_no_later(&b));
+        frame.bill(&a, 100);
+        assert_eq!(cores.lock().clients.get("a").map(|x| x.served), Some(400));
     }
 
     #[test]

@@ -1,5 +1,5 @@
 //! Rollout: every warm track of a frame predicted in one batched call per step, alone or in a
-//! batch with its client's other frames that are ready now ([`crate::server::batch`]), each
+//! batch with other frames that are ready now ([`crate::server::batch`]), each
 //! track's draws seeded by what the promise names only.
 
 use std::sync::Arc;
@@ -13,7 +13,7 @@ use tpose_core::model::StepModel;
 use tpose_core::rollout::{RolloutOptions, TrackRollout, WarmState, prediction_seed, rollout_full};
 
 /// What one frame's rollout runs on: its model step (split over idle cores), the client's turns
-/// on the cores, and the batcher when frames of a client are batched.
+/// on the cores, and the batcher when frames are batched.
 pub(super) struct Rollout<'a> {
     pub step: &'a dyn StepModel,
     pub cores: &'a ClientCores<'a>,

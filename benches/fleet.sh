@@ -1,0 +1,47 @@
+#!/usr/bin/env bash
+# The fleet's shape against one client's (issue: speed in the shape of a fleet): the same 2 000
+# tracks at 2.5 Hz (20 samples × 12 steps) offered as 400 clients, each with its own token and
+# one stream of 5 tracks, and as one client's 20 streams × 100 tracks; tpose-load against the
+# real tpose-server on the default model. SERVERS: the binaries to compare side by side
+# (default: this tree's), each run in turn with both shapes, ROUNDS times alternating.
+#
+# Usage: benches/fleet.sh [SECONDS]  (default 20) → a markdown table on stdout
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export TPOSE_DATA="${TPOSE_DATA:-../shared/data}"
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-target}"
+secs="${1:-20}"
+cargo build --release --locked --bin tpose-server --bin tpose-load >&2
+bin="$CARGO_TARGET_DIR/release"
+servers="${SERVERS:-$bin/tpose-server}"
+rounds="${ROUNDS:-1}"
+work=$(mktemp -d)
+pid=""
+trap '[ -n "$pid" ] && kill "$pid" 2>/dev/null; rm -rf "$work"' EXIT
+python3 - "$work" <<'PY'
+import hashlib, secrets, sys
+d = sys.argv[1]
+tokens = [secrets.token_hex(16) for _ in range(400)]
+open(f"{d}/tokens.txt", "w").write("\n".join(tokens) + "\n")
+with open(f"{d}/clients.toml", "w") as f:
+    for i, t in enumerate(tokens):
+        f.write(f'[[clients]]\nname = "robot-{i}"\nsha256 = "{hashlib.sha256(t.encode()).hexdigest()}"\n\n')
+PY
+port=50591
+echo "| server | shape | tracks | streams | offered frames/s | frames/s | predictions/s | p50 (ms) | p95 (ms) | p99 (ms) | errors |"
+echo "|---|---|---|---|---|---|---|---|---|---|---|"
+for r in $(seq "$rounds"); do
+  for s in $servers; do
+    "$s" --listen "127.0.0.1:$port" --metrics-listen "" --set "auth.tokens_file=$work/clients.toml" \
+      --set limits.max_sessions=1024 >/dev/null 2>&1 &
+    pid=$!
+    for _ in $(seq 100); do "$bin/tpose-server" healthcheck "127.0.0.1:$port" 2>/dev/null && break; sleep 0.2; done
+    label="$(basename "$s") r$r"
+    "$bin/tpose-load" --addr "http://127.0.0.1:$port" --clients 400 --tokens-file "$work/tokens.txt" \
+      --streams 400 --tracks 5 --rate 2.5 --seconds "$secs" --label "$label | 400 clients × 1 × 5" | tail -n 1
+    "$bin/tpose-load" --addr "http://127.0.0.1:$port" --token "$(head -n 1 "$work/tokens.txt")" \
+      --streams 20 --tracks 100 --rate 2.5 --seconds "$secs" --label "$label | 1 client × 20 × 100" | tail -n 1
+    kill "$pid"; wait "$pid" 2>/dev/null || true
+    pid=""
+  done
+done
