@@ -6,12 +6,12 @@
 //! session's scope of the online correction. Memory per track is bounded: one prediction per
 //! grid step is kept, only while its horizon is open (at most horizon predictions).
 
-use std::collections::VecDeque;
+use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
 
-use tpose_core::online::EXPERTS;
 use tpose_core::online::book::OnlineBook;
 use tpose_core::online::pending::{Outcome, Pending, position_at};
+use tpose_core::online::{EXPERTS, ModeKind};
 use tpose_core::pose::Pose;
 
 use super::metrics::Metrics;
@@ -59,18 +59,13 @@ impl Scorebook {
         self.open.push_back(p);
     }
 
-    /// Scores every open step whose time the track's grid (`ring`) has reached; counts it in
-    /// `metrics`, and teaches it to `learn` (the book and the session's scope) when given.
-    pub fn score(
-        &mut self,
-        ring: &VecDeque<Pose>,
-        metrics: &Metrics,
-        mut learn: Option<(&mut OnlineBook, &str)>,
-    ) {
+    /// Scores every open step whose time the track's grid (`ring`) has reached into `tally`
+    /// (the metrics and what the correction learns, applied once for the frame).
+    pub fn score(&mut self, ring: &VecDeque<Pose>, tally: &mut Tally) {
         let (Some(first), Some(now)) = (ring.front().map(|p| p.t), ring.back().map(|p| p.t)) else {
             return;
         };
-        let model = self.model.as_deref().unwrap_or("");
+        let model: Arc<str> = self.model.clone().unwrap_or_else(|| "".into());
         for p in self.open.iter_mut() {
             let mut outs: Vec<Outcome> = Vec::new();
             // A truth the ring no longer holds (a track restarted after a gap) is not scored.
@@ -83,10 +78,10 @@ impl Scorebook {
                 continue;
             }
             let histogrammed = scored_steps(p.steps(), p.dt());
-            for o in &outs {
-                count(metrics, model, p, o, histogrammed.contains(&o.step));
-                if let Some((book, scope)) = learn.as_mut() {
-                    book.learn(scope, p, o);
+            for o in outs {
+                tally.add(&model, p, &o, histogrammed.contains(&o.step));
+                if tally.learning {
+                    tally.learnt.push((p.version.clone(), (p.mode, p.class), o));
                 }
             }
         }
@@ -94,50 +89,118 @@ impl Scorebook {
     }
 }
 
-/// One outcome in the metrics.
-fn count(metrics: &Metrics, model: &str, p: &Pending, o: &Outcome, histogram: bool) {
-    let version = &*p.version;
-    let step = (o.step + 1).to_string();
-    let m = &metrics.online;
-    m.outcomes.with_label_values(&[model, version, &step]).inc();
-    for (r, region) in ["1sigma", "2sigma"].into_iter().enumerate() {
-        if o.inside(r) {
-            m.inside
-                .with_label_values(&[model, version, &step, region])
-                .inc();
+/// One frame's outcomes, summed per series before they reach the metrics, and what the online
+/// correction learns from them: a frame of a thousand tracks looks each series up once, and
+/// holds the scopes' book only to apply its cells' updates, not while it scores (a client's
+/// large frames must not hold up every other client's answers).
+#[derive(Debug, Default)]
+pub struct Tally {
+    /// Whether the outcomes are learnt from (the correction on).
+    pub learning: bool,
+    /// (prediction's version, (mode, class), outcome), in the order scored.
+    pub learnt: Vec<(Arc<str>, (ModeKind, u8), Outcome)>,
+    steps: BTreeMap<(Arc<str>, Arc<str>, usize), StepSums>,
+    /// Per (model, version, horizon label): the histograms' outcomes.
+    horizons: BTreeMap<(Arc<str>, Arc<str>, String), Vec<Histogrammed>>,
+}
+
+/// An outcome at a histogram's horizon: the served and cv errors, whether inside 1σ / 2σ.
+type Histogrammed = (f64, f64, [bool; 2]);
+
+#[derive(Debug, Default)]
+struct StepSums {
+    outcomes: u64,
+    inside: [u64; 2],
+    scale: [f64; 2],
+    weights: [f64; 3],
+    errors: [f64; 4],
+}
+
+impl Tally {
+    pub fn new(learning: bool) -> Tally {
+        Tally {
+            learning,
+            ..Tally::default()
         }
-        m.scale_sum
-            .with_label_values(&[model, version, &step, region])
-            .inc_by(o.scale[r]);
     }
-    for (w, expert) in p.weights(o.step).into_iter().zip(EXPERTS) {
-        m.weight_sum
-            .with_label_values(&[model, version, &step, expert])
-            .inc_by(w);
+
+    fn add(&mut self, model: &Arc<str>, p: &Pending, o: &Outcome, histogram: bool) {
+        let s = self
+            .steps
+            .entry((model.clone(), p.version.clone(), o.step))
+            .or_default();
+        s.outcomes += 1;
+        for r in 0..2 {
+            s.inside[r] += u64::from(o.inside(r));
+            s.scale[r] += o.scale[r];
+        }
+        for (sum, w) in s.weights.iter_mut().zip(p.weights(o.step)) {
+            *sum += w;
+        }
+        for (sum, e) in s.errors.iter_mut().zip(o.errors) {
+            *sum += e;
+        }
+        if histogram {
+            let horizon = format!("{:.1}", (o.step + 1) as f64 * p.dt());
+            self.horizons
+                .entry((model.clone(), p.version.clone(), horizon))
+                .or_default()
+                .push((o.errors[0], o.errors[2], [o.inside(0), o.inside(1)]));
+        }
     }
-    for (e, who) in o.errors.into_iter().zip(["served", "model", "cv", "gated"]) {
-        m.error_sum
-            .with_label_values(&[model, version, &step, who])
-            .inc_by(e);
-    }
-    if histogram {
-        let horizon = format!("{:.1}", (o.step + 1) as f64 * p.dt());
-        let labels = [model, version, &horizon];
-        metrics
-            .realized_error
-            .with_label_values(&labels)
-            .observe(o.errors[0]);
-        metrics
-            .realized_error_cv
-            .with_label_values(&labels)
-            .observe(o.errors[2]);
-        for (r, region) in ["1sigma", "2sigma"].into_iter().enumerate() {
-            if o.inside(r) {
-                metrics
-                    .realized_inside
-                    .with_label_values(&[model, version, &horizon, region])
-                    .inc();
+
+    /// Counts the frame's outcomes in `metrics`, each series looked up once.
+    pub fn count(&self, metrics: &Metrics) {
+        let m = &metrics.online;
+        for ((model, version, step), s) in &self.steps {
+            let step = (step + 1).to_string();
+            let labels = [&**model, &**version, &step];
+            m.outcomes.with_label_values(&labels).inc_by(s.outcomes);
+            for (r, region) in ["1sigma", "2sigma"].into_iter().enumerate() {
+                let labels = [&**model, &**version, &step, region];
+                if s.inside[r] > 0 {
+                    m.inside.with_label_values(&labels).inc_by(s.inside[r]);
+                }
+                m.scale_sum.with_label_values(&labels).inc_by(s.scale[r]);
             }
+            for (w, expert) in s.weights.into_iter().zip(EXPERTS) {
+                m.weight_sum
+                    .with_label_values(&[&**model, &**version, &step, expert])
+                    .inc_by(w);
+            }
+            for (e, who) in s.errors.into_iter().zip(["served", "model", "cv", "gated"]) {
+                m.error_sum
+                    .with_label_values(&[&**model, &**version, &step, who])
+                    .inc_by(e);
+            }
+        }
+        for ((model, version, horizon), outs) in &self.horizons {
+            let labels = [&**model, &**version, horizon.as_str()];
+            let served = metrics.realized_error.with_label_values(&labels);
+            let cv = metrics.realized_error_cv.with_label_values(&labels);
+            let mut inside = [0u64; 2];
+            for (e, c, i) in outs {
+                served.observe(*e);
+                cv.observe(*c);
+                for r in 0..2 {
+                    inside[r] += u64::from(i[r]);
+                }
+            }
+            for (r, region) in ["1sigma", "2sigma"].into_iter().enumerate() {
+                if inside[r] > 0 {
+                    metrics
+                        .realized_inside
+                        .with_label_values(&[&**model, &**version, horizon.as_str(), region])
+                        .inc_by(inside[r]);
+                }
+            }
+        }
+    }
+
+    /// Teaches the frame's outcomes to `scope` of `book`.
+    pub fn learn(&self, book: &mut OnlineBook, scope: &str) {
+        for (version, key, o) in &self.learnt {
+            book.learn_at(scope, version, *key, o);
         }
     }
 }

@@ -113,13 +113,30 @@ impl OnlineBook {
 
     /// Learns from `outcome` of `pending`, a prediction served to `scope`.
     pub fn learn(&mut self, scope: &str, pending: &Pending, outcome: &Outcome) {
+        self.learn_at(
+            scope,
+            &pending.version,
+            (pending.mode, pending.class),
+            outcome,
+        );
+    }
+
+    /// [`OnlineBook::learn`] from the parts of a prediction it needs: its model version, rollout
+    /// mode and speed class.
+    pub fn learn_at(
+        &mut self,
+        scope: &str,
+        version: &Arc<str>,
+        (mode, class): (ModeKind, u8),
+        outcome: &Outcome,
+    ) {
         let cfg = self.cfg;
         let key = CellKey {
-            mode: pending.mode,
+            mode,
             step: outcome.step.min(u16::MAX as usize) as u16,
-            class: pending.class,
+            class,
         };
-        let Some(cells) = self.version_cells(scope, &pending.version) else {
+        let Some(cells) = self.version_cells(scope, version) else {
             return;
         };
         let pooled = CellKey {

@@ -5,6 +5,7 @@
 use std::sync::Arc;
 
 use super::{Job, error};
+use crate::server::accuracy::Tally;
 use crate::server::metrics::Metrics;
 use crate::server::online::Online;
 use tpose_api as api;
@@ -67,24 +68,27 @@ pub(super) fn feed(
 }
 
 /// Each job's fed poses into its track's ring (`ring_len` kept), and its earlier predictions
-/// scored against them, learnt from in the session's scope when the correction is on (one
-/// lock of the book for the frame).
+/// scored against them: counted in the metrics once per series for the frame, and learnt from
+/// in the session's scope when the correction is on, under one short lock of the book taken
+/// after the scoring (`accuracy::Tally`).
 pub(super) fn keep_grid(
     jobs: &mut [Job],
     ring_len: usize,
     metrics: &Metrics,
     online: Option<(&Online, &Arc<str>)>,
 ) {
-    let mut book = online.map(|(o, _)| o.book());
+    let mut tally = Tally::new(online.is_some());
     for job in jobs {
         let feed = std::mem::take(&mut job.feed);
         job.track.push_grid(&feed, ring_len);
-        let learn = book.as_deref_mut().zip(online.map(|(_, s)| &**s));
-        job.track.scores.score(&job.track.ring, metrics, learn);
+        job.track.scores.score(&job.track.ring, &mut tally);
     }
-    if let Some(b) = &book {
-        metrics.online.scopes.set(b.len() as i64);
-        metrics.online.evicted.set(b.evicted() as i64);
+    tally.count(metrics);
+    if let Some((online, scope)) = online {
+        let mut book = online.book();
+        tally.learn(&mut book, scope);
+        metrics.online.scopes.set(book.len() as i64);
+        metrics.online.evicted.set(book.evicted() as i64);
     }
 }
 
