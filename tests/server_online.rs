@@ -11,13 +11,10 @@ mod common;
 
 use std::collections::{BTreeMap, HashMap};
 
-use common::server::{Server, config, frame, obs, start, step_fields};
-use tokio_stream::StreamExt;
-use tonic::Request;
-use tonic::transport::Channel;
+use common::server::{Server, config, frame, lockstep_as, obs, start, step_fields};
 use tpose::server::auth::{ClientToken, sha256_hex};
 use tpose::server::config::{ModelEntry, ServerConfig};
-use tpose_api::{self as api, predictor_client::PredictorClient};
+use tpose_api as api;
 use tpose_core::data::LoadOptions;
 use tpose_core::data::site::{SitePart, load_site};
 use tpose_core::online::pending::position_at;
@@ -60,15 +57,6 @@ fn frames(tracks: &[Track]) -> Vec<api::TrackRequest> {
         .collect()
 }
 
-async fn channel(server: &Server) -> Channel {
-    server.client().await;
-    Channel::from_shared(server.addr.clone())
-        .unwrap()
-        .connect()
-        .await
-        .unwrap()
-}
-
 /// Streams `frames` as the client of `token` (none: anonymous), each after the answer to the
 /// one before, and returns the answers.
 async fn stream_as(
@@ -76,26 +64,9 @@ async fn stream_as(
     token: Option<&'static str>,
     frames: Vec<api::TrackRequest>,
 ) -> Vec<api::TrackResponse> {
-    let mut c =
-        PredictorClient::with_interceptor(channel(server).await, move |mut r: Request<()>| {
-            if let Some(t) = token {
-                r.metadata_mut()
-                    .insert("authorization", format!("Bearer {t}").parse().unwrap());
-            }
-            Ok(r)
-        });
-    let (tx, rx) = tokio::sync::mpsc::channel(1);
-    let mut answers = c
-        .track(tokio_stream::wrappers::ReceiverStream::new(rx))
-        .await
-        .unwrap()
-        .into_inner();
-    let mut out = Vec::new();
-    for f in frames {
-        tx.send(f).await.unwrap();
-        let r = answers.next().await.expect("stream ended").unwrap();
+    let out = lockstep_as(&server.addr, token, &frames).await;
+    for r in &out {
         assert!(r.frame_error.is_none(), "{:?}", r.frame_error);
-        out.push(r);
     }
     out
 }

@@ -9,7 +9,7 @@ mod common;
 
 use std::collections::BTreeMap;
 
-use common::server::{burst, config, frame, obs, start, step_fields, stream, zara1};
+use common::server::{burst, config, frame, lockstep_as, obs, start, step_fields, stream, zara1};
 use tpose_api::{self as api, track_result::Result as R};
 use tpose_core::pose::Pose;
 
@@ -132,24 +132,6 @@ async fn seeded_answers_are_the_same_in_lockstep_in_a_burst_and_beside_a_twin() 
     s.stop().await;
 }
 
-/// One client's frames in lockstep through the client library (one frame in flight).
-async fn lockstep_as(
-    addr: &str,
-    token: &str,
-    frames: &[api::TrackRequest],
-) -> Vec<api::TrackResponse> {
-    let cfg = tpose_client::ClientConfig {
-        token: Some(token.into()),
-        ..tpose_client::ClientConfig::new(addr)
-    };
-    let mut stream = tpose_client::Client::connect(&cfg).await.unwrap().track();
-    let mut out = Vec::new();
-    for f in frames {
-        out.push(stream.call(f.clone()).await.unwrap());
-    }
-    out
-}
-
 /// Frames of different clients that are ready together roll out in one batch (the batcher
 /// joins another client's batch); a track's answer must not depend on it: two clients sending
 /// the same frames at once each get the answers one of them gets alone, bit for bit.
@@ -167,11 +149,11 @@ async fn seeded_answers_do_not_depend_on_another_clients_frames_beside_them() {
     let s = start(cfg).await;
     let _ = s.client().await;
     let frames = scene_frames();
-    let alone = answered(&lockstep_as(&s.addr, "a-token", &frames).await);
+    let alone = answered(&lockstep_as(&s.addr, Some("a-token"), &frames).await);
     assert!(alone.len() > 100, "{} predictions", alone.len());
     let (a, b) = tokio::join!(
-        lockstep_as(&s.addr, "a-token", &frames),
-        lockstep_as(&s.addr, "b-token", &frames)
+        lockstep_as(&s.addr, Some("a-token"), &frames),
+        lockstep_as(&s.addr, Some("b-token"), &frames)
     );
     for (name, resps) in [("client a", a), ("client b", b)] {
         let got = answered(&resps);

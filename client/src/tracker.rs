@@ -100,9 +100,4 @@ impl Tracker {
     pub fn rings(&self) -> &Rewarm {
         &self.rewarm
     }
-
-    /// The connection's configuration.
-    pub fn config(&self) -> &ClientConfig {
-        &self.config
-    }
 }

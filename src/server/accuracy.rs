@@ -99,10 +99,14 @@ pub struct Tally {
     pub learning: bool,
     /// (prediction's version, (mode, class), outcome), in the order scored.
     pub learnt: Vec<(Arc<str>, (ModeKind, u8), Outcome)>,
-    steps: BTreeMap<(Arc<str>, Arc<str>, usize), StepSums>,
-    /// Per (model, version, horizon label): the histograms' outcomes.
-    horizons: BTreeMap<(Arc<str>, Arc<str>, String), Vec<Histogrammed>>,
+    steps: BTreeMap<Series, StepSums>,
+    /// Per (model, version, step): the step's Δt and the histograms' outcomes (the horizon's
+    /// label is made once per series, in [`Tally::count`]).
+    horizons: BTreeMap<Series, (f64, Vec<Histogrammed>)>,
 }
+
+/// A series of a frame's outcomes: (model, model version, 0-based step).
+type Series = (Arc<str>, Arc<str>, usize);
 
 /// An outcome at a histogram's horizon: the served and cv errors, whether inside 1σ / 2σ.
 type Histogrammed = (f64, f64, [bool; 2]);
@@ -141,10 +145,10 @@ impl Tally {
             *sum += e;
         }
         if histogram {
-            let horizon = format!("{:.1}", (o.step + 1) as f64 * p.dt());
             self.horizons
-                .entry((model.clone(), p.version.clone(), horizon))
-                .or_default()
+                .entry((model.clone(), p.version.clone(), o.step))
+                .or_insert_with(|| (p.dt(), Vec::new()))
+                .1
                 .push((o.errors[0], o.errors[2], [o.inside(0), o.inside(1)]));
         }
     }
@@ -174,7 +178,8 @@ impl Tally {
                     .inc_by(e);
             }
         }
-        for ((model, version, horizon), outs) in &self.horizons {
+        for ((model, version, step), (dt, outs)) in &self.horizons {
+            let horizon = format!("{:.1}", (step + 1) as f64 * dt);
             let labels = [&**model, &**version, horizon.as_str()];
             let served = metrics.realized_error.with_label_values(&labels);
             let cv = metrics.realized_error_cv.with_label_values(&labels);

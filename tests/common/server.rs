@@ -189,6 +189,25 @@ pub async fn burst(
     out
 }
 
+/// `frames` as the client of `token` (none: anonymous) through the client library, each after
+/// the answer to the one before (one frame in flight); the answers.
+pub async fn lockstep_as(
+    addr: &str,
+    token: Option<&str>,
+    frames: &[api::TrackRequest],
+) -> Vec<api::TrackResponse> {
+    let cfg = tpose_client::ClientConfig {
+        token: token.map(String::from),
+        ..tpose_client::ClientConfig::new(addr)
+    };
+    let mut stream = tpose_client::Client::connect(&cfg).await.unwrap().track();
+    let mut out = Vec::new();
+    for f in frames {
+        out.push(stream.call(f.clone()).await.unwrap());
+    }
+    out
+}
+
 pub fn zara1() -> Vec<tpose_core::track::Track> {
     load(
         &super::data_root().join("eth-ucy/zara1/test"),

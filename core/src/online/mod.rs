@@ -13,6 +13,7 @@
 //! - [`book`]: the cells of every scope (client or site) and model version, bounded, with a
 //!   serialisable snapshot.
 //! - [`replay`]: a data set's tracks in time order through a model, corrected and scored online.
+//! - [`scores`]: what a replay measured (per step, per speed class, pooled; the learning curve).
 
 pub mod book;
 pub mod calibration;
@@ -20,6 +21,7 @@ pub mod cell;
 pub mod experts;
 pub mod pending;
 pub mod replay;
+pub mod scores;
 pub mod serve;
 
 use serde::{Deserialize, Serialize};
