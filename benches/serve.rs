@@ -3,7 +3,11 @@
 //! 0. The model step alone at batch 1, 20, 200, 1000.
 //! 1. One track, 20 samples × 12 steps, one frame per 0.4 s grid step sent as soon as the last
 //!    answer came: latency from send to reply, p50 / p99.
-//! 2. N tracks at 2.5 Hz (streams of 10 tracks, each stream sending a frame every 400 ms, at
+//! 2. A robot's frame: one stream of 20 tracks, 20 samples × 12 steps, back to back on an idle
+//!    server, p50 / p99, beside the model steps the frame needs (one step of 20 rows to take
+//!    the observation in, 11 of 400 rows to roll out), timed alone in the same run on the
+//!    server's two cores as the server splits them: what the rest of the server costs.
+//! 3. N tracks at 2.5 Hz (streams of 10 tracks, each stream sending a frame every 400 ms, at
 //!    spread phases) replaying real ETH/UCY tracks, for 10 s per level ([`tpose_load`]):
 //!    p50 / p95 / p99 latency per frame; the largest N with p99 < 100 ms, no errors and every
 //!    offered frame sent is what this machine sustains.
@@ -72,6 +76,7 @@ async fn main() {
     );
     // 0. The model step alone, as the server's rollouts call it after their first step (its
     // plans and wrappers, the state the previous step wrote; median of 200 calls).
+    let served_step = served.as_ref().map(|m| m.step.clone());
     if let Some(m) = served {
         println!("| model step | batch | median (µs) | GFLOP/s |\n|---|---|---|---|");
         for b in [1usize, 20, 200, 1000] {
@@ -118,7 +123,28 @@ async fn main() {
         "| 20 samples × 12 steps | {} | {:.2} | {:.2} |\n",
         one.frames, one.p50_ms, one.p99_ms
     );
-    // 2. Load levels: streams of 10 tracks at 2.5 Hz, spread phases.
+    // 2. A robot's frame beside its model steps.
+    let robot = run(spec(1, 20, 0.0, 6.0), tracks.clone()).await;
+    if let Some(model) = &served_step {
+        let steps = frame_steps_ms(&**model, 20, 20, 12);
+        println!(
+            "| a robot's frame, 20 tracks × 20 samples × 12 steps | frames | p50 (ms) | p99 (ms) |\n|---|---|---|---|"
+        );
+        println!(
+            "| served | {} | {:.2} | {:.2} |",
+            robot.frames, robot.p50_ms, robot.p99_ms
+        );
+        println!(
+            "| its model steps alone, split over 2 cores | 200 | {:.2} | {:.2} |",
+            steps.0, steps.1
+        );
+        println!(
+            "| served ÷ model steps | | {:.2} | {:.2} |\n",
+            robot.p50_ms / steps.0,
+            robot.p99_ms / steps.0
+        );
+    }
+    // 3. Load levels: streams of 10 tracks at 2.5 Hz, spread phases.
     println!(
         "| tracks at 2.5 Hz | streams | frames | p50 (ms) | p95 (ms) | p99 (ms) | errors |\n|---|---|---|---|---|---|---|"
     );
@@ -137,4 +163,46 @@ async fn main() {
         }
     }
     println!("\nsustained with p99 < 100 ms: {sustained} tracks at 2.5 Hz");
+}
+
+/// The model steps of one frame of `tracks` tracks × `samples` samples × `horizon` steps, as the
+/// server runs them (one step of `tracks` rows from zero state, then `horizon - 1` of
+/// `tracks × samples` rows on the state the previous step wrote), on two cores split as the
+/// server splits them: median and p99 (ms) of 200 frames.
+fn frame_steps_ms(
+    model: &dyn tpose_core::model::StepModel,
+    tracks: usize,
+    samples: usize,
+    horizon: usize,
+) -> (f64, f64) {
+    use tpose_core::model::{SplitStep, StepModel, Unscheduled};
+    let Ok(pool) = rayon::ThreadPoolBuilder::new().num_threads(1).build() else {
+        return (f64::NAN, f64::NAN);
+    };
+    let layers = model.layers().max(1);
+    let split = SplitStep {
+        inner: model,
+        pool: &pool,
+        min_rows: tpose::server::session::MIN_ROWS_PER_THREAD.div_ceil(layers),
+        max_rows: (tpose::server::schedule::MAX_ROWS_PER_TURN / layers).max(1),
+        cores: &Unscheduled { threads: 2 },
+    };
+    let (f, l, h) = (model.input_dim(), model.layers(), model.hidden());
+    let rows = tracks * samples;
+    let (x_in, x_roll) = (vec![0.1f32; tracks * f], vec![0.1f32; rows * f]);
+    let (zero_in, zero_roll) = (vec![0.0f32; l * tracks * h], vec![0.0f32; l * rows * h]);
+    let Ok(first) = split.step(&x_roll, rows, &zero_roll, &zero_roll) else {
+        return (f64::NAN, f64::NAN);
+    };
+    let mut t: Vec<f64> = (0..200)
+        .map(|_| {
+            let t0 = Instant::now();
+            let _ = split.step(&x_in, tracks, &zero_in, &zero_in);
+            for _ in 1..horizon {
+                let _ = split.step_on(&x_roll, rows, &first.h, &first.c);
+            }
+            t0.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    (quantile(&mut t, 0.5), quantile(&mut t, 0.99))
 }

@@ -4,6 +4,8 @@
 //! computes parts itself and the pool the others, each with its own plan state; the recurrent
 //! state stays explicit and per row.
 
+use std::borrow::Cow;
+
 use super::PARAMS;
 use super::step::{BatchState, StepModel, StepOutput};
 use crate::error::{Error, Result};
@@ -58,7 +60,8 @@ impl<M: StepModel + ?Sized> std::fmt::Debug for SplitStep<'_, M> {
     }
 }
 
-/// Rows `a..b` of an `[L, B, H]` batch as an `[L, b - a, H]` batch.
+/// Rows `a..b` of an `[L, B, H]` batch as an `[L, b - a, H]` batch: borrowed where they are
+/// contiguous already (one layer), copied per layer block otherwise.
 fn rows_of(
     state: &[f32],
     layers: usize,
@@ -66,12 +69,15 @@ fn rows_of(
     hidden: usize,
     a: usize,
     b: usize,
-) -> Vec<f32> {
+) -> Cow<'_, [f32]> {
+    if layers == 1 {
+        return Cow::Borrowed(&state[a * hidden..b * hidden]);
+    }
     let mut out = Vec::with_capacity(layers * (b - a) * hidden);
     for l in 0..layers {
         out.extend_from_slice(&state[(l * batch + a) * hidden..(l * batch + b) * hidden]);
     }
-    out
+    Cow::Owned(out)
 }
 
 /// One thread's parts of a split step: where each part's output goes, and its rows.
@@ -237,8 +243,9 @@ mod tests {
             })
             .collect();
         assert_eq!(
-            rows_of(&s, 2, 3, 2, 1, 3),
+            *rows_of(&s, 2, 3, 2, 1, 3),
             [10., 11., 20., 21., 110., 111., 120., 121.]
         );
+        assert_eq!(*rows_of(&s[..6], 1, 3, 2, 1, 3), [10., 11., 20., 21.]);
     }
 }
