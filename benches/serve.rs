@@ -30,6 +30,15 @@ fn model_path() -> std::path::PathBuf {
     )
 }
 
+/// `path` as the table shows it: relative to the repository where it lies inside it.
+fn shown(path: &std::path::Path) -> String {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    path.strip_prefix(root)
+        .unwrap_or(path)
+        .display()
+        .to_string()
+}
+
 /// The allocator the server runs with (see `src/bin/tpose-server.rs`), so that timings match.
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
@@ -72,7 +81,7 @@ async fn main() {
     println!(
         "machine: {cpu}, {} cores; model {}, 20 samples × 12 steps\n",
         std::thread::available_parallelism().map_or(0, |n| n.get()),
-        model_path().display()
+        shown(&model_path())
     );
     // 0. The model step alone, as the server's rollouts call it after their first step (its
     // plans and wrappers, the state the previous step wrote; median of 200 calls).

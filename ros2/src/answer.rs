@@ -6,6 +6,7 @@
 use sha2::{Digest, Sha256};
 use tpose_api::{self as api, track_result::Result as R};
 
+use crate::grid;
 use crate::msg::output::{
     ADD, CYLINDER, DELETEALL, LINE_STRIP, Marker, MarkerArray, ObjectClassification, PEDESTRIAN,
     PredictedObject, PredictedObjectKinematics, PredictedObjects, PredictedPath, PredictedPoses,
@@ -15,7 +16,7 @@ use crate::msg::{
     ColorRgba, Covariance, Duration, Header, Point, Pose, PoseWithCovariance,
     PoseWithCovarianceStamped, Quaternion, Time, TwistStamped, Vector3,
 };
-use crate::session::InputFrame;
+use crate::session::{InputFrame, Session};
 
 /// A pedestrian's shape for planners: a cylinder 0.5 m across, 1.7 m tall.
 const PERSON_DIAMETER_M: f64 = 0.5;
@@ -70,7 +71,15 @@ fn duration(s: f64) -> Duration {
 }
 
 /// The outputs for `frame` answered by `answer`; tracks answered with an error are left out.
-pub fn outputs(frame: &InputFrame, answer: &api::TrackResponse, samples_as_paths: bool) -> Outputs {
+/// Paths and markers hold the server's steps moved onto `stamp + i · dt` ([`grid`]), where a
+/// path says its poses are; `PredictedPoses` keeps the server's steps, each with its own stamp.
+/// `session` (the one that made the frame's request) gives each track's observed velocity.
+pub fn outputs(
+    frame: &InputFrame,
+    answer: &api::TrackResponse,
+    samples_as_paths: bool,
+    session: &Session,
+) -> Outputs {
     let header = Header {
         stamp: frame.time,
         frame_id: frame.frame_id.clone(),
@@ -101,26 +110,36 @@ pub fn outputs(frame: &InputFrame, answer: &api::TrackResponse, samples_as_paths
             .or_else(|| p.steps.first().map(|s| s.yaw))
             .unwrap_or(0.0);
         let start = pose(now.x, now.y, yaw0);
-        let velocity = p.steps.first().map_or(Vector3::default(), |s| Vector3 {
-            x: (s.x - now.x) / p.dt,
-            y: (s.y - now.y) / p.dt,
-            z: 0.0,
+        let stamp = frame.stamp();
+        let mean = grid::on_stamp_grid(stamp, (now.x, now.y, yaw0), &p.steps, p.dt);
+        // The observed velocity; on a track's first frame, the mean's first step.
+        let [vx, vy] = session.velocity(&r.track_id).unwrap_or_else(|| {
+            mean.first()
+                .map_or([0.0; 2], |s| [(s.x - now.x) / p.dt, (s.y - now.y) / p.dt])
         });
+        let velocity = Vector3 {
+            x: vx,
+            y: vy,
+            z: 0.0,
+        };
         // Paths begin at the observed pose, one step of dt apart, as Autoware's do.
         let path = |steps: &mut dyn Iterator<Item = Pose>| -> Vec<Pose> {
             std::iter::once(start).chain(steps).collect()
         };
         let mut paths = vec![PredictedPath {
-            path: path(&mut p.steps.iter().map(|s| pose(s.x, s.y, s.yaw))),
+            path: path(&mut mean.iter().map(|s| pose(s.x, s.y, s.yaw))),
             time_step: duration(p.dt),
             confidence: 1.0,
         }];
         if samples_as_paths && !p.samples.is_empty() {
             let c = 1.0 / p.samples.len() as f32;
-            paths.extend(p.samples.iter().map(|s| PredictedPath {
-                path: path(&mut s.poses.iter().map(|q| pose(q.x, q.y, q.yaw.unwrap_or(0.0)))),
-                time_step: duration(p.dt),
-                confidence: c,
+            paths.extend(p.samples.iter().map(|s| {
+                let poses = grid::poses_on_stamp_grid(stamp, (now.x, now.y, yaw0), &s.poses, p.dt);
+                PredictedPath {
+                    path: path(&mut poses.into_iter().map(|(x, y, yaw)| pose(x, y, yaw))),
+                    time_step: duration(p.dt),
+                    confidence: c,
+                }
             }));
         }
         out.objects.objects.push(PredictedObject {
@@ -179,13 +198,19 @@ pub fn outputs(frame: &InputFrame, answer: &api::TrackResponse, samples_as_paths
                 },
             },
         });
-        markers(&mut out.markers, &header, &r.track_id, start, p);
+        markers(&mut out.markers, &header, &r.track_id, start, &mean);
     }
     out
 }
 
 /// The mean path as a line, and each step's 1σ and 2σ region as an ellipse.
-fn markers(m: &mut MarkerArray, header: &Header, track_id: &str, start: Pose, p: &api::Prediction) {
+fn markers(
+    m: &mut MarkerArray,
+    header: &Header,
+    track_id: &str,
+    start: Pose,
+    steps: &[api::PredictedStep],
+) {
     let id = track_number(track_id);
     let line = |ns: &str, id: i32, points: Vec<Point>, color: ColorRgba, width: f64| Marker {
         header: header.clone(),
@@ -204,7 +229,7 @@ fn markers(m: &mut MarkerArray, header: &Header, track_id: &str, start: Pose, p:
         ..Marker::default()
     };
     let mean: Vec<Point> = std::iter::once(start.position)
-        .chain(p.steps.iter().map(|s| Point {
+        .chain(steps.iter().map(|s| Point {
             x: s.x,
             y: s.y,
             z: 0.0,
@@ -218,8 +243,8 @@ fn markers(m: &mut MarkerArray, header: &Header, track_id: &str, start: Pose, p:
     };
     m.markers
         .push(line("tpose/mean", id, mean, blue(1.0), 0.05));
-    let steps = p.steps.len() as i32;
-    for (k, s) in p.steps.iter().enumerate() {
+    let n = steps.len() as i32;
+    for (k, s) in steps.iter().enumerate() {
         for (ns, r, a) in [
             ("tpose/1sigma", s.region_radius_1sigma, 0.6),
             ("tpose/2sigma", s.region_radius_2sigma, 0.3),
@@ -227,7 +252,7 @@ fn markers(m: &mut MarkerArray, header: &Header, track_id: &str, start: Pose, p:
             let pts = ellipse(s, r);
             m.markers.push(line(
                 ns,
-                id.wrapping_mul(steps).wrapping_add(k as i32),
+                id.wrapping_mul(n).wrapping_add(k as i32),
                 pts,
                 blue(a),
                 0.02,

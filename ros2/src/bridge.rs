@@ -178,7 +178,7 @@ where
                 if let Some(e) = &answer.frame_error {
                     tracing::warn!(code = e.code, message = %e.message, "the server refused a frame");
                 }
-                publish(outputs(&frame, &answer, cfg.samples_as_paths)).await;
+                publish(outputs(&frame, &answer, cfg.samples_as_paths, &session)).await;
             }
             Err(e @ tpose_client::Error::Connect { .. }) => {
                 counters.failed.fetch_add(1, Ordering::Relaxed);

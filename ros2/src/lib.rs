@@ -11,6 +11,7 @@
 //!   [`replay`]: the gRPC side; without it, messages and bags only, what the
 //!   trainer reads robot bags with); [`options`]: the prediction options of every frame.
 //! - [`names`]: ROS 2 topic names and their DDS mangling.
+//! - [`grid`]: the server's steps (on its Δt grid) moved onto the message's `stamp + i · dt`.
 
 #![forbid(unsafe_code)]
 
@@ -20,6 +21,7 @@ pub mod bag;
 pub mod bridge;
 #[cfg(feature = "client")]
 pub mod config;
+pub mod grid;
 pub mod msg;
 pub mod names;
 pub mod options;

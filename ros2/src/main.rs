@@ -46,13 +46,20 @@ fn key_value(s: &str) -> Result<(String, String), String> {
 }
 
 fn main() -> std::process::ExitCode {
+    use std::io::IsTerminal;
+    // rustdds warns of every datagram over 1500 bytes it sends (a frame's answer with a few
+    // people is one): hundreds a minute of noise; its errors still show.
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-                tracing_subscriber::EnvFilter::new("info,rustdds=warn,ros2_client=warn")
+                tracing_subscriber::EnvFilter::new(
+                    "info,rustdds=warn,rustdds::network::udp_sender=error,ros2_client=warn",
+                )
             }),
         )
         .with_writer(std::io::stderr)
+        // Colour only on a terminal: a log file or a container's log gets plain text.
+        .with_ansi(std::io::stderr().is_terminal())
         .init();
     let cli = Cli::parse();
     match main_result(cli) {

@@ -54,7 +54,7 @@ pub async fn replay(
         bag.write_outputs(
             &topics,
             f.log_time,
-            &outputs(&f.frame, &answer, cfg.samples_as_paths),
+            &outputs(&f.frame, &answer, cfg.samples_as_paths, &session),
         )?;
     }
     bag.finish()?;

@@ -1,7 +1,7 @@
 //! From tracker messages to `Track` frames: one [`InputFrame`] per message (its stamp, frame and
 //! persons), and which tracks ended since the last frame.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeSet, HashMap};
 
 use tpose_api as api;
 
@@ -96,7 +96,15 @@ impl InputFrame {
 #[derive(Debug, Default)]
 pub struct Session {
     live: BTreeSet<String>,
+    /// Each live track's latest observed position and its time.
+    last: HashMap<String, (f64, f64, f64)>,
+    /// Each live track's observed velocity at the latest frame (from its previous
+    /// observation), what `initial_twist` says.
+    velocity: HashMap<String, [f64; 2]>,
 }
+
+/// Observations further apart than this give no velocity (the track was lost between them).
+const MAX_VELOCITY_GAP_S: f64 = 2.0;
 
 impl Session {
     pub fn new() -> Session {
@@ -104,6 +112,11 @@ impl Session {
     }
 
     /// The `Track` frame for `f` (no histories: the client adds them on a new stream).
+    /// The observed velocity of `track_id` at the latest frame (None on its first frame).
+    pub fn velocity(&self, track_id: &str) -> Option<[f64; 2]> {
+        self.velocity.get(track_id).copied()
+    }
+
     pub fn request(
         &mut self,
         f: &InputFrame,
@@ -128,6 +141,19 @@ impl Session {
                 history: Vec::new(),
             })
             .collect();
+        let t = f.stamp();
+        self.velocity.clear();
+        for p in &f.persons {
+            if let Some(&(t0, x0, y0)) = self.last.get(&p.id)
+                && t > t0
+                && t - t0 <= MAX_VELOCITY_GAP_S
+            {
+                let v = [(p.x - x0) / (t - t0), (p.y - y0) / (t - t0)];
+                self.velocity.insert(p.id.clone(), v);
+            }
+            self.last.insert(p.id.clone(), (t, p.x, p.y));
+        }
+        self.last.retain(|id, _| now.contains(id));
         self.live = now;
         api::TrackRequest {
             options: Some(options.clone()),

@@ -16,6 +16,7 @@ use tpose::server::state::AppState;
 use tpose_api::track_result::Result as R;
 use tpose_ros2::bag::read_frames;
 use tpose_ros2::config::{BridgeConfig, Options, Validate};
+use tpose_ros2::grid;
 use tpose_ros2::replay::replay;
 use tpose_ros2::session::{Session, prediction_options};
 use tpose_testkit::{python_venv, repo_root};
@@ -160,11 +161,18 @@ async fn a_bag_replays_into_a_predictions_bag_that_mcap_ros2_reads_back() {
             .call(session.request(&f.frame, &options))
             .await
             .unwrap();
+        // The bag's paths are the server's means at stamp + i · dt (the stamps of this bag lie
+        // off the model's grid); `tests/py/ros2_peer.py` checks the same independently.
         let paths = a
             .results
             .iter()
             .filter_map(|r| match &r.result {
-                Some(R::Prediction(p)) => Some(p.steps.iter().map(|s| (s.x, s.y)).collect()),
+                Some(R::Prediction(p)) => {
+                    let now = f.frame.persons.iter().find(|q| q.id == r.track_id)?;
+                    let start = (now.x, now.y, now.yaw.unwrap_or(0.0));
+                    let steps = grid::on_stamp_grid(f.frame.stamp(), start, &p.steps, p.dt);
+                    Some(steps.iter().map(|s| (s.x, s.y)).collect())
+                }
                 _ => None,
             })
             .collect();

@@ -91,7 +91,7 @@ fn a_cyclone_dds_peer_hears_the_bridge_answer_as_the_server_does() {
             ])
             .arg("--model")
             .arg(format!("default={}", model.display()))
-            .stdout(Stdio::null())
+            .stdout(slog.try_clone().unwrap())
             .stderr(slog)
             .spawn()
             .unwrap(),
@@ -151,5 +151,19 @@ fn a_cyclone_dds_peer_hears_the_bridge_answer_as_the_server_does() {
     let s: serde_json::Value = serde_json::from_str(stdout.trim().lines().last().unwrap_or("{}"))
         .unwrap_or_else(|e| panic!("{e}: {stdout}"));
     assert_eq!(s["objects_messages"], 30, "{s}");
+    // Logs written to a file are plain text, and the bridge's DDS stack does not warn of every
+    // datagram over 1500 bytes (an answer with a few people is one).
+    let bridge_text = std::fs::read_to_string(&bridge_log).unwrap_or_default();
+    let server_text = std::fs::read_to_string(&server_log).unwrap_or_default();
+    for (who, text) in [("bridge", &bridge_text), ("server", &server_text)] {
+        assert!(
+            !text.contains('\u{1b}'),
+            "ANSI codes in the {who}'s log file:\n{text}"
+        );
+    }
+    assert!(
+        !bridge_text.contains("Message size"),
+        "the bridge's log warns of datagram sizes:\n{bridge_text}"
+    );
     assert!(s["objects_checked"].as_u64().unwrap_or(0) > 50, "{s}");
 }

@@ -55,7 +55,7 @@ def write(data, n, bag_dir):
     with Writer(Path(bag_dir), version=8, storage_plugin=StoragePlugin.MCAP) as w:
         conn = w.add_connection("/tracked_persons", "spencer_tracking_msgs/msg/TrackedPersons", typestore=ts)
         for k in sorted(by)[:n]:
-            ns = 1_700_000_000 * 10**9 + k * 40_000_000
+            ns = 1_700_000_000 * 10**9 + k * 40_000_000 + 200_000_000  # off the 0.4 s grid, as ros2_peer.py
             sec, nanosec = divmod(ns, 10**9)
             tracks = [
                 Person(track_id=p, is_occluded=False, is_matched=True, detection_id=p, age=Duration(sec=0, nanosec=0),

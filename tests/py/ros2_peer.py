@@ -8,8 +8,14 @@ Publishes the first FRAMES frames of an ETH/UCY file as spencer_tracking_msgs/Tr
 /tracked_persons at 2.5 Hz (best effort, as trackers do), receives the bridge's PredictedObjects
 on /tpose/predicted_objects and MarkerArray on /tpose/markers, and checks them against the
 server's own answers to the same frames on a Track stream of its own (mean rollout: the same
-answer for the same history). Writes a summary and exits non-zero on any mismatch.
+answer for the same history). The stamps lie 0.2 s off the model's 0.4 s grid, as a real
+tracker's do: a path's pose i must be the server's mean at stamp + i · time_step (interpolated
+here, independently, between the observed pose and the server's steps), and initial_twist the
+observed velocity. Reports the paths' ADE against the data's true positions at those times, for
+the bridge's paths and for the server's steps read as if they lay there. Writes a summary and
+exits non-zero on any mismatch.
 """
+import hashlib
 import json
 import math
 import queue
@@ -270,26 +276,36 @@ class MarkerArray(IdlStruct, typename=ros("visualization_msgs", "MarkerArray")):
     markers: sequence[Marker] = field(default_factory=list)
 
 
-def frames(path, n):
+# Stamps 0.2 s after the model's 0.4 s grid (multiples of 0.4 s from 0).
+OFF_GRID_NS = 200_000_000
+
+
+def positions(path):
+    """Every frame's people: {frame number: {person: (x, y)}}."""
     by = {}
     with open(path) as f:
         for line in f:
             if line.strip():
                 fr, p, x, y = line.split()
-                by.setdefault(int(float(fr)), []).append((int(float(p)), float(x), float(y)))
+                by.setdefault(int(float(fr)), {})[int(float(p))] = (float(x), float(y))
+    return by
+
+
+def frames(by, n):
     keys = sorted(by)[:n]
-    # ETH/UCY: 10 frames = 0.4 s, i.e. 40 ms a frame; stamps from a robot-like epoch start, as
-    # (sec, nanosec) and as the seconds the bridge makes of them (sec + nanosec · 1e-9).
+    # ETH/UCY: 10 frames = 0.4 s, i.e. 40 ms a frame; stamps from a robot-like epoch start, off
+    # the grid, as (sec, nanosec) and as the seconds the bridge makes of them.
     out = []
     for k in keys:
-        ns = 1_700_000_000 * 10**9 + k * 40_000_000
+        ns = 1_700_000_000 * 10**9 + k * 40_000_000 + OFF_GRID_NS
         sec, nanosec = divmod(ns, 10**9)
-        out.append(((sec, nanosec), sec + nanosec * 1e-9, by[k]))
+        out.append(((sec, nanosec), sec + nanosec * 1e-9, k, [(p, x, y) for p, (x, y) in by[k].items()]))
     return out
 
 
 def server_answers(addr, fr):
-    """The server's own answers, on a stream of its own, to the frames the bridge will send."""
+    """The server's own answers, on a stream of its own, to the frames the bridge will send:
+    {stamp key: {track id: (dt, [(t, x, y) of each step])}}."""
     import grpc
     from tpose_stubs import pb, rpc
 
@@ -297,7 +313,7 @@ def server_answers(addr, fr):
     opts = pb.PredictionOptions(mode=pb.ROLLOUT_MODE_MEAN, return_samples=False)
     live = set()
     reqs = []
-    for _, t, persons in fr:
+    for _, t, _, persons in fr:
         now = {str(p) for p, _, _ in persons}
         reqs.append(pb.TrackRequest(
             options=opts, stamp=t, frame_id="map",
@@ -308,20 +324,40 @@ def server_answers(addr, fr):
     q = queue.Queue()
     answers = stub.Track(iter(q.get, None))
     out = {}
-    for (stamp, _, _), req in zip(fr, reqs):
+    for (stamp, _, _, _), req in zip(fr, reqs):
         q.put(req)
         r = next(answers)
         out[stamp] = {
-            res.track_id: [(s.x, s.y) for s in res.prediction.steps]
+            res.track_id: (res.prediction.dt, [(s.t, s.x, s.y) for s in res.prediction.steps])
             for res in r.results if res.HasField("prediction")
         }
     q.put(None)
     return out
 
 
+def on_stamp_grid(stamp, start, dt, steps):
+    """The mean at stamp + i · dt, i = 1..n: linear in time between the observed pose at the
+    stamp and the server's steps, along the last two past the last."""
+    knots = [(stamp, start[0], start[1])] + [s for s in steps if s[0] > stamp]
+    out = []
+    for i in range(1, len(steps) + 1):
+        t = stamp + i * dt
+        j = next((j for j, k in enumerate(knots) if k[0] >= t), len(knots) - 1)
+        j = min(max(j, 1), len(knots) - 1)
+        (ta, xa, ya), (tb, xb, yb) = knots[j - 1], knots[j]
+        u = (t - ta) / (tb - ta) if tb > ta else 0.0
+        out.append((xa + (xb - xa) * u, ya + (yb - ya) * u))
+    return out
+
+
+def uuid_of(track_id):
+    return bytes(hashlib.sha256(track_id.encode()).digest()[:16])
+
+
 def main():
     addr, data, n, summary_path = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4]
-    fr = frames(data, n)
+    by = positions(data)
+    fr = frames(by, n)
     dp = DomainParticipant(0)
     best_effort = Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(10), CDR1)
     reliable = Qos(Policy.Reliability.Reliable(max_blocking_time=1_000_000_000), Policy.History.KeepLast(100), CDR1)
@@ -351,7 +387,7 @@ def main():
                 h = m.markers[0].header
                 got_markers[(h.stamp.sec, h.stamp.nanosec)] = m
 
-    for (sec, nanosec), _, persons in fr:
+    for (sec, nanosec), _, _, persons in fr:
         msg = TrackedPersons(
             header=Header(stamp=Time(sec=sec, nanosec=nanosec), frame_id="map"),
             tracks=[TrackedPerson(
@@ -369,10 +405,17 @@ def main():
         time.sleep(0.1)
 
     truth = server_answers(addr, fr)
-    checked, max_err, problems = 0, 0.0, []
-    for key, t, _ in fr:
+    checked, max_err, max_twist_err, problems = 0, 0.0, 0.0, []
+    # ADE against the data at stamp + i · dt: the bridge's paths, and the server's steps read
+    # as if step i lay at stamp + i · dt.
+    ade = {"bridge": [], "steps_as_if_on_stamp": []}
+    prev = {}
+    for key, t, k, persons in fr:
+        seen = {str(p): (x, y) for p, x, y in persons}
+        seen_t = {tid: (t, x, y) for tid, (x, y) in seen.items()}
         if key not in got_objects:
             problems.append(f"no PredictedObjects for stamp {t}")
+            prev = seen_t
             continue
         m = got_objects[key]
         want = truth[key]
@@ -380,16 +423,39 @@ def main():
             problems.append(f"frame_id {m.header.frame_id!r}")
         if len(m.objects) != len(want):
             problems.append(f"{t}: {len(m.objects)} objects, the server predicted {len(want)} tracks")
+        by_uuid = {uuid_of(tid): tid for tid in want}
         for o in m.objects:
             if [c.label for c in o.classification] != [7]:
                 problems.append("an object is not a PEDESTRIAN")
-            path = o.kinematics.predicted_paths[0].path[1:]
-            # The object's track: the server's path that this one equals.
-            best = min((max(math.hypot(p.position.x - x, p.position.y - y)
-                            for p, (x, y) in zip(path, steps)) if len(steps) == len(path) else 1e9)
-                       for steps in want.values()) if want else 1e9
-            max_err = max(max_err, best)
+            tid = by_uuid.get(bytes(o.object_id.uuid))
+            if tid is None:
+                problems.append(f"{t}: an object whose id is none of the server's tracks")
+                continue
+            dt, steps = want[tid]
+            pp = o.kinematics.predicted_paths[0]
+            step_s = pp.time_step.sec + pp.time_step.nanosec * 1e-9
+            if abs(step_s - dt) > 1e-6:
+                problems.append(f"time_step {step_s} s, the server's step is {dt} s")
+            path = [(q.position.x, q.position.y) for q in pp.path[1:]]
+            expect = on_stamp_grid(t, seen[tid], dt, steps)
+            if len(path) != len(expect):
+                problems.append(f"{t}: a path of {len(path)} poses for {len(expect)} steps")
+                continue
+            max_err = max([max_err] + [math.hypot(a - c, b - d) for (a, b), (c, d) in zip(path, expect)])
+            if tid in prev:
+                v = o.kinematics.initial_twist_with_covariance.twist.linear
+                t0, x0, y0 = prev[tid]
+                vx, vy = (seen[tid][0] - x0) / (t - t0), (seen[tid][1] - y0) / (t - t0)
+                max_twist_err = max(max_twist_err, math.hypot(v.x - vx, v.y - vy))
+            for i in range(1, len(path) + 1):
+                true = by.get(k + 10 * i, {}).get(int(tid))
+                if true is None:
+                    break
+                ade["bridge"].append(math.hypot(path[i - 1][0] - true[0], path[i - 1][1] - true[1]))
+                sx, sy = steps[i - 1][1], steps[i - 1][2]
+                ade["steps_as_if_on_stamp"].append(math.hypot(sx - true[0], sy - true[1]))
             checked += 1
+        prev = seen_t
         mk = got_markers.get(key)
         if mk is None:
             problems.append(f"no MarkerArray for stamp {t}")
@@ -398,14 +464,23 @@ def main():
             rings = [k for k in mk.markers if k.ns in ("tpose/1sigma", "tpose/2sigma")]
             if len(lines) != len(want):
                 problems.append(f"{t}: {len(lines)} mean-path markers for {len(want)} tracks")
-            if want and len(rings) != 2 * len(want) * len(next(iter(want.values()))):
+            if want and len(rings) != 2 * len(want) * len(next(iter(want.values()))[1]):
                 problems.append(f"{t}: {len(rings)} ellipses")
     if checked == 0:
         problems.append("no predicted object was checked")
     if max_err > 1e-6:
-        problems.append(f"paths differ from the server's by up to {max_err} m")
+        problems.append(f"paths differ from the server's mean at stamp + i · dt by up to {max_err} m")
+    if max_twist_err > 1e-6:
+        problems.append(f"initial_twist differs from the observed velocity by up to {max_twist_err} m/s")
+    mean = {k: (sum(v) / len(v) if v else None) for k, v in ade.items()}
+    if not ade["bridge"]:
+        problems.append("no path could be scored against the data")
+    elif mean["bridge"] >= mean["steps_as_if_on_stamp"]:
+        problems.append(f"paths on the stamp's grid are no closer to the truth: {mean}")
     summary = {"frames": len(fr), "objects_messages": len(got_objects), "marker_messages": len(got_markers),
-               "objects_checked": checked, "max_path_error_m": max_err, "problems": problems[:20]}
+               "objects_checked": checked, "max_path_error_m": max_err,
+               "max_twist_error_m_s": max_twist_err, "ade_m": mean, "ade_points": len(ade["bridge"]),
+               "problems": problems[:20]}
     with open(summary_path, "w") as f:
         json.dump(summary, f)
     print(json.dumps(summary))
