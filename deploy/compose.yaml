@@ -1,8 +1,8 @@
-# One tpose server, Prometheus scraping it, and the ROS 2 bridge as a sidecar:
+# One tpose server, Prometheus scraping it, Grafana showing it, and the ROS 2 bridge as a sidecar:
 #   podman-compose -f deploy/compose.yaml up   (or docker compose)
-# gRPC with TLS and bearer tokens on localhost:50051, Prometheus on localhost:9091. The secrets
-# are files of deploy/secrets/ that you make (its README says how); without a client in
-# tokens.toml the server refuses to start.
+# gRPC with TLS and bearer tokens on localhost:50051, Prometheus on localhost:9091, Grafana on
+# localhost:3000. The secrets are files of deploy/secrets/ that you make (its README says how);
+# without a client in tokens.toml the server refuses to start.
 services:
   tpose:
     build:
@@ -37,6 +37,16 @@ services:
     ports:
       - "127.0.0.1:9091:9090"
     depends_on: [tpose]
+  # Grafana with Prometheus as its data source and the tpose dashboard (deploy/grafana/),
+  # on localhost:3000 (first login admin / admin, then Grafana asks for a new password).
+  grafana:
+    image: grafana/grafana-oss:11.3.0
+    volumes:
+      - ./grafana/provisioning:/etc/grafana/provisioning:ro
+      - ./grafana/dashboards:/var/lib/grafana/dashboards:ro
+    ports:
+      - "127.0.0.1:3000:3000"
+    depends_on: [prometheus]
   # The bridge (README, "ROS 2"): on the host's network, where the robot's DDS traffic is, it
   # reaches the server through the port published on localhost, with TLS and its own token.
   tpose-ros2:

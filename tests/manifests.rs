@@ -360,4 +360,33 @@ fn compose_builds_the_dockerfile_and_mounts_the_prometheus_config() {
         prom["scrape_configs"][0]["static_configs"][0]["targets"][0],
         "tpose:9090"
     );
+    // Grafana: its provisioning and dashboards folders exist, the data source is the compose
+    // file's Prometheus, and the dashboard provider reads where the dashboards are mounted.
+    let mounts: Vec<(String, String)> = c["grafana"]["volumes"]
+        .as_array()
+        .map(|v| {
+            v.iter()
+                .filter_map(|m| m.as_str())
+                .filter_map(|m| {
+                    let mut p = m.split(':');
+                    Some((p.next()?.to_string(), p.next()?.to_string()))
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    assert_eq!(mounts.len(), 2, "{mounts:?}");
+    for (host, _) in &mounts {
+        assert!(file("deploy").join(host).is_dir(), "{host}");
+    }
+    let source = &docs("deploy/grafana/provisioning/datasources/prometheus.yaml")[0];
+    let port = c["prometheus"]["ports"][0].as_str().unwrap_or_default();
+    assert!(port.ends_with(":9090"), "{port}");
+    assert_eq!(source["datasources"][0]["url"], "http://prometheus:9090");
+    let provider = &docs("deploy/grafana/provisioning/dashboards/tpose.yaml")[0];
+    let path = provider["providers"][0]["options"]["path"].as_str();
+    assert!(
+        mounts.iter().any(|(h, m)| Some(m.as_str()) == path
+            && file("deploy").join(h).join("tpose.json").is_file()),
+        "{path:?} {mounts:?}"
+    );
 }

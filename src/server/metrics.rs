@@ -16,6 +16,8 @@ pub struct Metrics {
     pub requests: IntCounterVec,
     /// In-band track errors by code.
     pub track_errors: IntCounterVec,
+    /// Tracks answered with a prediction on Track streams, by model.
+    pub predictions: IntCounterVec,
     pub sessions: IntGauge,
     pub tracks: IntGauge,
     /// 1 while the health service says SERVING (after the warm-up, until the drain begins).
@@ -85,6 +87,13 @@ impl Metrics {
                 "in-band per-track errors by code",
             ),
             &["code"],
+        ));
+        let predictions = must(IntCounterVec::new(
+            Opts::new(
+                "tpose_predictions_total",
+                "tracks answered with a prediction on Track streams, by model",
+            ),
+            &["model"],
         ));
         let sessions = must(IntGauge::new("tpose_active_sessions", "open Track streams"));
         let tracks = must(IntGauge::new(
@@ -228,6 +237,7 @@ impl Metrics {
             Box::new(client_rows.clone()),
             Box::new(client_refused.clone()),
             Box::new(track_errors.clone()),
+            Box::new(predictions.clone()),
             Box::new(sessions.clone()),
             Box::new(tracks.clone()),
             Box::new(serving.clone()),
@@ -248,6 +258,7 @@ impl Metrics {
             registry,
             requests,
             track_errors,
+            predictions,
             sessions,
             tracks,
             serving,

@@ -252,16 +252,26 @@ impl Session {
         };
         let jobs = admission.admit(req, &opts, &model, now, &mut resp.results);
         self.model_work(jobs, &opts, &model, predict, &mut resp.results);
+        let mut predicted = 0;
         for r in &resp.results {
-            if let Some(api::track_result::Result::Error(e)) = &r.result {
-                let code = Code::try_from(e.code).map_or("unknown", |c| c.as_str_name());
-                self.state
-                    .metrics
-                    .track_errors
-                    .with_label_values(&[code])
-                    .inc();
+            match &r.result {
+                Some(api::track_result::Result::Error(e)) => {
+                    let code = Code::try_from(e.code).map_or("unknown", |c| c.as_str_name());
+                    self.state
+                        .metrics
+                        .track_errors
+                        .with_label_values(&[code])
+                        .inc();
+                }
+                Some(api::track_result::Result::Prediction(_)) => predicted += 1,
+                None => {}
             }
         }
+        self.state
+            .metrics
+            .predictions
+            .with_label_values(&[&opts.model])
+            .inc_by(predicted);
         resp
     }
 }
