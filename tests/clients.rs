@@ -129,14 +129,12 @@ fn bad_configuration_fails_before_binding() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent.onnx"));
 }
 
-/// The examples run exactly as their docs say, against a server started from a folder with no
-/// model files in it (the default models are built into the binary): the Python client as
-/// `python examples/planner_client.py ADDR` in the repository root (with the tests' venv's
-/// python, which has grpcio and grpcio-tools as the docstring's `pip install` gives), the Rust
-/// one as the binary `cargo run --release --example planner_client -- URL` runs.
+/// The Rust example runs exactly as its docs say (the binary `cargo run --release --example
+/// planner_client -- URL` runs), against a server started from a folder with no model files in
+/// it (the default models are built into the binary). The Python package's example is
+/// `tests/python_client.rs`'s.
 #[test]
-fn examples_run_as_documented_against_a_server_started_anywhere() {
-    let root = common::repo_root();
+fn the_example_runs_as_documented_against_a_server_started_anywhere() {
     let elsewhere = tempfile::tempdir().unwrap();
     let port = free_port();
     let addr = format!("127.0.0.1:{port}");
@@ -156,22 +154,14 @@ fn examples_run_as_documented_against_a_server_started_anywhere() {
             "{who}: {text}{}",
             String::from_utf8_lossy(&out.stderr)
         );
-        // Two people, a frame every 0.1 s for 4 s (Python, paced as a tracker) or 8 s (Rust, each
-        // frame after the last answer): every frame answers both once they have two grid poses
-        // (0.4 s apart), from t = 0.8 s.
+        // Two people, a frame every 0.1 s for 8 s, each frame after the last answer: every frame
+        // answers both once they have two grid poses (0.4 s apart), from t = 0.8 s.
         let lines = text.lines().filter(|l| l.contains(" at (")).count();
         assert!(lines >= 2 * 32, "{who}: {lines} predictions:\n{text}");
         for who in ["alice", "bob"] {
             assert!(text.contains(&format!("{who} t=")), "{text}");
         }
     };
-    let py = common::python_venv();
-    let out = Command::new(&py)
-        .current_dir(root)
-        .args(["examples/planner_client.py", &addr])
-        .output()
-        .unwrap();
-    predictions(&out, "python example");
     // target/<profile>/deps/<this test> → target/<profile>/examples/planner_client
     let exe = std::env::current_exe().unwrap();
     let example = exe
