@@ -9,8 +9,8 @@ use tpose_api::{self as api, track_result::Result as R};
 use crate::grid;
 use crate::msg::output::{
     ADD, CYLINDER, DELETEALL, LINE_STRIP, Marker, MarkerArray, ObjectClassification, PEDESTRIAN,
-    PredictedObject, PredictedObjectKinematics, PredictedObjects, PredictedPath, PredictedPoses,
-    Shape, Uuid,
+    PointCloud2, PredictedObject, PredictedObjectKinematics, PredictedObjects, PredictedPath,
+    PredictedPoses, Shape, Uuid,
 };
 use crate::msg::{
     ColorRgba, Covariance, Duration, Header, Point, Pose, PoseWithCovariance,
@@ -24,12 +24,23 @@ const PERSON_HEIGHT_M: f64 = 1.7;
 /// Points on each region ellipse.
 const ELLIPSE_POINTS: usize = 24;
 
-/// The three outputs of one answered frame.
+/// The outputs of one answered frame.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Outputs {
     pub objects: PredictedObjects,
     pub poses: Vec<PredictedPoses>,
     pub markers: MarkerArray,
+    /// The people's 2σ regions as points, when a cloud is configured ([`crate::cloud`]).
+    pub cloud: Option<PointCloud2>,
+}
+
+/// What a frame's outputs hold besides the mean paths.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct OutputOptions {
+    /// Each sample as a path of PredictedObjects too.
+    pub samples_as_paths: bool,
+    /// A cloud of the 2σ regions up to this horizon (s); none when `None`.
+    pub cloud_horizon_s: Option<f64>,
 }
 
 /// A stable UUID for a track id (the first 16 bytes of its SHA-256).
@@ -77,9 +88,10 @@ fn duration(s: f64) -> Duration {
 pub fn outputs(
     frame: &InputFrame,
     answer: &api::TrackResponse,
-    samples_as_paths: bool,
+    options: OutputOptions,
     session: &Session,
 ) -> Outputs {
+    let samples_as_paths = options.samples_as_paths;
     let header = Header {
         stamp: frame.time,
         frame_id: frame.frame_id.clone(),
@@ -97,7 +109,9 @@ pub fn outputs(
                 ..Marker::default()
             }],
         },
+        cloud: None,
     };
+    let mut regions = Vec::new();
     for r in &answer.results {
         let Some(R::Prediction(p)) = &r.result else {
             continue;
@@ -199,7 +213,11 @@ pub fn outputs(
             },
         });
         markers(&mut out.markers, &header, &r.track_id, start, &mean);
+        regions.push(mean);
     }
+    out.cloud = options
+        .cloud_horizon_s
+        .map(|h| crate::cloud::cloud(&header, frame.stamp(), &regions, h));
     out
 }
 

@@ -13,7 +13,7 @@ use serde::de::DeserializeOwned;
 
 use crate::answer::Outputs;
 use crate::msg::input::{People, TrackedPersons};
-use crate::msg::output::{MarkerArray, PredictedObjects, PredictedPoses};
+use crate::msg::output::{MarkerArray, PointCloud2, PredictedObjects, PredictedPoses};
 use crate::msg::{RosType, definition};
 use crate::session::InputFrame;
 use crate::{Error, Result};
@@ -131,6 +131,8 @@ pub struct OutputTopics {
     pub objects: String,
     pub poses: String,
     pub markers: String,
+    /// Where the cloud goes, when the outputs have one.
+    pub cloud: String,
 }
 
 impl PredictionsBag<BufWriter<std::fs::File>> {
@@ -205,7 +207,11 @@ impl<W: Write + Seek> PredictionsBag<W> {
         for p in &o.poses {
             self.write::<PredictedPoses>(&t.poses, log_time, p)?;
         }
-        self.write::<MarkerArray>(&t.markers, log_time, &o.markers)
+        self.write::<MarkerArray>(&t.markers, log_time, &o.markers)?;
+        match &o.cloud {
+            Some(c) => self.write::<PointCloud2>(&t.cloud, log_time, c),
+            None => Ok(()),
+        }
     }
 
     pub fn finish(mut self) -> Result<()> {

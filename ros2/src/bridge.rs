@@ -22,7 +22,7 @@ use crate::answer::{Outputs, outputs};
 use crate::config::{BridgeConfig, InputType, Reliability};
 use crate::msg::RosType;
 use crate::msg::input::{People, TrackedPersons};
-use crate::msg::output::{MarkerArray, PredictedObjects, PredictedPoses};
+use crate::msg::output::{MarkerArray, PointCloud2, PredictedObjects, PredictedPoses};
 use crate::session::{InputFrame, Session, prediction_options};
 use crate::{Error, Result};
 
@@ -89,6 +89,10 @@ pub async fn run(
     let objects = publisher::<PredictedObjects>(&mut node, &cfg.objects_topic)?;
     let poses = publisher::<PredictedPoses>(&mut node, &cfg.poses_topic)?;
     let markers = publisher::<MarkerArray>(&mut node, &cfg.markers_topic)?;
+    let cloud = match cfg.cloud_topic.as_str() {
+        "" => None,
+        t => Some(publisher::<PointCloud2>(&mut node, t)?),
+    };
 
     let in_qos = match cfg.input_reliability {
         Reliability::BestEffort => QosProfile::subscription_default().reliability_best_effort(),
@@ -121,6 +125,9 @@ pub async fn run(
             let _ = poses.async_publish(p).await;
         }
         let _ = markers.async_publish(o.markers).await;
+        if let (Some(p), Some(c)) = (&cloud, o.cloud) {
+            let _ = p.async_publish(c).await;
+        }
     });
     tokio::select! {
         r = reader => r,
@@ -178,7 +185,7 @@ where
                 if let Some(e) = &answer.frame_error {
                     tracing::warn!(code = e.code, message = %e.message, "the server refused a frame");
                 }
-                publish(outputs(&frame, &answer, cfg.samples_as_paths, &session)).await;
+                publish(outputs(&frame, &answer, cfg.outputs(), &session)).await;
             }
             Err(e @ tpose_client::Error::Connect { .. }) => {
                 counters.failed.fetch_add(1, Ordering::Relaxed);

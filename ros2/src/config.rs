@@ -52,6 +52,11 @@ pub struct BridgeConfig {
     pub objects_topic: String,
     pub poses_topic: String,
     pub markers_topic: String,
+    /// Also publish the people's predicted 2σ regions as a `sensor_msgs/PointCloud2` here, for
+    /// Nav2's obstacle layer (`""`: not published).
+    pub cloud_topic: String,
+    /// The cloud holds each person's steps up to this far ahead (s).
+    pub cloud_horizon_s: f64,
     /// Also put each sample into PredictedObjects as a path (confidence 1/K each).
     pub samples_as_paths: bool,
     /// Occluded SPENCER tracks carry the tracker's own extrapolation, not an observation: leave
@@ -80,6 +85,8 @@ impl Default for BridgeConfig {
             objects_topic: "/tpose/predicted_objects".into(),
             poses_topic: "/tpose/predicted_poses".into(),
             markers_topic: "/tpose/markers".into(),
+            cloud_topic: String::new(),
+            cloud_horizon_s: 2.0,
             samples_as_paths: false,
             skip_occluded: true,
             reconnect_s: 1.0,
@@ -102,6 +109,14 @@ impl BridgeConfig {
     /// of range are errors naming the key.
     pub fn load(file: Option<&Path>, overrides: &[(String, String)]) -> Result<BridgeConfig> {
         Ok(LOADER.load(file, overrides)?)
+    }
+
+    /// What each answered frame is turned into.
+    pub fn outputs(&self) -> crate::answer::OutputOptions {
+        crate::answer::OutputOptions {
+            samples_as_paths: self.samples_as_paths,
+            cloud_horizon_s: (!self.cloud_topic.is_empty()).then_some(self.cloud_horizon_s),
+        }
     }
 
     /// The client library's configuration: the server, TLS, the token and the robot's name as
@@ -176,6 +191,11 @@ impl tpose_config::Validate for BridgeConfig {
         ] {
             crate::names::topic(t).map_err(|e| Error::invalid(key, e.to_string()))?;
         }
+        if !self.cloud_topic.is_empty() {
+            crate::names::topic(&self.cloud_topic)
+                .map_err(|e| Error::invalid("cloud_topic", e.to_string()))?;
+        }
+        check::number("cloud_horizon_s", self.cloud_horizon_s, 0.01, 3600.0)?;
         check::number("reconnect_s", self.reconnect_s, 0.01, check::MAX_SECONDS)?;
         check::count("rewarm_poses", self.rewarm_poses as u64, 1, 200)?;
         let o = &self.options;

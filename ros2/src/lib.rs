@@ -12,6 +12,7 @@
 //!   trainer reads robot bags with); [`options`]: the prediction options of every frame.
 //! - [`names`]: ROS 2 topic names and their DDS mangling.
 //! - [`grid`]: the server's steps (on its Δt grid) moved onto the message's `stamp + i · dt`.
+//! - [`cloud`]: the people's predicted 2σ regions as a PointCloud2 (Nav2's obstacle layer).
 
 #![forbid(unsafe_code)]
 
@@ -19,6 +20,7 @@ pub mod answer;
 pub mod bag;
 #[cfg(feature = "dds")]
 pub mod bridge;
+pub mod cloud;
 #[cfg(feature = "client")]
 pub mod config;
 pub mod grid;

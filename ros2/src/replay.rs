@@ -30,6 +30,7 @@ pub async fn replay(
         objects: cfg.objects_topic.clone(),
         poses: cfg.poses_topic.clone(),
         markers: cfg.markers_topic.clone(),
+        cloud: cfg.cloud_topic.clone(),
     };
     let options = prediction_options(&cfg.options, cfg.samples_as_paths);
     let mut session = Session::new();
@@ -54,7 +55,7 @@ pub async fn replay(
         bag.write_outputs(
             &topics,
             f.log_time,
-            &outputs(&f.frame, &answer, cfg.samples_as_paths, &session),
+            &outputs(&f.frame, &answer, cfg.outputs(), &session),
         )?;
     }
     bag.finish()?;

@@ -119,6 +119,10 @@ fn a_cyclone_dds_peer_hears_the_bridge_answer_as_the_server_does() {
                 "input_topic=/tracked_persons",
                 "--set",
                 "options.mode=mean",
+                "--set",
+                "cloud_topic=/tpose/people_cloud",
+                "--set",
+                "cloud_horizon_s=2",
             ])
             .stdout(Stdio::null())
             .stderr(log)
@@ -151,6 +155,7 @@ fn a_cyclone_dds_peer_hears_the_bridge_answer_as_the_server_does() {
     let s: serde_json::Value = serde_json::from_str(stdout.trim().lines().last().unwrap_or("{}"))
         .unwrap_or_else(|e| panic!("{e}: {stdout}"));
     assert_eq!(s["objects_messages"], 30, "{s}");
+    assert!(s["clouds_checked"].as_u64().unwrap_or(0) > 20, "{s}");
     // Logs written to a file are plain text, and the bridge's DDS stack does not warn of every
     // datagram over 1500 bytes (an answer with a few people is one).
     let bridge_text = std::fs::read_to_string(&bridge_log).unwrap_or_default();

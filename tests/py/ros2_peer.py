@@ -276,6 +276,29 @@ class MarkerArray(IdlStruct, typename=ros("visualization_msgs", "MarkerArray")):
     markers: sequence[Marker] = field(default_factory=list)
 
 
+@dataclass
+@annotate.final
+class PointField(IdlStruct, typename=ros("sensor_msgs", "PointField")):
+    name: str = ""
+    offset: uint32 = 0
+    datatype: uint8 = 0
+    count: uint32 = 0
+
+
+@dataclass
+@annotate.final
+class PointCloud2(IdlStruct, typename=ros("sensor_msgs", "PointCloud2")):
+    header: Header = field(default_factory=Header)
+    height: uint32 = 0
+    width: uint32 = 0
+    fields: sequence[PointField] = field(default_factory=list)
+    is_bigendian: bool = False
+    point_step: uint32 = 0
+    row_step: uint32 = 0
+    data: sequence[uint8] = field(default_factory=list)
+    is_dense: bool = False
+
+
 # Stamps 0.2 s after the model's 0.4 s grid (multiples of 0.4 s from 0).
 OFF_GRID_NS = 200_000_000
 
@@ -350,6 +373,40 @@ def on_stamp_grid(stamp, start, dt, steps):
     return out
 
 
+# The bridge runs with cloud_topic=/tpose/people_cloud and cloud_horizon_s=2 (interop.rs).
+CLOUD_HORIZON_S = 2.0
+CLOUD_POINTS_PER_STEP = 25  # the centre and 3 rings of 8
+
+
+def check_cloud(m, centres, t, problems):
+    """The cloud of one frame: x, y, z float32; per person (in the objects' order) and step
+    within the horizon, the step's centre on the path, then rings around it (each ring's
+    points average to the centre), at z = 0.85 m. Returns 1 when checked."""
+    import struct
+    if m is None:
+        problems.append(f"no PointCloud2 for stamp {t}")
+        return 0
+    if m.header.frame_id != "map" or [f.name for f in m.fields] != ["x", "y", "z"] or m.point_step != 12:
+        problems.append(f"{t}: cloud layout {m.header.frame_id!r} {[f.name for f in m.fields]} {m.point_step}")
+        return 0
+    if m.width != len(centres) * CLOUD_POINTS_PER_STEP:
+        problems.append(f"{t}: {m.width} points for {len(centres)} steps")
+        return 0
+    pts = list(struct.iter_unpack("<fff", bytes(m.data)))
+    for i, (cx, cy) in enumerate(centres):
+        block = pts[i * CLOUD_POINTS_PER_STEP:(i + 1) * CLOUD_POINTS_PER_STEP]
+        if math.hypot(block[0][0] - cx, block[0][1] - cy) > 1e-3 or any(abs(p[2] - 0.85) > 1e-6 for p in block):
+            problems.append(f"{t}: a cloud step's centre {block[0]} is not the path's {(cx, cy)}")
+            return 0
+        for r in range(3):
+            ring = block[1 + 8 * r:9 + 8 * r]
+            mx, my = sum(p[0] for p in ring) / 8, sum(p[1] for p in ring) / 8
+            if math.hypot(mx - cx, my - cy) > 1e-3:
+                problems.append(f"{t}: a ring is not centred on its step")
+                return 0
+    return 1
+
+
 def uuid_of(track_id):
     return bytes(hashlib.sha256(track_id.encode()).digest()[:16])
 
@@ -364,19 +421,20 @@ def main():
     writer = DataWriter(dp, Topic(dp, "rt/tracked_persons", TrackedPersons), qos=best_effort)
     objects = DataReader(dp, Topic(dp, "rt/tpose/predicted_objects", PredictedObjects), qos=reliable)
     markers = DataReader(dp, Topic(dp, "rt/tpose/markers", MarkerArray), qos=reliable)
+    clouds = DataReader(dp, Topic(dp, "rt/tpose/people_cloud", PointCloud2), qos=reliable)
 
     # Discovery: wait until the bridge's reader and writers are matched.
     deadline = time.time() + 30
     while time.time() < deadline:
         if (writer.get_matched_subscriptions() and objects.get_matched_publications()
-                and markers.get_matched_publications()):
+                and markers.get_matched_publications() and clouds.get_matched_publications()):
             break
         time.sleep(0.1)
     else:
         sys.exit("discovery: the bridge was not matched within 30 s")
     time.sleep(0.5)
 
-    got_objects, got_markers = {}, {}
+    got_objects, got_markers, got_clouds = {}, {}, {}
 
     def drain():
         for m in objects.take(N=100):
@@ -386,6 +444,9 @@ def main():
             if isinstance(m, MarkerArray) and m.markers:
                 h = m.markers[0].header
                 got_markers[(h.stamp.sec, h.stamp.nanosec)] = m
+        for m in clouds.take(N=100):
+            if isinstance(m, PointCloud2):
+                got_clouds[(m.header.stamp.sec, m.header.stamp.nanosec)] = m
 
     for (sec, nanosec), _, _, persons in fr:
         msg = TrackedPersons(
@@ -406,6 +467,7 @@ def main():
 
     truth = server_answers(addr, fr)
     checked, max_err, max_twist_err, problems = 0, 0.0, 0.0, []
+    cloud_checked = 0
     # ADE against the data at stamp + i · dt: the bridge's paths, and the server's steps read
     # as if step i lay at stamp + i · dt.
     ade = {"bridge": [], "steps_as_if_on_stamp": []}
@@ -424,6 +486,7 @@ def main():
         if len(m.objects) != len(want):
             problems.append(f"{t}: {len(m.objects)} objects, the server predicted {len(want)} tracks")
         by_uuid = {uuid_of(tid): tid for tid in want}
+        centres = []
         for o in m.objects:
             if [c.label for c in o.classification] != [7]:
                 problems.append("an object is not a PEDESTRIAN")
@@ -438,6 +501,7 @@ def main():
                 problems.append(f"time_step {step_s} s, the server's step is {dt} s")
             path = [(q.position.x, q.position.y) for q in pp.path[1:]]
             expect = on_stamp_grid(t, seen[tid], dt, steps)
+            centres.extend(expect[:int(round(CLOUD_HORIZON_S / dt))])
             if len(path) != len(expect):
                 problems.append(f"{t}: a path of {len(path)} poses for {len(expect)} steps")
                 continue
@@ -456,6 +520,7 @@ def main():
                 ade["steps_as_if_on_stamp"].append(math.hypot(sx - true[0], sy - true[1]))
             checked += 1
         prev = seen_t
+        cloud_checked += check_cloud(got_clouds.get(key), centres, t, problems)
         mk = got_markers.get(key)
         if mk is None:
             problems.append(f"no MarkerArray for stamp {t}")
@@ -466,6 +531,8 @@ def main():
                 problems.append(f"{t}: {len(lines)} mean-path markers for {len(want)} tracks")
             if want and len(rings) != 2 * len(want) * len(next(iter(want.values()))[1]):
                 problems.append(f"{t}: {len(rings)} ellipses")
+    if cloud_checked == 0:
+        problems.append("no PointCloud2 was checked")
     if checked == 0:
         problems.append("no predicted object was checked")
     if max_err > 1e-6:
@@ -480,6 +547,7 @@ def main():
     summary = {"frames": len(fr), "objects_messages": len(got_objects), "marker_messages": len(got_markers),
                "objects_checked": checked, "max_path_error_m": max_err,
                "max_twist_error_m_s": max_twist_err, "ade_m": mean, "ade_points": len(ade["bridge"]),
+               "clouds_checked": cloud_checked,
                "problems": problems[:20]}
     with open(summary_path, "w") as f:
         json.dump(summary, f)

@@ -115,6 +115,15 @@ const DEFINITIONS: &[(&str, &str)] = &[
         "sensor_msgs/CompressedImage",
         "std_msgs/Header header\nstring format\nuint8[] data",
     ),
+    (
+        "sensor_msgs/PointField",
+        "uint8 FLOAT32=7\nstring name\nuint32 offset\nuint8 datatype\nuint32 count",
+    ),
+    (
+        "sensor_msgs/PointCloud2",
+        "std_msgs/Header header\nuint32 height\nuint32 width\nsensor_msgs/PointField[] fields\n\
+         bool is_bigendian\nuint32 point_step\nuint32 row_step\nuint8[] data\nbool is_dense",
+    ),
     ("visualization_msgs/UVCoordinate", "float32 u\nfloat32 v"),
     (
         "visualization_msgs/MeshFile",

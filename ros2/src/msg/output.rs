@@ -1,6 +1,7 @@
 //! What the bridge publishes: `autoware_perception_msgs/PredictedObjects` (what Autoware's
 //! planners read), `agent_path_prediction/PredictedPoses` (CoHAN's per-step poses with
-//! covariance) and `visualization_msgs/MarkerArray` (RViz, Foxglove).
+//! covariance), `visualization_msgs/MarkerArray` (RViz, Foxglove) and, optionally,
+//! `sensor_msgs/PointCloud2` (the people's predicted 2σ regions, for Nav2's obstacle layer).
 
 use serde::{Deserialize, Serialize};
 
@@ -149,4 +150,35 @@ pub struct MarkerArray {
 impl RosType for MarkerArray {
     const PACKAGE: &'static str = "visualization_msgs";
     const NAME: &'static str = "MarkerArray";
+}
+
+/// `sensor_msgs/PointField`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PointField {
+    pub name: String,
+    pub offset: u32,
+    pub datatype: u8,
+    pub count: u32,
+}
+
+/// `PointField.FLOAT32`.
+pub const FLOAT32: u8 = 7;
+
+/// `sensor_msgs/PointCloud2`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PointCloud2 {
+    pub header: Header,
+    pub height: u32,
+    pub width: u32,
+    pub fields: Vec<PointField>,
+    pub is_bigendian: bool,
+    pub point_step: u32,
+    pub row_step: u32,
+    pub data: Vec<u8>,
+    pub is_dense: bool,
+}
+
+impl RosType for PointCloud2 {
+    const PACKAGE: &'static str = "sensor_msgs";
+    const NAME: &'static str = "PointCloud2";
 }
