@@ -23,6 +23,7 @@ fn main() -> tpose_core::Result<()> {
         mode: RolloutMode::Mean,
         sigma_scale: 1.0,
         standstill_step: 0.2 * m.meta.dt,
+        mean_row: false,
     };
     println!("model {path}; max distance between the mean predictions over 12 steps\n");
     println!(

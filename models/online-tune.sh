@@ -31,11 +31,17 @@ OUT=models/online/tuning.md
         --online-set "min_scale=$min" --online-set "max_scale=$max" 2>/dev/null |
         python3 models/online_tune_row.py "$site" "$start, $min, $max"
     done
+    # The mean's Hedge rate, faster than the default 0.5, with the default scales.
+    "$B/tpose-train" eval --online --json --site "$site" --site-part val \
+      --predictor "$LOO/loo-$site-files-long.onnx" --online-set weight_rate=2 2>/dev/null |
+      python3 models/online_tune_row.py "$site" "0.4, 0.05, 16; weight_rate 2"
   done
   echo
-  echo "The defaults are the last row's: the only setting that brings every site's val part within"
+  echo "The defaults are the rows 0.4, 0.05, 16: the only setting that brings every site's val part within"
   echo "3 points of both targets at every reported step. ETH/UCY's standing people need a 1σ scale"
   echo "below 0.25 (0.25 held their 1σ region at 72 %), and L-CAS's errors lie far past its fitted radii,"
   echo "to be learnt from a few hundred predictions; the price is ETH/UCY's 2σ area above the oracle's."
+  echo "A faster Hedge rate for the mean (weight_rate 2) helps ATC and costs ETH/UCY and L-CAS: the"
+  echo "default stays 0.5."
 } > "$OUT"
 echo "wrote $OUT" >&2

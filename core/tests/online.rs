@@ -57,9 +57,11 @@ fn the_replay_moves_the_regions_toward_their_targets_at_an_unseen_site() {
             "{before:.3} → {after:.3} (target {target:.3})"
         );
     }
-    // The same people and model: the model's and constant velocity's own errors do not move.
-    assert_eq!((o.ade_model, o.ade_cv), (f.ade_model, f.ade_cv));
-    assert!(o.ade_served <= 1.02 * o.ade_model.min(o.ade_cv), "{o:?}");
+    // The same people: constant velocity's errors do not move. The model's mean that the
+    // correction mixes is its mean rollout, not the samples' mean that the fitted run serves.
+    assert_eq!(o.ade_cv, f.ade_cv);
+    assert_ne!(o.ade_model, f.ade_model);
+    assert!(o.ade_served <= 1.02 * f.ade_model.min(o.ade_cv), "{o:?}");
     // The learning curve starts at the fitted regions and climbs.
     let first = online.curve.first().unwrap();
     let last = online.curve.last().unwrap();

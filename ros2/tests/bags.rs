@@ -45,6 +45,8 @@ fn write_bag(dir: &Path, frames: usize) -> std::path::PathBuf {
         data.as_os_str(),
         frames.as_ref(),
         bag_dir.as_os_str(),
+        // Stamps 0.2 s off the model's 0.4 s grid, as a real tracker's are.
+        "200000000".as_ref(),
     ]);
     bag_dir.join("walk.mcap")
 }

@@ -1,9 +1,10 @@
 """Robot bags by independent tools: PyPI `rosbags` writes, `mcap-ros2-support` reads.
 
 Usage:
-  ros2_bag.py write DATA_FILE FRAMES BAG_DIR   the first FRAMES frames of an ETH/UCY file as
-      spencer_tracking_msgs/TrackedPersons on /tracked_persons in a rosbag2 bag (MCAP storage),
-      stamps as ros2_peer.py makes them, yaw unknown (SPENCER's 99999 variance).
+  ros2_bag.py write DATA_FILE FRAMES BAG_DIR [OFFSET_NS]   the first FRAMES frames of an
+      ETH/UCY file as spencer_tracking_msgs/TrackedPersons on /tracked_persons in a rosbag2 bag
+      (MCAP storage), stamped from the epoch ros2_peer.py uses, OFFSET_NS (default 0) later
+      (ros2_peer.py's 200 ms puts them off the model's grid), yaw unknown (SPENCER's 99999).
   ros2_bag.py read BAG.mcap OUT_JSON           every message of a predictions bag decoded from the
       bag's own ros2msg schemas; writes per topic the message count, and for each
       PredictedObjects stamp the objects' mean paths (after their start pose).
@@ -28,7 +29,7 @@ spencer_tracking_msgs/TrackedPerson[] tracks
 }
 
 
-def write(data, n, bag_dir):
+def write(data, n, bag_dir, offset_ns=0):
     import numpy as np
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -55,7 +56,7 @@ def write(data, n, bag_dir):
     with Writer(Path(bag_dir), version=8, storage_plugin=StoragePlugin.MCAP) as w:
         conn = w.add_connection("/tracked_persons", "spencer_tracking_msgs/msg/TrackedPersons", typestore=ts)
         for k in sorted(by)[:n]:
-            ns = 1_700_000_000 * 10**9 + k * 40_000_000 + 200_000_000  # off the 0.4 s grid, as ros2_peer.py
+            ns = 1_700_000_000 * 10**9 + k * 40_000_000 + offset_ns
             sec, nanosec = divmod(ns, 10**9)
             tracks = [
                 Person(track_id=p, is_occluded=False, is_matched=True, detection_id=p, age=Duration(sec=0, nanosec=0),
@@ -94,7 +95,7 @@ def read(bag, out):
 
 if __name__ == "__main__":
     if sys.argv[1] == "write":
-        write(sys.argv[2], int(sys.argv[3]), sys.argv[4])
+        write(sys.argv[2], int(sys.argv[3]), sys.argv[4], int(sys.argv[5]) if len(sys.argv) > 5 else 0)
     elif sys.argv[1] == "read":
         read(sys.argv[2], sys.argv[3])
     else:

@@ -344,6 +344,7 @@ mod tests {
             mode: RolloutMode::Mean,
             sigma_scale: 1.0,
             standstill_step: 0.08,
+            mean_row: false,
         };
         let traj = rollout(&w, &spec, &warm, &[0], &opts).unwrap();
         let first = len - free_inputs(len, predict) - 1; // the step whose output is the first prediction

@@ -83,6 +83,8 @@ pub fn replay(
         mode,
         sigma_scale: meta.sigma_scale,
         standstill_step: 0.2 * meta.dt,
+        // The correction mixes the model's mean rollout, as the server does.
+        mean_row: o.online.is_some(),
     };
     let total: u64 = ds
         .tracks
@@ -194,7 +196,8 @@ pub fn replay(
             })
             .collect();
         let rolled = rollout_full(model, spec, &warm, &seeds, &ro)?;
-        for ((&(i, j), w), r) in ready.iter().zip(&warm).zip(rolled) {
+        for ((&(i, j), w), mut r) in ready.iter().zip(&warm).zip(rolled) {
+            let mean_path = std::mem::take(&mut r.mean_path);
             let recent = w.recent.as_slice();
             let speed = last_speed(recent);
             let class = meta.region_class(speed, w.smooth);
@@ -207,7 +210,14 @@ pub fn replay(
             };
             let from = ds.tracks[i].poses[j];
             let base = baselines(recent, spec.base_displacement(recent, w.smooth));
-            let s = correct(&mut f.steps, &mut f.samples, &from, base, &served);
+            let s = correct(
+                &mut f.steps,
+                &mut f.samples,
+                &from,
+                base,
+                &served,
+                &mean_path,
+            );
             let p = Pending::new(
                 version.clone(),
                 (ModeKind::Sampled, class),

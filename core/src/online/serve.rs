@@ -25,13 +25,15 @@ pub struct ServedStep {
 /// Corrects `steps` (the model's forecast, its regions the fitted radii; the covariance that of
 /// `position`, zero without one) and `samples` (`samples[k][h]`, possibly none) in place, step
 /// `h` by `served[h]` (missing: [`Served::FITTED`]); `from` is the last observed pose and
-/// `cv` / `gated` the baselines' per-step displacements.
+/// `cv` / `gated` the baselines' per-step displacements. The model's mean that the cells mix is
+/// `model_mean[h]` where given (the mean rollout beside the samples), else the step's own.
 pub fn correct(
     steps: &mut [StepForecast],
     samples: &mut [Vec<Pose>],
     from: &Pose,
     (cv, gated): ([f64; 2], [f64; 2]),
     served: &[Served],
+    model_mean: &[Pose],
 ) -> Vec<ServedStep> {
     steps
         .iter_mut()
@@ -39,14 +41,14 @@ pub fn correct(
         .map(|(h, s)| {
             let c = served.get(h).copied().unwrap_or(Served::FITTED);
             let lead = (h + 1) as f64;
-            let model = [s.x, s.y];
+            let model = model_mean.get(h).map_or([s.x, s.y], |p| [p.x, p.y]);
             let means = [
                 model,
                 [from.x + lead * cv[0], from.y + lead * cv[1]],
                 [from.x + lead * gated[0], from.y + lead * gated[1]],
             ];
             let p = ExpertWeights::mix(&c.weights, &means);
-            let shift = Vector2::new(p[0] - model[0], p[1] - model[1]);
+            let shift = Vector2::new(p[0] - s.x, p[1] - s.y);
             if shift != Vector2::zeros() {
                 s.x = p[0];
                 s.y = p[1];
@@ -123,6 +125,7 @@ mod tests {
             &from,
             ([0.5, 0.0], [0.0, 0.0]),
             &served,
+            &[],
         );
         // Half the model (1.0) and half constant velocity (0.5).
         assert!((steps[0].x - 0.75).abs() < 1e-12);
@@ -132,5 +135,63 @@ mod tests {
         assert_eq!((steps[0].regions.inner, steps[0].regions.outer), (1.5, 4.0));
         assert_eq!(out[0].fitted, [1.0, 2.0]);
         assert_eq!(out[0].model, [1.0, 0.0]);
+    }
+
+    #[test]
+    fn a_mean_rollout_is_the_model_mean_mixed_and_the_samples_follow_it() {
+        let from = Pose::new(0.0, 0.0, 0.0, 0.0);
+        let step = StepForecast {
+            t: 0.4,
+            x: 1.0,
+            y: 0.0,
+            yaw: Some(0.0),
+            yaw_spread: None,
+            position: Some(Gaussian2 {
+                mean: Vector2::new(1.0, 0.0),
+                cov: Matrix2::identity(),
+            }),
+            regions: RegionRadii {
+                inner: 1.0,
+                outer: 2.0,
+            },
+        };
+        let mut steps = vec![step];
+        let mut samples = vec![
+            vec![Pose::new(0.4, 0.0, 0.0, 0.0)],
+            vec![Pose::new(0.4, 2.0, 0.0, 0.0)],
+        ];
+        let served = [Served {
+            scale: [1.0, 1.0],
+            weights: [0.5, 0.5, 0.0],
+        }];
+        // The mean rollout says 1.5, the samples' mean 1.0, constant velocity 0.5.
+        let rollout = [Pose::new(0.4, 1.5, 0.0, 0.0)];
+        let out = correct(
+            &mut steps,
+            &mut samples,
+            &from,
+            ([0.5, 0.0], [0.0, 0.0]),
+            &served,
+            &rollout,
+        );
+        assert!((steps[0].x - 1.0).abs() < 1e-12, "{}", steps[0].x);
+        assert_eq!(out[0].model, [1.5, 0.0]);
+        let mean_of_samples = (samples[0][0].x + samples[1][0].x) / 2.0;
+        assert!((mean_of_samples - 1.0).abs() < 1e-12);
+        // Served all on the model: the mean rollout, samples moved by +0.5 to centre on it.
+        let mut samples = vec![
+            vec![Pose::new(0.4, 0.0, 0.0, 0.0)],
+            vec![Pose::new(0.4, 2.0, 0.0, 0.0)],
+        ];
+        let mut steps = vec![step];
+        let _ = correct(
+            &mut steps,
+            &mut samples,
+            &from,
+            ([0.5, 0.0], [0.0, 0.0]),
+            &[Served::FITTED],
+            &rollout,
+        );
+        assert!((steps[0].x - 1.5).abs() < 1e-12 && (samples[0][0].x - 0.5).abs() < 1e-12);
     }
 }

@@ -62,6 +62,7 @@ impl LstmPredictor {
             mode,
             sigma_scale: self.meta.sigma_scale,
             standstill_step: 0.2 * self.meta.dt,
+            mean_row: false,
         }
     }
 }

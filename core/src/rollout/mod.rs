@@ -79,6 +79,11 @@ pub struct RolloutOptions {
     /// Predicted steps shorter than this (m) keep the previous heading (`2d` models, which
     /// predict no yaw).
     pub standstill_step: f64,
+    /// Also roll each track out once more on the predicted means, no draw (`mode = mean`'s
+    /// trajectory), beside its samples: the model's deterministic prediction, which the online
+    /// correction mixes as the model's mean (the mean of 20 samples carries their noise). Its
+    /// row draws nothing, so the samples are those of a rollout without it.
+    pub mean_row: bool,
 }
 
 /// One track's rollout: its trajectories and, for the first trajectory, the model's predicted
@@ -87,6 +92,8 @@ pub struct RolloutOptions {
 pub struct TrackRollout {
     pub trajectories: Vec<Vec<Pose>>,
     pub accumulated_cov: Vec<Matrix2<f64>>,
+    /// The mean rollout ([`RolloutOptions::mean_row`]; empty without it).
+    pub mean_path: Vec<Pose>,
 }
 
 /// Rolls every warmed track forward `horizon` steps; returns per track its trajectories
@@ -121,17 +128,20 @@ pub fn rollout_full(
         return Err(Error::InvalidArgument("one seed per track".into()));
     }
     let mut rngs: Vec<StdRng> = seeds.iter().map(|&s| StdRng::seed_from_u64(s)).collect();
-    // Rollout r = track i, copy j at index i * k + j.
-    let n = warm.len() * k;
-    let mut params: Vec<[f32; PARAMS]> = (0..n).map(|r| warm[r / k].params).collect();
-    let mut recent: Vec<RecentPoses> = (0..n).map(|r| warm[r / k].recent).collect();
+    // Rollout r = track i, copy j at index i * per + j; with a mean row, it is copy k.
+    let mean_row = o.mean_row && matches!(o.mode, RolloutMode::Sampled { .. });
+    let per = k + usize::from(mean_row);
+    let n = warm.len() * per;
+    let mut params: Vec<[f32; PARAMS]> = (0..n).map(|r| warm[r / per].params).collect();
+    let mut recent: Vec<RecentPoses> = (0..n).map(|r| warm[r / per].recent).collect();
     let smooth: Vec<bool> = warm.iter().map(|w| w.smooth).collect();
     // The batch's recurrent state stays `[L, n, H]` from step to step: rows never change.
-    let rows_h: Vec<&[f32]> = (0..n).map(|r| warm[r / k].h.as_slice()).collect();
-    let rows_c: Vec<&[f32]> = (0..n).map(|r| warm[r / k].c.as_slice()).collect();
+    let rows_h: Vec<&[f32]> = (0..n).map(|r| warm[r / per].h.as_slice()).collect();
+    let rows_c: Vec<&[f32]> = (0..n).map(|r| warm[r / per].c.as_slice()).collect();
     let mut h = BatchState::from(gather(&rows_h, l, hd));
     let mut c = BatchState::from(gather(&rows_c, l, hd));
     let mut out: Vec<Vec<Vec<Pose>>> = vec![vec![Vec::with_capacity(o.horizon); k]; warm.len()];
+    let mut means: Vec<Vec<Pose>> = vec![Vec::new(); warm.len()];
     let mut covs: Vec<Vec<Matrix2<f64>>> = vec![Vec::with_capacity(o.horizon); warm.len()];
     let mut feats = vec![0.0f32; f];
     for step in 0..o.horizon {
@@ -146,14 +156,16 @@ pub fn rollout_full(
                 gaussian(&params[r], o.sigma_scale),
                 spec.output_frame(&prev, &cur),
             );
-            if r % k == 0 {
-                let acc = covs[r / k].last().copied().unwrap_or_else(Matrix2::zeros) + cov;
-                covs[r / k].push(acc);
+            let (i, j) = (r / per, r % per);
+            if j == 0 {
+                let acc = covs[i].last().copied().unwrap_or_else(Matrix2::zeros) + cov;
+                covs[i].push(acc);
             }
-            let rng = &mut rngs[r / k];
-            let (bx, by) = spec.base_displacement(recent[r].as_slice(), smooth[r / k]);
+            let rng = &mut rngs[i];
+            let (bx, by) = spec.base_displacement(recent[r].as_slice(), smooth[i]);
             let d = Vector2::new(bx, by)
                 + match o.mode {
+                    RolloutMode::Sampled { .. } if j == k => mean,
                     RolloutMode::Sampled { .. } => draw(mean, cov, rng),
                     RolloutMode::Paper { samples } => {
                         let ns = samples.max(1);
@@ -172,7 +184,10 @@ pub fn rollout_full(
                 wrap_angle(cur.yaw + quat_to_yaw(f64::from(p[5]), f64::from(p[6])))
             };
             let next = Pose::new(cur.t + o.dt, cur.x + d.x, cur.y + d.y, yaw);
-            out[r / k][r % k].push(next);
+            match out[i].get_mut(j) {
+                Some(traj) => traj.push(next),
+                None => means[i].push(next),
+            }
             recent[r].push(next);
             if step + 1 < o.horizon {
                 spec.encode_into(recent[r].as_slice(), &mut feats);
@@ -192,10 +207,14 @@ pub fn rollout_full(
     Ok(out
         .into_iter()
         .zip(covs)
-        .map(|(trajectories, accumulated_cov)| TrackRollout {
-            trajectories,
-            accumulated_cov,
-        })
+        .zip(means)
+        .map(
+            |((trajectories, accumulated_cov), mean_path)| TrackRollout {
+                trajectories,
+                accumulated_cov,
+                mean_path,
+            },
+        )
         .collect())
 }
 #[cfg(test)]

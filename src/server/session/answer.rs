@@ -15,6 +15,7 @@ use tpose_core::forecast::Forecast;
 use tpose_core::online::ModeKind;
 use tpose_core::online::pending::Pending;
 use tpose_core::online::serve::{baselines, correct};
+use tpose_core::pose::Pose;
 use tpose_core::region::last_speed;
 use tpose_core::rollout::{TrackRollout, WarmState};
 
@@ -34,10 +35,12 @@ pub(super) fn answer(
 ) {
     let meta = model.meta();
     let mode = ModeKind::of(opts.mode);
+    let mut means: Vec<Vec<Pose>> = Vec::with_capacity(warm.len());
     let mut forecasts: Vec<(u8, Forecast)> = warm
         .iter()
         .zip(rolled)
-        .map(|(w, r)| {
+        .map(|(w, mut r)| {
+            means.push(std::mem::take(&mut r.mean_path));
             let speed = last_speed(w.recent.as_slice());
             let radii = |h| meta.region_radii(h, speed, w.smooth);
             (
@@ -52,13 +55,19 @@ pub(super) fn answer(
         None => vec![Vec::new(); asks.len()],
     };
     let scope = online.map_or("", |(_, s)| &**s);
-    for (((&j, w), (class, f)), served) in ready.iter().zip(warm).zip(&mut forecasts).zip(served) {
+    for ((((&j, w), (class, f)), served), mean) in ready
+        .iter()
+        .zip(warm)
+        .zip(&mut forecasts)
+        .zip(served)
+        .zip(&means)
+    {
         let recent = w.recent.as_slice();
         let Some(from) = recent.last().copied() else {
             continue;
         };
         let base = baselines(recent, meta.features.base_displacement(recent, w.smooth));
-        let steps = correct(&mut f.steps, &mut f.samples, &from, base, &served);
+        let steps = correct(&mut f.steps, &mut f.samples, &from, base, &served, mean);
         let p = prediction(model, jobs[j].track.grid_steps, f, &steps, opts, scope);
         results[jobs[j].index].result = Some(if finite_prediction(&p) {
             let pending = Pending::new(

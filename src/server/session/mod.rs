@@ -351,6 +351,8 @@ impl Session {
                     .batch_rollouts
                     .then_some(&self.state.compute.batcher),
                 client: self.client.name.clone(),
+                // The correction mixes the model's mean rollout (one more row a track).
+                mean_row: online.is_some(),
             };
             match rollout.run(model, opts, &warm, &ids) {
                 Ok(rolled) => answer::answer(

@@ -19,6 +19,8 @@ pub(super) struct Rollout<'a> {
     pub cores: &'a ClientCores<'a>,
     pub batcher: Option<&'a Batcher>,
     pub client: Arc<str>,
+    /// Roll out each track's mean too ([`RolloutOptions::mean_row`]).
+    pub mean_row: bool,
 }
 
 impl Rollout<'_> {
@@ -45,6 +47,7 @@ impl Rollout<'_> {
             mode: opts.mode,
             sigma_scale: meta.sigma_scale,
             standstill_step: 0.2 * meta.dt,
+            mean_row: self.mean_row,
         };
         match self.batcher {
             Some(batcher) => {
