@@ -37,11 +37,11 @@ OUT=models/online/tuning.md
       python3 models/online_tune_row.py "$site" "0.4, 0.05, 16; weight_rate 2"
   done
   echo
-  echo "The defaults are the rows 0.4, 0.05, 16: the only setting that brings every site's val part within"
-  echo "3 points of both targets at every reported step. ETH/UCY's standing people need a 1σ scale"
-  echo "below 0.25 (0.25 held their 1σ region at 72 %), and L-CAS's errors lie far past its fitted radii,"
-  echo "to be learnt from a few hundred predictions; the price is ETH/UCY's 2σ area above the oracle's."
-  echo "A faster Hedge rate for the mean (weight_rate 2) helps ATC and costs ETH/UCY and L-CAS: the"
-  echo "default stays 0.5."
+  echo "The defaults are the rows 0.4, 0.05, 16: of these settings the one closest to both targets"
+  echo "at every reported step on every site's val part. Not within 3 points there: L-CAS's 1σ region"
+  echo "at step 12 (35.3 %; its val part is short, and L-CAS's errors lie far past its fitted radii, to"
+  echo "be learnt from a few hundred predictions). Smaller starting steps leave L-CAS's 2σ region far"
+  echo "short; the price of the default is ETH/UCY's 2σ area above the oracle's. A faster Hedge rate for"
+  echo "the mean (weight_rate 2) helps ATC and costs ETH/UCY and L-CAS: the default stays 0.5."
 } > "$OUT"
 echo "wrote $OUT" >&2
