@@ -8,21 +8,19 @@ use tpose_api::{self as api, track_result::Result as R};
 
 use crate::grid;
 use crate::msg::output::{
-    ADD, CYLINDER, DELETEALL, LINE_STRIP, Marker, MarkerArray, ObjectClassification, PEDESTRIAN,
-    PointCloud2, PredictedObject, PredictedObjectKinematics, PredictedObjects, PredictedPath,
-    PredictedPoses, Shape, Uuid,
+    CYLINDER, DELETEALL, Marker, MarkerArray, ObjectClassification, PEDESTRIAN, PointCloud2,
+    PredictedObject, PredictedObjectKinematics, PredictedObjects, PredictedPath, PredictedPoses,
+    Shape, Uuid,
 };
 use crate::msg::{
-    ColorRgba, Covariance, Duration, Header, Point, Pose, PoseWithCovariance,
-    PoseWithCovarianceStamped, Quaternion, Time, TwistStamped, Vector3,
+    Covariance, Duration, Header, Point, Pose, PoseWithCovariance, PoseWithCovarianceStamped,
+    Quaternion, Time, TwistStamped, Vector3,
 };
 use crate::session::{InputFrame, Session};
 
 /// A pedestrian's shape for planners: a cylinder 0.5 m across, 1.7 m tall.
-const PERSON_DIAMETER_M: f64 = 0.5;
-const PERSON_HEIGHT_M: f64 = 1.7;
-/// Points on each region ellipse.
-const ELLIPSE_POINTS: usize = 24;
+pub const PERSON_DIAMETER_M: f64 = 0.5;
+pub const PERSON_HEIGHT_M: f64 = 1.7;
 
 /// The outputs of one answered frame.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -32,6 +30,8 @@ pub struct Outputs {
     pub markers: MarkerArray,
     /// The people's 2σ regions as points, when a cloud is configured ([`crate::cloud`]).
     pub cloud: Option<PointCloud2>,
+    /// The people as a Foxglove scene, when asked for ([`crate::scene`]; bags only).
+    pub scene: Option<foxglove::schemas::SceneUpdate>,
 }
 
 /// What a frame's outputs hold besides the mean paths.
@@ -41,6 +41,8 @@ pub struct OutputOptions {
     pub samples_as_paths: bool,
     /// A cloud of the 2σ regions up to this horizon (s); none when `None`.
     pub cloud_horizon_s: Option<f64>,
+    /// The Foxglove scene too.
+    pub scene: bool,
 }
 
 /// A stable UUID for a track id (the first 16 bytes of its SHA-256).
@@ -110,8 +112,10 @@ pub fn outputs(
             }],
         },
         cloud: None,
+        scene: None,
     };
     let mut regions = Vec::new();
+    let mut people = Vec::new();
     for r in &answer.results {
         let Some(R::Prediction(p)) = &r.result else {
             continue;
@@ -212,8 +216,23 @@ pub fn outputs(
                 },
             },
         });
-        markers(&mut out.markers, &header, &r.track_id, start, &mean);
+        crate::markers::markers(&mut out.markers, &header, &r.track_id, start, &mean);
+        people.push((r.track_id.as_str(), (now.x, now.y, yaw0)));
         regions.push(mean);
+    }
+    if options.scene {
+        let people: Vec<crate::scene::Person> = people
+            .iter()
+            .zip(&regions)
+            .map(|(&(track_id, (x, y, yaw)), steps)| crate::scene::Person {
+                track_id,
+                x,
+                y,
+                yaw,
+                steps,
+            })
+            .collect();
+        out.scene = Some(crate::scene::scene(frame.time, &frame.frame_id, &people));
     }
     out.cloud = options
         .cloud_horizon_s
@@ -221,106 +240,9 @@ pub fn outputs(
     out
 }
 
-/// The mean path as a line, and each step's 1σ and 2σ region as an ellipse.
-fn markers(
-    m: &mut MarkerArray,
-    header: &Header,
-    track_id: &str,
-    start: Pose,
-    steps: &[api::PredictedStep],
-) {
-    let id = track_number(track_id);
-    let line = |ns: &str, id: i32, points: Vec<Point>, color: ColorRgba, width: f64| Marker {
-        header: header.clone(),
-        ns: ns.into(),
-        id,
-        r#type: LINE_STRIP,
-        action: ADD,
-        pose: Pose::default(),
-        scale: Vector3 {
-            x: width,
-            y: 0.0,
-            z: 0.0,
-        },
-        color,
-        points,
-        ..Marker::default()
-    };
-    let mean: Vec<Point> = std::iter::once(start.position)
-        .chain(steps.iter().map(|s| Point {
-            x: s.x,
-            y: s.y,
-            z: 0.0,
-        }))
-        .collect();
-    let blue = |a: f32| ColorRgba {
-        r: 0.1,
-        g: 0.4,
-        b: 1.0,
-        a,
-    };
-    m.markers
-        .push(line("tpose/mean", id, mean, blue(1.0), 0.05));
-    let n = steps.len() as i32;
-    for (k, s) in steps.iter().enumerate() {
-        for (ns, r, a) in [
-            ("tpose/1sigma", s.region_radius_1sigma, 0.6),
-            ("tpose/2sigma", s.region_radius_2sigma, 0.3),
-        ] {
-            let pts = ellipse(s, r);
-            m.markers.push(line(
-                ns,
-                id.wrapping_mul(n).wrapping_add(k as i32),
-                pts,
-                blue(a),
-                0.02,
-            ));
-        }
-    }
-}
-
-/// The ellipse `(p − mean)ᵀ cov⁻¹ (p − mean) = r²`, closed.
-pub fn ellipse(s: &api::PredictedStep, r: f64) -> Vec<Point> {
-    let (a, b, c) = (s.cov_xx, s.cov_xy, s.cov_yy);
-    let mid = (a + c) / 2.0;
-    let d = (((a - c) / 2.0).powi(2) + b * b).sqrt();
-    let (l1, l2) = ((mid + d).max(0.0), (mid - d).max(0.0));
-    let theta = 0.5 * (2.0 * b).atan2(a - c);
-    let (st, ct) = theta.sin_cos();
-    (0..=ELLIPSE_POINTS)
-        .map(|i| {
-            let phi = std::f64::consts::TAU * i as f64 / ELLIPSE_POINTS as f64;
-            let (u, v) = (r * l1.sqrt() * phi.cos(), r * l2.sqrt() * phi.sin());
-            Point {
-                x: s.x + ct * u - st * v,
-                y: s.y + st * u + ct * v,
-                z: 0.0,
-            }
-        })
-        .collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn ellipse_points_lie_at_the_stated_mahalanobis_radius() {
-        let s = api::PredictedStep {
-            x: 1.0,
-            y: -2.0,
-            cov_xx: 0.3,
-            cov_xy: 0.1,
-            cov_yy: 0.05,
-            ..Default::default()
-        };
-        let det = s.cov_xx * s.cov_yy - s.cov_xy * s.cov_xy;
-        for p in ellipse(&s, 2.0) {
-            let (dx, dy) = (p.x - s.x, p.y - s.y);
-            let m2 = (s.cov_yy * dx * dx - 2.0 * s.cov_xy * dx * dy + s.cov_xx * dy * dy) / det;
-            assert!((m2.sqrt() - 2.0).abs() < 1e-9, "{}", m2.sqrt());
-        }
-    }
 
     #[test]
     fn ids_are_stable_and_numbers_kept_when_they_fit() {

@@ -208,10 +208,54 @@ impl<W: Write + Seek> PredictionsBag<W> {
             self.write::<PredictedPoses>(&t.poses, log_time, p)?;
         }
         self.write::<MarkerArray>(&t.markers, log_time, &o.markers)?;
+        if let Some(s) = &o.scene {
+            self.write_protobuf(crate::scene::SCENE_TOPIC, log_time, s)?;
+        }
         match &o.cloud {
             Some(c) => self.write::<PointCloud2>(&t.cloud, log_time, c),
             None => Ok(()),
         }
+    }
+
+    /// Writes one message of a Foxglove SDK schema (protobuf) on `topic`, its schema the SDK's.
+    fn write_protobuf<M: foxglove::Encode>(
+        &mut self,
+        topic: &str,
+        log_time: u64,
+        m: &M,
+    ) -> Result<()> {
+        let channel_id = match self.channels.get(topic) {
+            Some(&c) => c,
+            None => {
+                let s = M::get_schema()
+                    .ok_or_else(|| Error::Bag(format!("{topic}: a message without a schema")))?;
+                let schema = self
+                    .writer
+                    .add_schema(&s.name, &s.encoding, &s.data)
+                    .map_err(|e| Error::Bag(e.to_string()))?;
+                let c = self
+                    .writer
+                    .add_channel(schema, topic, &M::get_message_encoding(), &BTreeMap::new())
+                    .map_err(|e| Error::Bag(e.to_string()))?;
+                self.channels.insert(topic.to_string(), c);
+                c
+            }
+        };
+        let mut data = Vec::new();
+        m.encode(&mut data)
+            .map_err(|e| Error::Bag(format!("{topic}: {e}")))?;
+        self.sequence += 1;
+        self.writer
+            .write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id,
+                    sequence: self.sequence,
+                    log_time,
+                    publish_time: log_time,
+                },
+                &data,
+            )
+            .map_err(|e| Error::Bag(e.to_string()))
     }
 
     pub fn finish(mut self) -> Result<()> {

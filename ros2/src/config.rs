@@ -116,6 +116,7 @@ impl BridgeConfig {
         crate::answer::OutputOptions {
             samples_as_paths: self.samples_as_paths,
             cloud_horizon_s: (!self.cloud_topic.is_empty()).then_some(self.cloud_horizon_s),
+            scene: false,
         }
     }
 

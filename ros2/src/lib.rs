@@ -13,6 +13,7 @@
 //! - [`names`]: ROS 2 topic names and their DDS mangling.
 //! - [`grid`]: the server's steps (on its Δt grid) moved onto the message's `stamp + i · dt`.
 //! - [`cloud`]: the people's predicted 2σ regions as a PointCloud2 (Nav2's obstacle layer).
+//! - [`scene`]: the people as a `foxglove.SceneUpdate` beside the ROS 2 topics of a bag.
 
 #![forbid(unsafe_code)]
 
@@ -24,11 +25,13 @@ pub mod cloud;
 #[cfg(feature = "client")]
 pub mod config;
 pub mod grid;
+pub mod markers;
 pub mod msg;
 pub mod names;
 pub mod options;
 #[cfg(feature = "client")]
 pub mod replay;
+pub mod scene;
 pub mod session;
 
 /// What can go wrong, by where.

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use crate::Result;
-use crate::answer::outputs;
+use crate::answer::{OutputOptions, outputs};
 use crate::bag::{OutputTopics, PredictionsBag, read_frames};
 use crate::config::BridgeConfig;
 use crate::session::{Session, prediction_options};
@@ -55,7 +55,16 @@ pub async fn replay(
         bag.write_outputs(
             &topics,
             f.log_time,
-            &outputs(&f.frame, &answer, cfg.outputs(), &session),
+            &outputs(
+                &f.frame,
+                &answer,
+                // A bag gets the Foxglove scene beside the ROS 2 topics.
+                OutputOptions {
+                    scene: true,
+                    ..cfg.outputs()
+                },
+                &session,
+            ),
         )?;
     }
     bag.finish()?;

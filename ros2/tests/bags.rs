@@ -222,6 +222,37 @@ async fn a_bag_replays_into_a_predictions_bag_that_mcap_ros2_reads_back() {
         }
     }
     assert!(compared > 3000, "{compared}");
+    // The Foxglove scene beside them: one entity per predicted person, named by its track,
+    // a cylinder at the observed pose, its mean path the PredictedObjects path, two ellipses a
+    // step.
+    assert_eq!(counts["/tpose/scene"], 60, "{counts}");
+    assert_eq!(got["types"]["/tpose/scene"], "foxglove.SceneUpdate");
+    let mut entities = 0;
+    for f in &frames {
+        let stamp = format!("{}.{:09}", f.frame.time.sec, f.frame.time.nanosec);
+        let scene = got["scenes"][&stamp]
+            .as_array()
+            .cloned()
+            .unwrap_or_default();
+        let paths = got["paths"][&stamp].as_array().cloned().unwrap_or_default();
+        assert_eq!(scene.len(), paths.len(), "{stamp}");
+        for (e, path) in scene.iter().zip(&paths) {
+            let id = e["id"].as_str().unwrap_or_default();
+            assert_eq!(e["label"], id);
+            assert_eq!(e["frame_id"], f.frame.frame_id.as_str());
+            let person = f.frame.persons.iter().find(|p| p.id == id).unwrap();
+            assert_eq!(
+                e["person"],
+                serde_json::json!([person.x, person.y]),
+                "{stamp} {id}"
+            );
+            assert_eq!(&e["mean"], path, "{stamp} {id}");
+            let steps = path.as_array().map_or(0, Vec::len);
+            assert_eq!(e["ellipses"], 2 * steps, "{stamp} {id}");
+            entities += 1;
+        }
+    }
+    assert!(entities > 300, "{entities}");
 }
 
 /// The data's default folder holds from the folder cargo runs this crate's tests in, with no

@@ -7,7 +7,8 @@ Usage:
       (ros2_peer.py's 200 ms puts them off the model's grid), yaw unknown (SPENCER's 99999).
   ros2_bag.py read BAG.mcap OUT_JSON           every message of a predictions bag decoded from the
       bag's own ros2msg schemas; writes per topic the message count, and for each
-      PredictedObjects stamp the objects' mean paths (after their start pose).
+      PredictedObjects stamp the objects' mean paths (after their start pose), and the
+      foxglove.SceneUpdate entities (decoded by mcap-protobuf-support from the file's schema).
 Exits non-zero on failure.
 """
 import json
@@ -72,11 +73,13 @@ def write(data, n, bag_dir, offset_ns=0):
 
 def read(bag, out):
     from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
     from mcap_ros2.decoder import DecoderFactory
 
-    counts, paths, kinds = {}, {}, {}
+    counts, paths, kinds, scenes = {}, {}, {}, {}
     with open(bag, "rb") as f:
-        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        # The Foxglove scene decodes from the FileDescriptorSet the file carries (protobuf).
+        reader = make_reader(f, decoder_factories=[DecoderFactory(), ProtobufDecoderFactory()])
         for schema, channel, message, m in reader.iter_decoded_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             kinds[channel.topic] = schema.name
@@ -87,10 +90,21 @@ def read(bag, out):
                     for o in m.objects
                     if [c.label for c in o.classification] == [7]
                 ]
+            if schema.name == "foxglove.SceneUpdate":
+                assert [d.type for d in m.deletions] == [1], "a SceneUpdate starts by deleting ALL"
+                for e in m.entities:
+                    key = f"{e.timestamp.seconds}.{e.timestamp.nanos:09d}"
+                    scenes.setdefault(key, []).append({
+                        "id": e.id, "frame_id": e.frame_id,
+                        "person": [e.cylinders[0].pose.position.x, e.cylinders[0].pose.position.y],
+                        "label": e.texts[0].text,
+                        "mean": [[p.x, p.y] for p in e.lines[0].points[1:]],
+                        "ellipses": len(e.lines) - 1,
+                    })
             if schema.name == "visualization_msgs/msg/MarkerArray":
                 assert m.markers and m.markers[0].action == 3, "a MarkerArray starts with DELETEALL"
     with open(out, "w") as f:
-        json.dump({"counts": counts, "types": kinds, "paths": paths}, f)
+        json.dump({"counts": counts, "types": kinds, "paths": paths, "scenes": scenes}, f)
 
 
 if __name__ == "__main__":
