@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use common::prometheus::{need, prometheus};
 use common::{Killer, free_port, wait_serving};
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
@@ -22,19 +23,6 @@ use tpose_load::replay_tracks;
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
-/// Installs nginx / prometheus from Debian when missing (as `.ci/run` does).
-fn need(commands: &[&str]) {
-    let out = Command::new(root().join("tests/deploy/need.sh"))
-        .args(commands)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "installing {commands:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
 }
 
 fn replica(id: &str, port: u16, metrics_port: Option<u16>) -> Killer {
@@ -375,30 +363,10 @@ fn prometheus_query(port: u16, query: &str) -> serde_json::Value {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn prometheus_scrapes_the_active_tracks_of_a_running_server() {
-    need(&["prometheus"]);
     let dir = tempfile::tempdir().unwrap();
     let (port, mport, pport) = (free_port(), free_port(), free_port());
     let _server = replica("scraped", port, Some(mport));
-    let conf = edited(
-        "deploy/prometheus/prometheus.yml",
-        &[
-            ("tpose:9090", format!("127.0.0.1:{mport}")),
-            ("scrape_interval: 5s", "scrape_interval: 1s".into()),
-        ],
-        dir.path(),
-    );
-    let prom = Command::new("prometheus")
-        .arg(format!("--config.file={}", conf.display()))
-        .arg(format!(
-            "--storage.tsdb.path={}",
-            dir.path().join("tsdb").display()
-        ))
-        .arg(format!("--web.listen-address=127.0.0.1:{pport}"))
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap_or_else(|e| panic!("prometheus: {e}"));
-    let _prom = Killer(prom);
+    let _prom = prometheus(dir.path(), mport, pport);
     let addr = format!("127.0.0.1:{port}");
     wait_serving(&addr);
     // A client with 5 tracks, its stream left open.

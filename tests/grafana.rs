@@ -12,6 +12,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use common::prometheus::prometheus;
 use common::{Killer, free_port, wait_serving};
 use tpose_load::{LoadSpec, replay_tracks, run};
 
@@ -55,15 +56,6 @@ fn urlencode(s: &str) -> String {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_dashboard_panel_returns_series_from_a_prometheus_scraping_a_loaded_server() {
-    let need = Command::new(root().join("tests/deploy/need.sh"))
-        .arg("prometheus")
-        .output()
-        .unwrap();
-    assert!(
-        need.status.success(),
-        "{}",
-        String::from_utf8_lossy(&need.stderr)
-    );
     let dashboard: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(root().join("deploy/grafana/dashboards/tpose.json")).unwrap(),
     )
@@ -89,29 +81,7 @@ async fn every_dashboard_panel_returns_series_from_a_prometheus_scraping_a_loade
         .unwrap();
     let server_pid = server.id();
     let _server = Killer(server);
-    let text = std::fs::read_to_string(root().join("deploy/prometheus/prometheus.yml")).unwrap();
-    for old in ["tpose:9090", "scrape_interval: 5s"] {
-        assert!(text.contains(old), "prometheus.yml no longer has `{old}`");
-    }
-    let conf = dir.path().join("prometheus.yml");
-    std::fs::write(
-        &conf,
-        text.replace("tpose:9090", &format!("127.0.0.1:{mport}"))
-            .replace("scrape_interval: 5s", "scrape_interval: 1s"),
-    )
-    .unwrap();
-    let prom = Command::new("prometheus")
-        .arg(format!("--config.file={}", conf.display()))
-        .arg(format!(
-            "--storage.tsdb.path={}",
-            dir.path().join("tsdb").display()
-        ))
-        .arg(format!("--web.listen-address=127.0.0.1:{pport}"))
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap_or_else(|e| panic!("prometheus: {e}"));
-    let _prom = Killer(prom);
+    let _prom = prometheus(dir.path(), mport, pport);
     wait_serving(&format!("127.0.0.1:{port}"));
 
     let eth = tpose_core::data_root().join("eth-ucy");

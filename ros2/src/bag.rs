@@ -183,6 +183,11 @@ impl<W: Write + Seek> PredictionsBag<W> {
         data: &[u8],
     ) -> Result<()> {
         let channel_id = self.channel(topic, type_name)?;
+        self.write_on(channel_id, log_time, data)
+    }
+
+    /// One message on a channel already added, the next in sequence.
+    fn write_on(&mut self, channel_id: u16, log_time: u64, data: &[u8]) -> Result<()> {
         self.sequence += 1;
         self.writer
             .write_to_known_channel(
@@ -244,18 +249,7 @@ impl<W: Write + Seek> PredictionsBag<W> {
         let mut data = Vec::new();
         m.encode(&mut data)
             .map_err(|e| Error::Bag(format!("{topic}: {e}")))?;
-        self.sequence += 1;
-        self.writer
-            .write_to_known_channel(
-                &mcap::records::MessageHeader {
-                    channel_id,
-                    sequence: self.sequence,
-                    log_time,
-                    publish_time: log_time,
-                },
-                &data,
-            )
-            .map_err(|e| Error::Bag(e.to_string()))
+        self.write_on(channel_id, log_time, &data)
     }
 
     pub fn finish(mut self) -> Result<()> {

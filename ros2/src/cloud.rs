@@ -6,6 +6,7 @@
 
 use tpose_api as api;
 
+use crate::markers::ellipse_points;
 use crate::msg::Header;
 use crate::msg::output::{FLOAT32, PointCloud2, PointField};
 
@@ -18,20 +19,14 @@ pub const POINTS_PER_STEP: usize = 1 + RINGS.len() * RING_POINTS;
 /// The points' height (m): a person's middle, inside an obstacle layer's default heights.
 pub const POINT_Z_M: f32 = 0.85;
 
-/// The points of one step's 2σ region: `mean + r · L · (cos φ, sin φ)` with `L Lᵀ = cov`.
+/// The points of one step's 2σ region: its mean, then each ring's points on the ellipse of
+/// that fraction of the 2σ radius ([`ellipse_points`], the markers' ellipse).
 pub fn region_points(s: &api::PredictedStep) -> Vec<[f64; 2]> {
-    // Cholesky of the 2×2 covariance (a degenerate one gives the mean only, repeated).
-    let l11 = s.cov_xx.max(0.0).sqrt();
-    let l21 = if l11 > 0.0 { s.cov_xy / l11 } else { 0.0 };
-    let l22 = (s.cov_yy - l21 * l21).max(0.0).sqrt();
     let r = s.region_radius_2sigma.max(0.0);
     let mut out = vec![[s.x, s.y]];
     for f in RINGS {
-        for k in 0..RING_POINTS {
-            let phi = std::f64::consts::TAU * k as f64 / RING_POINTS as f64;
-            let (u, v) = (f * r * phi.cos(), f * r * phi.sin());
-            out.push([s.x + l11 * u, s.y + l21 * u + l22 * v]);
-        }
+        let ring = ellipse_points(s, f * r, RING_POINTS);
+        out.extend(ring.iter().take(RING_POINTS).map(|p| [p.x, p.y]));
     }
     out
 }

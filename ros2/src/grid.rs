@@ -27,6 +27,23 @@ fn knot(s: &api::PredictedStep) -> Knot {
     }
 }
 
+/// The observed pose at `stamp` (no spread), then the `later` knots after it.
+fn from_observed(
+    stamp: f64,
+    (x, y, yaw): (f64, f64, f64),
+    later: impl Iterator<Item = Knot>,
+) -> Vec<Knot> {
+    std::iter::once(Knot {
+        t: stamp,
+        x,
+        y,
+        yaw,
+        cov: [0.0; 3],
+    })
+    .chain(later.filter(|k| k.t > stamp))
+    .collect()
+}
+
 fn lerp(a: f64, b: f64, s: f64) -> f64 {
     a + (b - a) * s
 }
@@ -84,15 +101,7 @@ pub fn on_stamp_grid(
     steps: &[api::PredictedStep],
     dt: f64,
 ) -> Vec<api::PredictedStep> {
-    let knots: Vec<Knot> = std::iter::once(Knot {
-        t: stamp,
-        x,
-        y,
-        yaw,
-        cov: [0.0; 3],
-    })
-    .chain(steps.iter().filter(|s| s.t > stamp).map(knot))
-    .collect();
+    let knots = from_observed(stamp, (x, y, yaw), steps.iter().map(knot));
     (1..=steps.len())
         .map(|i| {
             let t = stamp + i as f64 * dt;
@@ -124,21 +133,17 @@ pub fn poses_on_stamp_grid(
     poses: &[api::TimedPose],
     dt: f64,
 ) -> Vec<(f64, f64, f64)> {
-    let knots: Vec<Knot> = std::iter::once(Knot {
-        t: stamp,
-        x,
-        y,
-        yaw,
-        cov: [0.0; 3],
-    })
-    .chain(poses.iter().filter(|p| p.t > stamp).map(|p| Knot {
-        t: p.t,
-        x: p.x,
-        y: p.y,
-        yaw: p.yaw.unwrap_or(yaw),
-        cov: [0.0; 3],
-    }))
-    .collect();
+    let knots = from_observed(
+        stamp,
+        (x, y, yaw),
+        poses.iter().map(|p| Knot {
+            t: p.t,
+            x: p.x,
+            y: p.y,
+            yaw: p.yaw.unwrap_or(yaw),
+            cov: [0.0; 3],
+        }),
+    );
     (1..=poses.len())
         .map(|i| {
             let k = at(&knots, stamp + i as f64 * dt);

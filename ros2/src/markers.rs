@@ -70,15 +70,20 @@ pub fn markers(
 
 /// The ellipse `(p − mean)ᵀ cov⁻¹ (p − mean) = r²`, closed.
 pub fn ellipse(s: &api::PredictedStep, r: f64) -> Vec<Point> {
+    ellipse_points(s, r, ELLIPSE_POINTS)
+}
+
+/// `n` points evenly spaced in angle around that ellipse, and the first again (closed).
+pub fn ellipse_points(s: &api::PredictedStep, r: f64, n: usize) -> Vec<Point> {
     let (a, b, c) = (s.cov_xx, s.cov_xy, s.cov_yy);
     let mid = (a + c) / 2.0;
     let d = (((a - c) / 2.0).powi(2) + b * b).sqrt();
     let (l1, l2) = ((mid + d).max(0.0), (mid - d).max(0.0));
     let theta = 0.5 * (2.0 * b).atan2(a - c);
     let (st, ct) = theta.sin_cos();
-    (0..=ELLIPSE_POINTS)
+    (0..=n)
         .map(|i| {
-            let phi = std::f64::consts::TAU * i as f64 / ELLIPSE_POINTS as f64;
+            let phi = std::f64::consts::TAU * i as f64 / n.max(1) as f64;
             let (u, v) = (r * l1.sqrt() * phi.cos(), r * l2.sqrt() * phi.sin());
             Point {
                 x: s.x + ct * u - st * v,

@@ -3,6 +3,7 @@
 
 #![allow(dead_code)]
 
+pub mod prometheus;
 pub mod server;
 
 #[allow(unused_imports)] // each test binary uses its own share

@@ -93,10 +93,9 @@ mod tests {
     use crate::forecast::Gaussian2;
     use crate::region::RegionRadii;
 
-    #[test]
-    fn the_samples_and_gaussian_follow_the_served_mean_and_radii_scale() {
-        let from = Pose::new(0.0, 0.0, 0.0, 0.0);
-        let mut steps = vec![StepForecast {
+    /// The model's step: at (1, 0), unit covariance, fitted radii 1 and 2.
+    fn model_step() -> StepForecast {
+        StepForecast {
             t: 0.4,
             x: 1.0,
             y: 0.0,
@@ -110,11 +109,22 @@ mod tests {
                 inner: 1.0,
                 outer: 2.0,
             },
-        }];
-        let mut samples = vec![
+        }
+    }
+
+    /// Two samples of that step, at (0, 0) and (2, 0).
+    fn two_samples() -> Vec<Vec<Pose>> {
+        vec![
             vec![Pose::new(0.4, 0.0, 0.0, 0.0)],
             vec![Pose::new(0.4, 2.0, 0.0, 0.0)],
-        ];
+        ]
+    }
+
+    #[test]
+    fn the_samples_and_gaussian_follow_the_served_mean_and_radii_scale() {
+        let from = Pose::new(0.0, 0.0, 0.0, 0.0);
+        let mut steps = vec![model_step()];
+        let mut samples = two_samples();
         let served = [Served {
             scale: [1.5, 2.0],
             weights: [0.5, 0.5, 0.0],
@@ -140,26 +150,9 @@ mod tests {
     #[test]
     fn a_mean_rollout_is_the_model_mean_mixed_and_the_samples_follow_it() {
         let from = Pose::new(0.0, 0.0, 0.0, 0.0);
-        let step = StepForecast {
-            t: 0.4,
-            x: 1.0,
-            y: 0.0,
-            yaw: Some(0.0),
-            yaw_spread: None,
-            position: Some(Gaussian2 {
-                mean: Vector2::new(1.0, 0.0),
-                cov: Matrix2::identity(),
-            }),
-            regions: RegionRadii {
-                inner: 1.0,
-                outer: 2.0,
-            },
-        };
+        let step = model_step();
         let mut steps = vec![step];
-        let mut samples = vec![
-            vec![Pose::new(0.4, 0.0, 0.0, 0.0)],
-            vec![Pose::new(0.4, 2.0, 0.0, 0.0)],
-        ];
+        let mut samples = two_samples();
         let served = [Served {
             scale: [1.0, 1.0],
             weights: [0.5, 0.5, 0.0],
@@ -179,10 +172,7 @@ mod tests {
         let mean_of_samples = (samples[0][0].x + samples[1][0].x) / 2.0;
         assert!((mean_of_samples - 1.0).abs() < 1e-12);
         // Served all on the model: the mean rollout, samples moved by +0.5 to centre on it.
-        let mut samples = vec![
-            vec![Pose::new(0.4, 0.0, 0.0, 0.0)],
-            vec![Pose::new(0.4, 2.0, 0.0, 0.0)],
-        ];
+        let mut samples = two_samples();
         let mut steps = vec![step];
         let _ = correct(
             &mut steps,

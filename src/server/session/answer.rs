@@ -35,20 +35,21 @@ pub(super) fn answer(
 ) {
     let meta = model.meta();
     let mode = ModeKind::of(opts.mode);
-    let mut means: Vec<Vec<Pose>> = Vec::with_capacity(warm.len());
-    let mut forecasts: Vec<(u8, Forecast)> = warm
+    // Each track's mean rollout (empty without the correction) beside its forecast.
+    let (means, mut forecasts): (Vec<Vec<Pose>>, Vec<(u8, Forecast)>) = warm
         .iter()
         .zip(rolled)
         .map(|(w, mut r)| {
-            means.push(std::mem::take(&mut r.mean_path));
+            let mean = std::mem::take(&mut r.mean_path);
             let speed = last_speed(w.recent.as_slice());
             let radii = |h| meta.region_radii(h, speed, w.smooth);
+            let class = meta.region_class(speed, w.smooth);
             (
-                meta.region_class(speed, w.smooth),
-                Forecast::of_rollout(r, opts.mode, radii, w.smooth),
+                mean,
+                (class, Forecast::of_rollout(r, opts.mode, radii, w.smooth)),
             )
         })
-        .collect();
+        .unzip();
     let asks: Vec<(u8, usize)> = forecasts.iter().map(|(c, f)| (*c, f.steps.len())).collect();
     let served = match online {
         Some((o, scope)) => o.served(scope, &model.version, mode, &asks),
