@@ -18,6 +18,7 @@ mod loss;
 mod net;
 pub mod plot;
 pub mod provenance;
+pub mod recorded;
 mod rollout_loss;
 pub mod rosbag;
 mod validate;

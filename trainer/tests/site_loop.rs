@@ -6,90 +6,15 @@
 // Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
-use std::sync::Arc;
 use std::time::Duration;
 
 use tokio_stream::StreamExt;
 use tpose::server::config::{ModelEntry, ServerConfig};
-use tpose::server::registry::{Registry, version_of};
-use tpose::server::state::AppState;
+use tpose::server::registry::version_of;
 use tpose_api as api;
-use tpose_core::data::{Format, LoadOptions, load};
 
-fn train_bin() -> &'static str {
-    env!("CARGO_BIN_EXE_tpose-train")
-}
-
-fn default_model() -> PathBuf {
-    tpose_testkit::repo_root().join("models/default.onnx")
-}
-
-async fn start(
-    cfg: ServerConfig,
-) -> (
-    Arc<AppState>,
-    String,
-    tokio::sync::oneshot::Sender<()>,
-    tokio::task::JoinHandle<tpose::server::error::Result<()>>,
-) {
-    let registry = Registry::load(&cfg).unwrap();
-    let state = AppState::new(cfg, registry).unwrap();
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let addr = format!("http://{}", listener.local_addr().unwrap());
-    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-    let task = tokio::spawn(tpose::server::serve(listener, state.clone(), async move {
-        let _ = rx.await;
-    }));
-    (state, addr, tx, task)
-}
-
-async fn client(addr: &str) -> api::predictor_client::PredictorClient<tonic::transport::Channel> {
-    for _ in 0..100 {
-        if let Ok(c) = api::predictor_client::PredictorClient::connect(addr.to_string()).await {
-            return c;
-        }
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
-    panic!("no server at {addr}")
-}
-
-/// zara1's frames (every track's poses grouped by time).
-fn zara1_frames() -> Vec<api::TrackRequest> {
-    let path = tpose_testkit::data_root().join("eth-ucy/zara1/test/crowds_zara01.txt");
-    let ds = load(&path, Some(Format::EthUcy), &LoadOptions::default()).unwrap();
-    let mut by_time: std::collections::BTreeMap<i64, Vec<api::Observation>> = Default::default();
-    for t in &ds.tracks {
-        for p in &t.poses {
-            by_time
-                .entry((p.t * 1000.0).round() as i64)
-                .or_default()
-                .push(api::Observation {
-                    track_id: t.id.clone(),
-                    x: p.x,
-                    y: p.y,
-                    ..Default::default()
-                });
-        }
-    }
-    by_time
-        .into_iter()
-        .map(|(ms, poses)| api::TrackRequest {
-            stamp: ms as f64 / 1000.0,
-            poses,
-            ..Default::default()
-        })
-        .collect()
-}
-
-fn run(args: &[&str]) -> std::process::Output {
-    Command::new(train_bin()).args(args).output().unwrap()
-}
-
-fn s(p: &Path) -> String {
-    p.display().to_string()
-}
+mod common;
+use common::{client, default_model, run, s, start, zara1_frames};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn log_train_compare_promote_and_the_server_reloads() {

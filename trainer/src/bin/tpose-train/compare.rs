@@ -8,7 +8,7 @@
 use std::path::{Path, PathBuf};
 
 use clap::Args;
-use tpose_core::data::LoadOptions;
+use tpose_core::data::{Dataset, LoadOptions};
 use tpose_core::eval::{EvalOptions, EvalReport, evaluate};
 use tpose_core::predictor::{ConstantVelocity, LstmPredictor};
 use tpose_core::{Error, Result};
@@ -85,35 +85,62 @@ pub fn run_compare(a: &CompareArgs) -> Result<bool> {
         pred: a.pred,
         ..EvalOptions::default()
     };
-    let cur = evaluate(&ds, &current, &eo)?;
-    let cand = evaluate(&ds, &candidate, &eo)?;
-    let cv = evaluate(&ds, &ConstantVelocity, &eo)?;
+    let verdict = gate(
+        &current,
+        &candidate,
+        &ds,
+        &eo,
+        a.margin,
+        a.calibration_slack,
+    )?;
+    println!("{}", json(&verdict.json)?);
+    Ok(verdict.replace)
+}
+
+/// What [`gate`] decided, and its numbers.
+pub struct Verdict {
+    pub replace: bool,
+    pub json: serde_json::Value,
+}
+
+/// May `candidate` replace `current`, scored on the same windows of `ds`: ADE better by
+/// `margin` (relative) and calibration no worse by more than `slack` points.
+pub fn gate(
+    current: &LstmPredictor,
+    candidate: &LstmPredictor,
+    ds: &Dataset,
+    eo: &EvalOptions,
+    margin: f64,
+    slack: f64,
+) -> Result<Verdict> {
+    let cur = evaluate(ds, current, eo)?;
+    let cand = evaluate(ds, candidate, eo)?;
+    let cv = evaluate(ds, &ConstantVelocity, eo)?;
     let (Some(ade_cur), Some(ade_cand)) = (cur.metrics.ade, cand.metrics.ade) else {
         return Err(Error::InvalidArgument(format!(
             "{}: no window of {} + {} steps to score on",
-            ds.name, a.obs, a.pred
+            ds.name, eo.obs, eo.pred
         )));
     };
-    let better = ade_cand <= ade_cur * (1.0 - a.margin);
+    let better = ade_cand <= ade_cur * (1.0 - margin);
     let calibrated = match (calibration_error(&cur), calibration_error(&cand)) {
-        (Some(c), Some(n)) => n <= c + a.calibration_slack,
+        (Some(c), Some(n)) => n <= c + slack,
         (None, _) => true,
         (Some(_), None) => false,
     };
     let replace = better && calibrated;
-    let verdict = serde_json::json!({
+    let json = serde_json::json!({
         "data": ds.name,
         "windows": cur.metrics.windows,
         "current": summary(&cur),
         "candidate": summary(&cand),
         "constant_velocity": {"ade": cv.metrics.ade, "fde": cv.metrics.fde},
         "ade_gain": 1.0 - ade_cand / ade_cur,
-        "margin": a.margin,
+        "margin": margin,
         "better_by_margin": better,
         "calibration_no_worse": calibrated,
         "replace": replace,
     });
-    println!("{}", json(&verdict)?);
     eprintln!(
         "{}: candidate ADE {ade_cand:.4} m against {ade_cur:.4} m (constant velocity {}) on {} windows; {}",
         ds.name,
@@ -127,7 +154,7 @@ pub fn run_compare(a: &CompareArgs) -> Result<bool> {
             "keep the current model: its calibration is worse"
         }
     );
-    Ok(replace)
+    Ok(Verdict { replace, json })
 }
 
 /// `tpose-train promote CANDIDATE TARGET`: checks that the candidate loads, then replaces

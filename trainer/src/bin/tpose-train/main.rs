@@ -1,9 +1,10 @@
 //! `tpose-train`: the offline program. `eval` scores a predictor on real trajectories, `train`
 //! learns and exports a model, `calibrate` fits a model's probability regions on validation,
 //! `relabel` rewrites what a model records of its data, `compare` and `promote` decide on and
-//! install a model trained from a deployment log, `info` prints a model's metadata.
+//! install a model trained from a deployment log, `adapt` runs that loop unattended, `info` prints a model's metadata.
 //! One file per command: its arguments and what it runs.
 
+mod adapt;
 mod calibrate;
 mod compare;
 mod eval;
@@ -17,6 +18,7 @@ use clap::{Parser, Subcommand};
 use tpose_core::predictor::LstmPredictor;
 use tpose_core::{Error, Result};
 
+use adapt::AdaptArgs;
 use calibrate::CalibrateArgs;
 use compare::CompareArgs;
 use eval::EvalArgs;
@@ -54,6 +56,11 @@ enum Command {
     /// Score a candidate model against the current one on the most recent part of a
     /// deployment log and say whether it may replace it (exit 0: it may; 3: keep the current).
     Compare(CompareArgs),
+    /// The site loop's job: train a candidate from a deployment log by fine-tuning the served
+    /// model with rehearsal of its own data, gate it offline (the log's recent part, the
+    /// served model's validation parts) and hand a passing one to the servers; once or on a
+    /// schedule.
+    Adapt(Box<AdaptArgs>),
     /// Replace a served model file atomically with a candidate (after checking it loads).
     Promote {
         /// The new model.
@@ -90,6 +97,7 @@ fn main() -> ExitCode {
             Ok(false) => return ExitCode::from(3),
             Err(e) => Err(e),
         },
+        Command::Adapt(a) => adapt::run_adapt(a),
         Command::Promote { candidate, target } => compare::run_promote(candidate, target),
         Command::Info { model } => LstmPredictor::load(model)
             .and_then(|p| json(p.meta()))
