@@ -1,7 +1,8 @@
 //! The deployment log: every frame a tpose server takes in, recorded as MCAP files (the
-//! robotics log format Foxglove Studio opens and ROS 2 records its bags in) whose one channel,
-//! `/tpose/frames`, carries `tpose.v1.LoggedFrame` with the proto's own descriptors as its
-//! protobuf schema.
+//! robotics log format Foxglove Studio opens and ROS 2 records its bags in) whose channel
+//! `/tpose/frames` carries `tpose.v1.LoggedFrame` with the proto's own descriptors as its
+//! protobuf schema, and `/tpose/decisions` the server's audit records (shadow promotions and
+//! rollbacks) as JSON.
 //!
 //! - [`config`]: what to keep and for how long (`[log]` of the server's configuration).
 //! - [`writer`]: the bounded queue and the thread that writes, flushes, rotates and prunes; a
@@ -24,6 +25,12 @@ pub const TOPIC: &str = "/tpose/frames";
 
 /// The schema name of the frames (the protobuf message's full name).
 pub const SCHEMA: &str = "tpose.v1.LoggedFrame";
+
+/// The topic of the audit records (the server's shadow decisions), JSON.
+pub const DECISIONS_TOPIC: &str = "/tpose/decisions";
+
+/// Their schema's name.
+pub const DECISIONS_SCHEMA: &str = "tpose.v1.ShadowDecision";
 
 /// Errors of the log.
 #[derive(Debug, thiserror::Error)]

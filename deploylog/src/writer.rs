@@ -17,7 +17,10 @@ use tpose_api::LoggedFrame;
 
 use crate::config::LogConfig;
 use crate::files::{file_name, prune};
-use crate::{Error, Result, SCHEMA, TOPIC};
+use crate::{DECISIONS_SCHEMA, DECISIONS_TOPIC, Error, Result, SCHEMA, TOPIC};
+
+/// The decisions' JSON schema: an object naming what was decided, on which versions, and why.
+const DECISION_JSON_SCHEMA: &str = r#"{"type":"object","required":["decision","model"],"properties":{"decision":{"type":"string"},"model":{"type":"string"},"served_version":{"type":"string"},"shadow_version":{"type":"string"}}}"#;
 
 /// What the log counts (registered by the server as Prometheus metrics).
 #[derive(Debug, Clone)]
@@ -35,6 +38,8 @@ pub struct LogCounters {
 #[derive(Debug)]
 enum Msg {
     Frame(Box<LoggedFrame>),
+    /// An audit record (a shadow decision), JSON, at this Unix time (s).
+    Decision(String, f64),
     Close,
 }
 
@@ -86,6 +91,14 @@ impl DeployLog {
         }
     }
 
+    /// Queues an audit record on the [`DECISIONS_TOPIC`] channel (JSON); dropped and counted
+    /// like a frame when the queue is full.
+    pub fn record_decision(&self, json: String, unix_s: f64) {
+        if self.tx.try_send(Msg::Decision(json, unix_s)).is_err() {
+            self.counters.dropped.inc();
+        }
+    }
+
     /// Writes what is queued, finishes the open file (its summary and footer) and stops the
     /// writer. Blocking: at shutdown, off tokio's workers.
     pub fn close(&self) {
@@ -108,6 +121,7 @@ struct Open {
     path: PathBuf,
     began: Instant,
     channel: u16,
+    decisions: u16,
     sequence: u32,
     /// Frames written since the last flush.
     dirty: bool,
@@ -129,6 +143,7 @@ impl Writer {
             let wait = next_flush.saturating_duration_since(Instant::now());
             match rx.recv_timeout(wait) {
                 Ok(Msg::Frame(f)) => self.write(&f),
+                Ok(Msg::Decision(json, t)) => self.write_on(true, t, json.as_bytes()),
                 Ok(Msg::Close) | Err(RecvTimeoutError::Disconnected) => break,
                 Err(RecvTimeoutError::Timeout) => {}
             }
@@ -138,14 +153,23 @@ impl Writer {
             }
         }
         // What was queued before the close.
-        while let Ok(Msg::Frame(f)) = rx.try_recv() {
-            self.write(&f);
+        loop {
+            match rx.try_recv() {
+                Ok(Msg::Frame(f)) => self.write(&f),
+                Ok(Msg::Decision(json, t)) => self.write_on(true, t, json.as_bytes()),
+                _ => break,
+            }
         }
         self.finish();
         self.prune();
     }
 
     fn write(&mut self, frame: &LoggedFrame) {
+        self.write_on(false, frame.received_unix_s, &frame.encode_to_vec());
+    }
+
+    /// One message on the frames' channel or (`decision`) the decisions' at Unix time `t`.
+    fn write_on(&mut self, decision: bool, t: f64, bytes: &[u8]) {
         if self.open.is_none() {
             match self.begin() {
                 Ok(o) => self.open = Some(o),
@@ -158,18 +182,15 @@ impl Writer {
             self.prune();
         }
         let Some(o) = self.open.as_mut() else { return };
-        let ns = (frame.received_unix_s.max(0.0) * 1e9) as u64;
+        let ns = (t.max(0.0) * 1e9) as u64;
         let header = mcap::records::MessageHeader {
-            channel_id: o.channel,
+            channel_id: if decision { o.decisions } else { o.channel },
             sequence: o.sequence,
             log_time: ns,
             publish_time: ns,
         };
         o.sequence = o.sequence.wrapping_add(1);
-        match o
-            .writer
-            .write_to_known_channel(&header, &frame.encode_to_vec())
-        {
+        match o.writer.write_to_known_channel(&header, bytes) {
             Ok(()) => {
                 o.dirty = true;
                 self.counters.written.inc();
@@ -246,6 +267,16 @@ impl Writer {
         let channel = writer
             .add_channel(schema, TOPIC, "protobuf", &meta)
             .map_err(mcap_err)?;
+        let decision_schema = writer
+            .add_schema(
+                DECISIONS_SCHEMA,
+                "jsonschema",
+                DECISION_JSON_SCHEMA.as_bytes(),
+            )
+            .map_err(mcap_err)?;
+        let decisions = writer
+            .add_channel(decision_schema, DECISIONS_TOPIC, "json", &meta)
+            .map_err(mcap_err)?;
         // The schema and channel are on disk before any frame: a file killed early still reads.
         writer.flush().map_err(mcap_err)?;
         tracing::info!(path = %path.display(), "deployment log: file begun");
@@ -255,6 +286,7 @@ impl Writer {
             path,
             began: Instant::now(),
             channel,
+            decisions,
             sequence: 0,
             dirty: false,
         })

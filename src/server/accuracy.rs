@@ -15,6 +15,7 @@ use tpose_core::online::{EXPERTS, ModeKind};
 use tpose_core::pose::Pose;
 
 use super::metrics::Metrics;
+use super::shadow::Pair;
 
 /// A track's open predictions.
 #[derive(Debug, Clone, Default)]
@@ -41,6 +42,22 @@ impl Scorebook {
     /// Predictions with steps still open.
     pub fn open(&self) -> usize {
         self.open.len()
+    }
+
+    /// Scores a shadow's prediction beside the latest kept one, if that was made at `made_at`.
+    pub fn attach_shadow(
+        &mut self,
+        made_at: f64,
+        version: Arc<str>,
+        steps: impl IntoIterator<Item = ([f64; 2], [f64; 3], [f64; 2])>,
+    ) -> bool {
+        match self.open.back_mut() {
+            Some(p) if (p.made_at - made_at).abs() < 1e-9 => {
+                p.attach_shadow(version, steps);
+                true
+            }
+            _ => false,
+        }
     }
 
     /// Keeps prediction `p` of model `model`; one prediction per grid time (a second one made
@@ -80,6 +97,16 @@ impl Scorebook {
             let histogrammed = scored_steps(p.steps(), p.dt());
             for o in outs {
                 tally.add(&model, p, &o, histogrammed.contains(&o.step));
+                if let (Some(sh), Some(v)) = (o.shadow, p.shadow_version()) {
+                    tally.pairs.push(Pair {
+                        served_version: p.version.clone(),
+                        shadow_version: v.clone(),
+                        step: o.step,
+                        served_error: o.errors[1],
+                        served_inside: [o.inside_fitted(0), o.inside_fitted(1)],
+                        shadow: sh,
+                    });
+                }
                 if tally.learning {
                     tally.learnt.push((p.version.clone(), (p.mode, p.class), o));
                 }
@@ -99,6 +126,8 @@ pub struct Tally {
     pub learning: bool,
     /// (prediction's version, (mode, class), outcome), in the order scored.
     pub learnt: Vec<(Arc<str>, (ModeKind, u8), Outcome)>,
+    /// The steps scored for a shadow too (`super::shadow`).
+    pub pairs: Vec<Pair>,
     steps: BTreeMap<Series, StepSums>,
     /// Per (model, version, step): the step's Δt and the histograms' outcomes (the horizon's
     /// label is made once per series, in [`Tally::count`]).

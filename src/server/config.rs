@@ -149,6 +149,9 @@ pub struct ServerConfig {
     pub kernels: String,
     /// The online correction from the server's own outcomes (`super::online`).
     pub online: super::online::OnlineSettings,
+    /// A candidate model scored in shadow, promoted and rolled back by live numbers
+    /// (`super::shadow`); off without `shadow.candidate`.
+    pub shadow: super::shadow::ShadowSettings,
 }
 
 impl Default for ServerConfig {
@@ -185,6 +188,7 @@ impl Default for ServerConfig {
             log_format: "pretty".into(),
             kernels: "auto".into(),
             online: super::online::OnlineSettings::default(),
+            shadow: super::shadow::ShadowSettings::default(),
         }
     }
 }
@@ -364,6 +368,31 @@ impl Validate for ServerConfig {
         self.quotas.validate()?;
         self.log.validate()?;
         self.online.validate(&tokens)?;
+        self.shadow.validate(&tokens)?;
+        if self.shadow.candidate.is_some() {
+            let name = if self.shadow.model.is_empty() {
+                self.default_model_name()
+            } else {
+                &self.shadow.model
+            };
+            match self.models.iter().find(|m| m.name == name) {
+                None => {
+                    return Err(Error::invalid(
+                        "shadow.model",
+                        format!("`{name}` is not among models"),
+                    ));
+                }
+                Some(m) if m.path.is_none() => {
+                    return Err(Error::invalid(
+                        "shadow.model",
+                        format!(
+                            "`{name}` is built in: a shadow replaces a model file (give it a path)"
+                        ),
+                    ));
+                }
+                Some(_) => {}
+            }
+        }
         if let Err(e) = tpose_core::model::kernels::Kernels::parse(&self.kernels) {
             return Err(Error::invalid("kernels", e.to_string()));
         }

@@ -1,6 +1,7 @@
 //! Prometheus metrics of the service (served as text by `http.rs`, on their own port).
 
 pub use super::online::metrics::OnlineMetrics;
+pub use super::shadow::metrics::ShadowMetrics;
 use prometheus::{
     Encoder, Histogram, HistogramOpts, HistogramVec, IntCounter, IntCounterVec, IntGauge,
     IntGaugeVec, Opts, Registry, TextEncoder,
@@ -60,6 +61,8 @@ pub struct Metrics {
     /// over outcomes of the served scales, the mean's weights and the realized errors of the
     /// served mean and of each predictor (a mean is the sum's rate over the outcomes').
     pub online: OnlineMetrics,
+    /// The shadow model's scoring and decisions.
+    pub shadow: ShadowMetrics,
 }
 
 pub(super) fn must<T>(r: prometheus::Result<T>) -> T {
@@ -222,6 +225,7 @@ impl Metrics {
             &["model", "version", "horizon", "region"],
         ));
         let online = OnlineMetrics::new();
+        let shadow = ShadowMetrics::new();
         for m in [
             Box::new(requests.clone()) as Box<dyn prometheus::core::Collector>,
             Box::new(realized_error.clone()),
@@ -251,6 +255,7 @@ impl Metrics {
         ]
         .into_iter()
         .chain(online.collectors())
+        .chain(shadow.collectors())
         {
             must(registry.register(m));
         }
@@ -282,6 +287,7 @@ impl Metrics {
             realized_error_cv,
             realized_inside,
             online,
+            shadow,
         }
     }
 

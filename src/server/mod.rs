@@ -20,6 +20,7 @@ pub mod reload;
 pub mod schedule;
 pub mod service;
 pub mod session;
+pub mod shadow;
 pub mod state;
 mod stream;
 pub mod tls;

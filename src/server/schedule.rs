@@ -160,6 +160,11 @@ impl FairCores {
 
     /// The work runs outside the lock and never panics while holding it, so a poisoned lock
     /// still holds a consistent book.
+    /// Parts waiting for a core now (0: every part that wants one has one).
+    pub fn waiting(&self) -> usize {
+        self.lock().waiting
+    }
+
     fn lock(&self) -> MutexGuard<'_, Book> {
         self.book.lock().unwrap_or_else(|e| e.into_inner())
     }

@@ -212,6 +212,7 @@ impl api::predictor_server::Predictor for PredictorService {
                         .as_ref()
                         .map(|snap| super::online::info_cells(snap, &m.version))
                         .unwrap_or_default(),
+                    shadow: s.shadow.as_ref().and_then(|sh| sh.info(&m.name)),
                 }
             })
             .collect();

@@ -35,6 +35,8 @@ pub struct AppState {
     pub log: Option<tpose_deploylog::DeployLog>,
     /// The online correction (`online.enabled`).
     pub online: Option<super::online::Online>,
+    /// A candidate scored beside a served model (`[shadow]`), when configured.
+    pub shadow: Option<super::shadow::Shadow>,
 }
 
 /// Identity, the server-wide permits and the clients' quotas.
@@ -78,8 +80,13 @@ impl AppState {
     }
 
     /// Reloads the configured model files (blocking: see [`Models::reload`]).
+    /// A new candidate in the shadow's file is loaded at the same time.
     pub fn reload_models(&self, trigger: &str) -> Vec<super::reload::ModelReload> {
-        self.models.reload(&self.cfg.models, &self.metrics, trigger)
+        let report = self.models.reload(&self.cfg.models, &self.metrics, trigger);
+        if let Some(s) = &self.shadow {
+            s.refresh(&self.registry());
+        }
+        report
     }
 
     pub fn new(cfg: ServerConfig, registry: Registry) -> Result<Arc<AppState>> {
@@ -107,9 +114,14 @@ impl AppState {
             None
         };
         let online = super::online::Online::start(&cfg.online)?;
+        let shadow = super::shadow::Shadow::new(&cfg.shadow);
+        if let Some(s) = &shadow {
+            s.refresh(&models.current());
+        }
         Ok(Arc::new(AppState {
             log,
             online,
+            shadow,
             models,
             admission: Admission {
                 tokens,

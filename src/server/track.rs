@@ -28,6 +28,16 @@ pub struct TrackState {
     pub seen: Instant,
     /// Its predictions whose horizons are still open (live accuracy).
     pub scores: super::accuracy::Scorebook,
+    /// The shadow model's state of this track, when a shadow runs (`super::shadow`).
+    pub shadow: Option<Box<ShadowTrack>>,
+}
+
+/// A shadow model's LSTM state of a track: its version and the last grid time it has seen.
+#[derive(Debug, Clone)]
+pub struct ShadowTrack {
+    pub version: std::sync::Arc<str>,
+    pub warm: WarmState,
+    pub last_t: f64,
 }
 
 /// Grid poses a new observation adds: the grid points in (last observation, new], interpolated
@@ -72,6 +82,7 @@ impl TrackState {
             grid_steps: 0,
             seen: now,
             scores: Default::default(),
+            shadow: None,
         }
     }
 

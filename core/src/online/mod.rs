@@ -6,6 +6,7 @@
 //! - [`experts`]: the served mean as a weighted mix of the model's mean, constant velocity and
 //!   the gated baseline, by Hedge with fixed share.
 //! - [`cell`]: both for one (mode, predicted step, speed class): what is served and its update.
+//! - [`paired`]: a time-uniform confidence sequence on paired errors (shadow promotion).
 //! - [`pending`]: a served prediction waiting for its truth, compact; its [`pending::Outcome`]s
 //!   (realized errors, Mahalanobis distance, inside or not: the one implementation, live and
 //!   offline).
@@ -19,6 +20,7 @@ pub mod book;
 pub mod calibration;
 pub mod cell;
 pub mod experts;
+pub mod paired;
 pub mod pending;
 pub mod replay;
 pub mod scores;

@@ -39,6 +39,32 @@ pub struct Pending {
     next: usize,
     /// Whether every step scored so far fell inside its 2σ region, and none was lost.
     whole: bool,
+    /// A shadow model's prediction of the same steps, scored beside them (never served).
+    shadow: Option<Box<ShadowSteps>>,
+}
+
+/// A shadow model's prediction from the same pose: its mean and covariance per step and its
+/// fitted radii (relative to the origin, as the served steps).
+#[derive(Debug, Clone)]
+pub struct ShadowSteps {
+    pub version: Arc<str>,
+    steps: Box<[ShadowStep]>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct ShadowStep {
+    mean: [f32; 2],
+    cov: [f32; 3],
+    fitted: [f32; 2],
+}
+
+/// A shadow's step scored against the same truth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShadowOutcome {
+    /// Realized error (m) of the shadow's mean.
+    pub error: f64,
+    /// Whether the truth fell inside its fitted 1σ / 2σ regions.
+    pub inside: [bool; 2],
 }
 
 /// One predicted step scored against its truth.
@@ -59,6 +85,8 @@ pub struct Outcome {
     pub errors: [f64; 4],
     /// Area (m²) of the ellipse of Mahalanobis radius 1 of the served covariance: π √det Σ.
     pub unit_area: f64,
+    /// The shadow model's outcome at this step, when one predicted beside it.
+    pub shadow: Option<ShadowOutcome>,
 }
 
 impl Outcome {
@@ -68,6 +96,12 @@ impl Outcome {
             self.distance * self.distance,
             self.fitted[region] * self.scale[region],
         )
+    }
+
+    /// Whether it fell inside the model's fitted region around the served mean (scale 1): how
+    /// calibrated the model's own radii are, to compare with a shadow's.
+    pub fn inside_fitted(&self, region: usize) -> bool {
+        crate::region::inside(self.distance * self.distance, self.fitted[region])
     }
 }
 
@@ -105,7 +139,33 @@ impl Pending {
                 .collect(),
             next: 0,
             whole: true,
+            shadow: None,
         }
+    }
+
+    /// Scores a shadow model's prediction from the same pose beside this one: per step its
+    /// mean (absolute), covariance and fitted radii; steps past this prediction's are dropped.
+    pub fn attach_shadow(
+        &mut self,
+        version: Arc<str>,
+        steps: impl IntoIterator<Item = ([f64; 2], [f64; 3], [f64; 2])>,
+    ) {
+        let [ox, oy] = self.origin;
+        let steps: Box<[ShadowStep]> = steps
+            .into_iter()
+            .take(self.steps.len())
+            .map(|(m, c, f)| ShadowStep {
+                mean: [(m[0] - ox) as f32, (m[1] - oy) as f32],
+                cov: c.map(|v| v as f32),
+                fitted: f.map(|v| v as f32),
+            })
+            .collect();
+        self.shadow = Some(Box::new(ShadowSteps { version, steps }));
+    }
+
+    /// The version of the shadow predicted beside this one.
+    pub fn shadow_version(&self) -> Option<&Arc<str>> {
+        self.shadow.as_ref().map(|s| &s.version)
     }
 
     /// Once every step is scored: whether the whole path lay inside its 2σ regions (None while
@@ -179,6 +239,23 @@ impl Pending {
             );
             let err = |p: [f64; 2]| (p[0] - y[0]).hypot(p[1] - y[1]);
             let det = (xx * yy - xy * xy).max(0.0);
+            let shadow = self
+                .shadow
+                .as_ref()
+                .and_then(|sh| sh.steps.get(k))
+                .map(|st| {
+                    let mean = abs(st.mean);
+                    let [a, b, c] = st.cov.map(f64::from);
+                    let d2 = mahalanobis2(
+                        Matrix2::new(a, b, b, c),
+                        Vector2::new(y[0] - mean[0], y[1] - mean[1]),
+                    );
+                    let r = st.fitted.map(f64::from);
+                    ShadowOutcome {
+                        error: err(mean),
+                        inside: [0, 1].map(|i| crate::region::inside(d2.max(0.0), r[i])),
+                    }
+                });
             let o = Outcome {
                 step: k,
                 truth: y,
@@ -189,6 +266,7 @@ impl Pending {
                 scale: s.scale.map(f64::from),
                 errors: [err(served), err(means[0]), err(means[1]), err(means[2])],
                 unit_area: std::f64::consts::PI * det.sqrt(),
+                shadow,
             };
             self.whole &= o.inside(1);
             out(o);

@@ -70,13 +70,13 @@ pub(super) fn feed(
 /// Each job's fed poses into its track's ring (`ring_len` kept), and its earlier predictions
 /// scored against them: counted in the metrics once per series for the frame, and learnt from
 /// in the session's scope when the correction is on, under one short lock of the book taken
-/// after the scoring (`accuracy::Tally`).
+/// after the scoring (`accuracy::Tally`). Returns the steps scored for a shadow too.
 pub(super) fn keep_grid(
     jobs: &mut [Job],
     ring_len: usize,
     metrics: &Metrics,
     online: Option<(&Online, &Arc<str>)>,
-) {
+) -> Vec<crate::server::shadow::Pair> {
     let mut tally = Tally::new(online.is_some());
     for job in jobs {
         let feed = std::mem::take(&mut job.feed);
@@ -90,6 +90,7 @@ pub(super) fn keep_grid(
         metrics.online.scopes.set(book.len() as i64);
         metrics.online.evicted.set(book.evicted() as i64);
     }
+    tally.pairs
 }
 
 /// Whether a state the model returned is usable (a fault inside inference shows as NaN or ∞).

@@ -8,6 +8,7 @@ mod admit;
 mod answer;
 mod feed;
 mod rollout;
+mod shadow;
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -318,12 +319,15 @@ impl Session {
             }
         };
         let online = self.state.online.as_ref().zip(self.scope.as_ref());
-        feed::keep_grid(
+        let pairs = feed::keep_grid(
             &mut jobs,
             self.state.cfg.ring_len,
             &self.state.metrics,
             online,
         );
+        if let Some(sh) = &self.state.shadow {
+            sh.apply(&self.state, &self.client.name, pairs);
+        }
         let ready: Vec<usize> = (0..jobs.len())
             .filter(|&j| !failed[j] && jobs[j].track.warm.is_some())
             .collect();
@@ -355,9 +359,25 @@ impl Session {
                 mean_row: online.is_some(),
             };
             match rollout.run(model, opts, &warm, &ids) {
-                Ok(rolled) => answer::answer(
-                    &mut jobs, &ready, &warm, rolled, model, opts, online, results,
-                ),
+                Ok(rolled) => {
+                    answer::answer(
+                        &mut jobs, &ready, &warm, rolled, model, opts, online, results,
+                    );
+                    if let Some(sh) = &self.state.shadow
+                        && let Some(run) = sh.active_for(&model.name, &model.version)
+                    {
+                        let busy = self.state.compute.cores.waiting() > 0;
+                        shadow::shadow_frame(
+                            &run,
+                            &sh.settings,
+                            busy,
+                            &mut jobs,
+                            &ready,
+                            opts,
+                            &self.state.metrics,
+                        );
+                    }
+                }
                 Err(e) => {
                     self.count_cancelled(&e);
                     for &j in &ready {

@@ -309,19 +309,33 @@ pub fn adapt_once(a: &AdaptArgs) -> Result<Option<serde_json::Value>> {
     Ok(Some(verdict))
 }
 
-/// Whole tracks of `old`, drawn in a seeded order until they hold `poses` poses (all of them
-/// when it has fewer).
+/// Whole tracks of `old`, drawn in a seeded order until they hold `poses` poses; when `old`
+/// holds fewer, it is repeated (oversampled, each pass in a new order: the rotations of
+/// augmentation make the repeats differ), so that the mix is the ratio asked for even when
+/// the log is far larger than the model's own data.
 fn rehearsal(old: &Dataset, poses: f64, seed: u64) -> Vec<tpose_core::track::Track> {
-    let mut order: Vec<usize> = (0..old.tracks.len()).collect();
-    order.shuffle(&mut rand::rngs::StdRng::seed_from_u64(seed));
     let mut out = Vec::new();
+    if old.tracks.iter().all(|t| t.poses.is_empty()) {
+        return out;
+    }
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
     let mut have = 0usize;
-    for i in order {
-        if have as f64 >= poses {
-            break;
+    let mut pass = 0usize;
+    while (have as f64) < poses {
+        let mut order: Vec<usize> = (0..old.tracks.len()).collect();
+        order.shuffle(&mut rng);
+        for i in order {
+            if have as f64 >= poses {
+                break;
+            }
+            let mut t = old.tracks[i].clone();
+            if pass > 0 {
+                t.id = format!("{}~r{pass}", t.id);
+            }
+            have += t.poses.len();
+            out.push(t);
         }
-        have += old.tracks[i].poses.len();
-        out.push(old.tracks[i].clone());
+        pass += 1;
     }
     out
 }

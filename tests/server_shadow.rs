@@ -1,0 +1,195 @@
+//! Shadow scoring on a real server streamed zara1's real people (every person of a frame in one
+//! request, each frame after the answer to the one before): a candidate better for them than
+//! the served model is scored beside it, promoted by itself under the open stream (the file
+//! written over the served one, the stream answering with the new version without ending),
+//! and the decision is in the metrics, GetModelInfo and the deployment log's decisions
+//! channel; a worse candidate is rejected and never answers anyone.
+// Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use common::server::{config, start, stream, zara1};
+use tpose::server::config::ModelEntry;
+use tpose_api as api;
+
+fn model(name: &str) -> PathBuf {
+    common::repo_root().join("models").join(name)
+}
+
+fn version(path: &Path) -> String {
+    tpose::server::registry::version_of(&std::fs::read(path).unwrap())
+}
+
+/// zara1's people as a tracker sends them: one frame per time, every person seen then.
+fn frames() -> Vec<api::TrackRequest> {
+    let mut by_time: BTreeMap<i64, Vec<api::Observation>> = BTreeMap::new();
+    for t in zara1() {
+        for p in &t.poses {
+            by_time
+                .entry((p.t * 1000.0).round() as i64)
+                .or_default()
+                .push(api::Observation {
+                    track_id: t.id.clone(),
+                    x: p.x,
+                    y: p.y,
+                    ..Default::default()
+                });
+        }
+    }
+    by_time
+        .into_iter()
+        .map(|(ms, poses)| api::TrackRequest {
+            stamp: ms as f64 / 1000.0,
+            poses,
+            ..Default::default()
+        })
+        .collect()
+}
+
+/// The versions the answers' predictions came from, in order of the frames.
+fn versions(answers: &[api::TrackResponse]) -> Vec<String> {
+    answers
+        .iter()
+        .filter_map(|a| {
+            a.results.iter().find_map(|r| match &r.result {
+                Some(api::track_result::Result::Prediction(p)) => Some(p.model_version.clone()),
+                _ => None,
+            })
+        })
+        .collect()
+}
+
+/// The JSON records of a deployment log's decisions channel.
+fn logged_decisions(log: &Path) -> Vec<serde_json::Value> {
+    let mut out = Vec::new();
+    for f in std::fs::read_dir(log).unwrap() {
+        let bytes = std::fs::read(f.unwrap().path()).unwrap();
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let m = m.unwrap();
+            if m.channel.topic == tpose_deploylog::DECISIONS_TOPIC {
+                assert_eq!(m.channel.message_encoding, "json");
+                out.push(serde_json::from_slice(&m.data).unwrap());
+            }
+        }
+    }
+    out
+}
+
+fn shadowed(
+    dir: &Path,
+    served: &str,
+    candidate: &str,
+) -> (tpose::server::config::ServerConfig, PathBuf, PathBuf) {
+    let served_path = dir.join("serving.onnx");
+    let cand_path = dir.join("candidate.onnx");
+    std::fs::copy(model(served), &served_path).unwrap();
+    std::fs::copy(model(candidate), &cand_path).unwrap();
+    let mut cfg = config();
+    cfg.models = vec![ModelEntry::file("default", &served_path)];
+    cfg.shadow.candidate = Some(cand_path.clone());
+    cfg.shadow.min_outcomes = 3000;
+    // The replaced version stays watched to the end of the stream (GetModelInfo shows it).
+    cfg.shadow.rollback_outcomes = 1 << 30;
+    cfg.log.dir = dir.join("log");
+    cfg.log.flush_s = 0.2;
+    (cfg, served_path, cand_path)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_better_candidate_is_promoted_under_an_open_stream_and_audited() {
+    let dir = tempfile::tempdir().unwrap();
+    // Served: the L-CAS model (a lab, 2-D); candidate: the default, which knows crowds.
+    let (cfg, served, cand) = shadowed(dir.path(), "lcas-2d.onnx", "default.onnx");
+    let (v_served, v_cand) = (version(&served), version(&cand));
+    let server = start(cfg).await;
+    let mut c = server.client().await;
+    let info = c
+        .get_model_info(api::GetModelInfoRequest {})
+        .await
+        .unwrap()
+        .into_inner();
+    let sh = info.models[0].shadow.clone().expect("the shadow runs");
+    assert_eq!(
+        (sh.version.as_str(), sh.role.as_str()),
+        (v_cand.as_str(), "candidate")
+    );
+    assert_eq!(sh.served_version, v_served);
+
+    let answers = stream(&mut c, frames()).await;
+    let seen = versions(&answers);
+    let first_new = seen.iter().position(|v| *v == v_cand);
+    assert_eq!(seen.first(), Some(&v_served));
+    let first_new = first_new.expect("the stream never answered with the promoted version");
+    assert!(seen[first_new..].iter().all(|v| *v == v_cand), "{seen:?}");
+    assert_eq!(
+        version(&served),
+        v_cand,
+        "the served file is the candidate's"
+    );
+    assert_eq!(
+        version(&served.with_extension("replaced.onnx")),
+        v_served,
+        "the replaced version is kept"
+    );
+
+    let m = server.state.metrics.render();
+    assert!(
+        m.contains(r#"tpose_shadow_decisions_total{decision="promoted",model="default"} 1"#),
+        "{m}"
+    );
+    assert!(m.contains("tpose_shadow_error_sum_m{"), "{m}");
+    // After the promotion the replaced version is the new one's shadow (worse: not back).
+    let info = c
+        .get_model_info(api::GetModelInfoRequest {})
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(info.models[0].version, v_cand);
+    let sh = info.models[0]
+        .shadow
+        .clone()
+        .expect("the replaced version is watched");
+    assert_eq!(
+        (sh.version.as_str(), sh.role.as_str()),
+        (v_served.as_str(), "replaced")
+    );
+    let last: serde_json::Value = serde_json::from_str(&sh.last_decision).unwrap();
+    assert_eq!(last["decision"], "promoted");
+    assert!(last["outcomes"].as_u64().unwrap() >= 3000);
+    assert!(
+        last["shadow_error_m"].as_f64().unwrap() < 0.98 * last["served_error_m"].as_f64().unwrap(),
+        "{last}"
+    );
+    assert!(!m.contains(r#"decision="rolled_back""#), "{m}");
+    server.stop().await;
+    let logged = logged_decisions(&dir.path().join("log"));
+    assert!(
+        logged.iter().any(|d| d["decision"] == "promoted"
+            && d["served_version"] == v_served.as_str()
+            && d["shadow_version"] == v_cand.as_str()),
+        "{logged:?}"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_worse_candidate_is_rejected_and_never_answers() {
+    let dir = tempfile::tempdir().unwrap();
+    let (cfg, served, _) = shadowed(dir.path(), "default.onnx", "lcas-2d.onnx");
+    let v_served = version(&served);
+    let server = start(cfg).await;
+    let mut c = server.client().await;
+    let answers = stream(&mut c, frames()).await;
+    assert!(versions(&answers).iter().all(|v| *v == v_served));
+    assert_eq!(version(&served), v_served);
+    let m = server.state.metrics.render();
+    assert!(
+        m.contains(r#"tpose_shadow_decisions_total{decision="rejected",model="default"} 1"#),
+        "{m}"
+    );
+    assert!(!m.contains(r#"decision="promoted""#), "{m}");
+    server.stop().await;
+}
