@@ -300,7 +300,15 @@ fn services_autoscaler_and_disruption_budget_select_the_deployment() {
     let pdb = one("deploy/k8s/pdb.yaml", "PodDisruptionBudget");
     assert_eq!(&pdb["spec"]["selector"]["matchLabels"], labels);
     assert_eq!(pdb["spec"]["maxUnavailable"], 1);
-    for f in ["configmap", "secret", "deployment", "service", "hpa", "pdb"] {
+    for f in [
+        "configmap",
+        "secret",
+        "deployment",
+        "service",
+        "hpa",
+        "pdb",
+        "site-loop",
+    ] {
         for doc in docs(&format!("deploy/k8s/{f}.yaml")) {
             assert_eq!(doc["metadata"]["namespace"], "tpose", "{f}.yaml");
         }
@@ -388,5 +396,175 @@ fn compose_builds_the_dockerfile_and_mounts_the_prometheus_config() {
         mounts.iter().any(|(h, m)| Some(m.as_str()) == path
             && file("deploy").join(h).join("tpose.json").is_file()),
         "{path:?} {mounts:?}"
+    );
+}
+
+/// A container's volume mounts: (volume name, mount path).
+fn mounts(c: &Value) -> Vec<(String, String)> {
+    c["volumeMounts"]
+        .as_array()
+        .map(|v| {
+            v.iter()
+                .map(|m| {
+                    (
+                        m["name"].as_str().unwrap_or_default().to_string(),
+                        m["mountPath"].as_str().unwrap_or_default().to_string(),
+                    )
+                })
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Where `claim` is mounted in a pod spec's container `c`.
+fn claim_mount(pod: &Value, c: &Value, claim: &str) -> String {
+    let volume = pod["volumes"]
+        .as_array()
+        .and_then(|vs| {
+            vs.iter()
+                .find(|v| v["persistentVolumeClaim"]["claimName"] == claim)
+        })
+        .and_then(|v| v["name"].as_str())
+        .unwrap_or_else(|| panic!("no volume of claim {claim}"));
+    mounts(c)
+        .into_iter()
+        .find(|(n, _)| n == volume)
+        .map(|(_, p)| p)
+        .unwrap_or_else(|| panic!("claim {claim} not mounted"))
+}
+
+/// The value after `flag` in an argument list.
+fn arg_after<'a>(args: &'a [&'a str], flag: &str) -> &'a str {
+    args.iter()
+        .position(|a| *a == flag)
+        .and_then(|i| args.get(i + 1))
+        .copied()
+        .unwrap_or_else(|| panic!("no {flag} in {args:?}"))
+}
+
+fn strs(v: &Value) -> Vec<&str> {
+    v.as_array()
+        .map(|a| a.iter().filter_map(Value::as_str).collect())
+        .unwrap_or_default()
+}
+
+#[test]
+fn the_site_loop_job_shares_the_servers_volumes_and_paths() {
+    let cfg = configmap_config();
+    let d = one("deploy/k8s/deployment.yaml", "Deployment");
+    let pod = &d["spec"]["template"]["spec"];
+    let server = &pod["containers"][0];
+    let job = one("deploy/k8s/site-loop.yaml", "CronJob");
+    assert_eq!(job["spec"]["concurrencyPolicy"], "Forbid");
+    let jpod = &job["spec"]["jobTemplate"]["spec"]["template"]["spec"];
+    let adapt = &jpod["containers"][0];
+    let claims: Vec<String> = docs("deploy/k8s/site-loop.yaml")
+        .iter()
+        .filter(|d| d["kind"] == "PersistentVolumeClaim")
+        .filter_map(|d| d["metadata"]["name"].as_str().map(String::from))
+        .collect();
+    for c in ["tpose-models", "tpose-log", "tpose-data"] {
+        assert!(claims.iter().any(|n| n == c), "{claims:?}");
+    }
+    let args = strs(&adapt["args"]);
+    assert_eq!(args[0], "adapt");
+    // The log the servers write is the one the job reads.
+    let log = claim_mount(pod, server, "tpose-log");
+    assert_eq!(cfg.log.dir.to_string_lossy(), log);
+    assert_eq!(
+        arg_after(&args, "--log"),
+        claim_mount(jpod, adapt, "tpose-log")
+    );
+    assert_eq!(claim_mount(jpod, adapt, "tpose-log"), log);
+    // The served file, on the models volume at the same place in both.
+    let models = claim_mount(pod, server, "tpose-models");
+    assert_eq!(claim_mount(jpod, adapt, "tpose-models"), models);
+    let served = cfg.models[0].path.clone().unwrap();
+    assert!(served.starts_with(&models), "{served:?}");
+    assert_eq!(arg_after(&args, "--served"), served.to_string_lossy());
+    // What the job passes is what the servers shadow.
+    let candidate = cfg.shadow.candidate.clone().unwrap();
+    assert_eq!(
+        candidate,
+        Path::new(arg_after(&args, "--out")).join("passed.onnx")
+    );
+    assert!(cfg.models_watch_s > 0.0, "the servers poll the served file");
+    // The seed writes the served file where the server reads it.
+    let seed = &pod["initContainers"][0];
+    assert!(
+        strs(&seed["command"])
+            .last()
+            .is_some_and(|c| c.ends_with(&*served.to_string_lossy())),
+        "{seed}"
+    );
+    assert_eq!(mounts(seed)[0].1, models);
+    // The data the job rehearses, read-only, where TPOSE_DATA points.
+    let data = claim_mount(jpod, adapt, "tpose-data");
+    let env = adapt["env"].as_array().unwrap();
+    assert!(
+        env.iter()
+            .any(|e| e["name"] == "TPOSE_DATA" && e["value"] == data.as_str()),
+        "{env:?}"
+    );
+    // The job runs as the image's user, nothing writable but its volumes.
+    let text = std::fs::read_to_string(file("deploy/adapt.Dockerfile")).unwrap();
+    let user = text
+        .lines()
+        .rev()
+        .find_map(|l| l.strip_prefix("USER "))
+        .and_then(|u| u.split(':').next())
+        .and_then(|u| u.trim().parse::<i64>().ok());
+    assert_eq!(jpod["securityContext"]["runAsUser"].as_i64(), user);
+    assert_eq!(adapt["securityContext"]["readOnlyRootFilesystem"], true);
+    assert!(
+        text.contains("COPY models/default.onnx"),
+        "the image holds the seed"
+    );
+}
+
+#[test]
+fn compose_runs_the_site_loop_on_the_servers_volumes() {
+    let c = &docs("deploy/compose.yaml")[0]["services"];
+    let named = |svc: &Value| -> Vec<(String, String)> {
+        strs(&svc["volumes"])
+            .into_iter()
+            .filter_map(|m| {
+                let mut p = m.split(':');
+                Some((p.next()?.to_string(), p.next()?.to_string()))
+            })
+            .collect()
+    };
+    let (server, adapt) = (named(&c["tpose"]), named(&c["tpose-adapt"]));
+    for v in ["models", "log"] {
+        let at = |m: &[(String, String)]| m.iter().find(|(n, _)| n == v).map(|(_, p)| p.clone());
+        assert!(at(&server).is_some(), "{v}");
+        assert_eq!(at(&server), at(&adapt), "{v}");
+    }
+    let args = strs(&c["tpose-adapt"]["command"]);
+    let env = &c["tpose"]["environment"];
+    assert_eq!(
+        env["TPOSE_LOG__DIR"].as_str(),
+        Some(arg_after(&args, "--log"))
+    );
+    let model = strs(&c["tpose"]["command"]);
+    assert_eq!(
+        arg_after(&model, "--model"),
+        format!("default={}", arg_after(&args, "--served"))
+    );
+    assert_eq!(
+        env["TPOSE_SHADOW__CANDIDATE"].as_str().map(PathBuf::from),
+        Some(Path::new(arg_after(&args, "--out")).join("passed.onnx"))
+    );
+    assert!(
+        arg_after(&args, "--every-s")
+            .parse::<f64>()
+            .is_ok_and(|s| s > 0.0)
+    );
+    let build = &c["tpose-seed"]["build"];
+    assert!(
+        file("deploy")
+            .join(build["context"].as_str().unwrap_or_default())
+            .join(build["dockerfile"].as_str().unwrap_or_default())
+            .is_file()
     );
 }

@@ -16,6 +16,11 @@ data:
     track_ttl_s = 10.0
     horizon_steps = 12
     samples = 20
+    # The model file on the models volume (seeded with the shipped default), polled for changes.
+    models_watch_s = 30.0
+    [[models]]
+    name = "default"
+    path = "/var/lib/tpose/models/serving.onnx"
 
     [limits]
     max_sessions = 256
@@ -31,3 +36,11 @@ data:
     [tls]
     cert = "/etc/tpose/tls/tls.crt"
     key = "/etc/tpose/tls/tls.key"
+
+    # Every frame to the log volume, which the site loop's job learns from (site-loop.yaml).
+    [log]
+    dir = "/var/lib/tpose/log"
+
+    # What the job leaves there is scored in shadow and promoted (or rolled back) by live numbers.
+    [shadow]
+    candidate = "/var/lib/tpose/models/adapt/passed.onnx"

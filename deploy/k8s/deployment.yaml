@@ -31,6 +31,18 @@ spec:
         runAsGroup: 10001
         fsGroup: 10001
         seccompProfile: { type: RuntimeDefault }
+      # An empty models volume gets the shipped default (the site loop's job replaces it).
+      initContainers:
+        - name: seed-models
+          image: tpose-train:latest
+          imagePullPolicy: IfNotPresent
+          command: ["sh", "-c", "test -f /var/lib/tpose/models/serving.onnx || tpose-train promote /opt/tpose/models/default.onnx /var/lib/tpose/models/serving.onnx"]
+          securityContext:
+            readOnlyRootFilesystem: true
+            allowPrivilegeEscalation: false
+            capabilities: { drop: ["ALL"] }
+          volumeMounts:
+            - { name: models, mountPath: /var/lib/tpose/models }
       containers:
         - name: tpose
           image: tpose:latest
@@ -71,6 +83,10 @@ spec:
             - { name: config, mountPath: /etc/tpose, readOnly: true }
             - { name: tokens, mountPath: /etc/tpose/secrets, readOnly: true }
             - { name: tls, mountPath: /etc/tpose/tls, readOnly: true }
+            # The site loop (site-loop.yaml): the served model file and its shadow candidate,
+            # and the deployment log.
+            - { name: models, mountPath: /var/lib/tpose/models }
+            - { name: log, mountPath: /var/lib/tpose/log }
       volumes:
         - name: config
           configMap: { name: tpose-config }
@@ -78,3 +94,7 @@ spec:
           secret: { secretName: tpose-tokens }
         - name: tls
           secret: { secretName: tpose-tls }
+        - name: models
+          persistentVolumeClaim: { claimName: tpose-models }
+        - name: log
+          persistentVolumeClaim: { claimName: tpose-log }
