@@ -8,9 +8,14 @@ aligned between persons: rows are grouped into frames of 0.1 s (a pose's time mo
 0.05 s). Yaw is ATC's motion angle. A person's track is ended (`ended_track_ids`) in the frame
 after their last row. `--pace X`: frames at X times ATC's own rate instead of as fast as
 answered (a stream that stays open while a model is promoted). The persons held out (by the loaders' hash of `<file stem>#<person>`, the
-split of `tpose_core::data::split`) are not replayed. Prints one JSON line per file.
+split of `tpose_core::data::split`) are not replayed. Prints one JSON line per file, with an
+independent scoring of the answers by this client: each predicted step's mean against the person's
+own rows at that time (interpolated between rows at most 2 s apart), beside constant velocity
+from the person's last two rows before the frame (`client_error_m`, `client_cv_error_m`).
 """
+import bisect
 import json
+import math
 import os
 import sys
 import time
@@ -53,8 +58,48 @@ def frames(path, hold_out):
     return [(k / 10.0, rows.get(k, {}), ends.get(k, [])) for k in keys]
 
 
+def at(series, t):
+    """The position of a person's rows `series` (time-ordered (t, x, y)) at `t`, None outside
+    them or across a gap over 2 s."""
+    times = [r[0] for r in series]
+    i = bisect.bisect_left(times, t)
+    if i < len(series) and abs(series[i][0] - t) < 1e-6:
+        return series[i][1:]
+    if i == 0 or i == len(series) or series[i][0] - series[i - 1][0] > 2.0:
+        return None
+    (t0, x0, y0), (t1, x1, y1) = series[i - 1], series[i]
+    s = (t - t0) / (t1 - t0)
+    return (x0 + (x1 - x0) * s, y0 + (y1 - y0) * s)
+
+
+def score(predictions, series):
+    """Summed errors (served, constant velocity) and the steps scored."""
+    served = cv = 0.0
+    n = 0
+    for tid, stamp, steps in predictions:
+        rows = series.get(tid, [])
+        past = [r for r in rows if r[0] <= stamp + 1e-6][-2:]
+        if len(past) < 2 or past[1][0] - past[0][0] > 2.0:
+            continue
+        (ta, xa, ya), (tb, xb, yb) = past
+        vx, vy = (xb - xa) / (tb - ta), (yb - ya) / (tb - ta)
+        for t, x, y in steps:
+            truth = at(rows, t)
+            if truth is None:
+                continue
+            served += math.hypot(x - truth[0], y - truth[1])
+            cv += math.hypot(xb + vx * (t - tb) - truth[0], yb + vy * (t - tb) - truth[1])
+            n += 1
+    return served, cv, n
+
+
 def replay(stub, path, hold_out, pace):
     fr = frames(path, hold_out)
+    series = {}
+    for stamp, poses, _ in fr:
+        for tid, (x, y, _a) in poses.items():
+            series.setdefault(tid, []).append((stamp, x, y))
+    predictions = []
     got = {"file": os.path.basename(path), "frames": len(fr), "poses": 0, "predicted": 0,
            "errors": 0, "versions": set()}
     import threading
@@ -84,6 +129,8 @@ def replay(stub, path, hold_out, pace):
             if kind == "prediction":
                 got["predicted"] += 1
                 got["versions"].add(r.prediction.model_version)
+                predictions.append((r.track_id, resp.stamp,
+                                    [(s.t, s.x, s.y) for s in r.prediction.steps]))
             elif r.error.code not in (pb.Error.CODE_WARMING_UP, pb.Error.CODE_SKIPPED):
                 got["errors"] += 1
         if resp.HasField("frame_error"):
@@ -91,6 +138,10 @@ def replay(stub, path, hold_out, pace):
         answered.set()
     got["seconds"] = round(time.time() - t0, 1)
     got["versions"] = sorted(got["versions"])
+    served, cv, n = score(predictions, series)
+    got["client_scored"] = n
+    got["client_error_m"] = served / n if n else None
+    got["client_cv_error_m"] = cv / n if n else None
     return got
 
 

@@ -1,38 +1,55 @@
 #!/usr/bin/env bash
-# The site loop's job, once, on ATC (a site the ETH/UCY model never saw): serve
-# models/default-eth-ucy.onnx with the deployment log on; replay ATC's training hours through the
-# real server with a real client (models/atc_replay.py; the held-out persons are not replayed);
-# run `tpose-train adapt --promote` on the log (fine-tune with rehearsal of the served model's
-# ETH/UCY data, the two gates); then score the served model before and after on the held-out ATC
-# persons and on ETH/UCY's test scenes (forgetting), against constant velocity.
+# The site loop, end to end on ATC (a site the ETH/UCY model never saw), time compressed: a server
+# starts on models/default-eth-ucy.onnx with the deployment log and the shadow on; ATC's training
+# hours are replayed through it in time order by a real client (models/atc_replay.py, which also
+# scores the answers itself against the people's own rows; held-out persons are not replayed);
+# after every JOB_EVERY replayed hours the job runs on the log (`tpose-train adapt`, no
+# --promote: a passing candidate is left for the server's shadow, which promotes or rolls back
+# by live numbers while the next hours stream). Then the served model at the end against the
+# starting one on the held-out ATC persons and on ETH/UCY's test scenes (forgetting).
 #
 # Usage: models/site-loop.sh [OUT]   (default target/site-loop; results in models/site-loop/)
+#   JOB_EVERY (1), ADAPT_FLAGS (extra flags of adapt), SHADOW_MIN (shadow.min_outcomes, 20000).
+# The replay asks mean rollouts (one row a step), so the shadow's mean rollout costs as much as
+# the served one: shadow.max_share is 1 here (the default 0.25 is for sampled requests).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DATA="${TPOSE_DATA:-../shared/data}"
 export TPOSE_DATA="$DATA"
 OUT="${1:-target/site-loop}"
 RES=models/site-loop
+JOB_EVERY="${JOB_EVERY:-1}"
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-target}"
 cargo build --release --locked --bin tpose-server --bin tpose-train
 BIN="$CARGO_TARGET_DIR/release"
 PY="$(tests/py/venv.sh)"
-rm -rf "$OUT" && mkdir -p "$OUT" "$RES"
+rm -rf "$OUT" && mkdir -p "$OUT/metrics" "$RES"
 cp models/default-eth-ucy.onnx "$OUT/serving.onnx"
-PORT=$((20000 + RANDOM % 20000))
-"$BIN/tpose-server" --listen "127.0.0.1:$PORT" --metrics-listen "" \
-  --model "default=$OUT/serving.onnx" --set "log.dir=$OUT/log" --set log.queue=65536 2> "$OUT/server.log" &
+PORT=$((20000 + RANDOM % 20000)); MPORT=$((PORT + 1))
+"$BIN/tpose-server" --listen "127.0.0.1:$PORT" --metrics-listen "127.0.0.1:$MPORT" \
+  --model "default=$OUT/serving.onnx" --set "log.dir=$OUT/log" --set log.queue=65536 \
+  --set models_watch_s=1 --set "shadow.candidate=$OUT/adapt/passed.onnx" \
+  --set "shadow.min_outcomes=${SHADOW_MIN:-20000}" --set shadow.max_share=1 2> "$OUT/server.log" &
 SERVER=$!
 trap 'kill $SERVER 2>/dev/null || true' EXIT
 until "$BIN/tpose-server" healthcheck "127.0.0.1:$PORT" 2>/dev/null; do sleep 0.2; done
-echo "== replay" >&2
-"$PY" models/atc_replay.py "127.0.0.1:$PORT" $(ls "$DATA"/atc/atc-1024-*_train.csv | sort -t- -k3 -n) > "$OUT/replay.jsonl"
+i=0
+for f in $(ls "$DATA"/atc/atc-1024-*_train.csv | sort -t- -k3 -n); do
+  i=$((i + 1))
+  echo "== hour $i: $(basename "$f")" >&2
+  "$PY" models/atc_replay.py "127.0.0.1:$PORT" "$f" >> "$OUT/replay.jsonl"
+  sleep 2
+  curl -s "127.0.0.1:$MPORT/metrics" > "$OUT/metrics/after-$i.txt"
+  if [ $((i % JOB_EVERY)) -eq 0 ]; then
+    echo "== the job after hour $i" >&2
+    # shellcheck disable=SC2086
+    "$BIN/tpose-train" adapt --log "$OUT/log" --served "$OUT/serving.onnx" --out "$OUT/adapt" \
+      ${ADAPT_FLAGS:-} >> "$OUT/adapt.jsonl" 2>> "$OUT/adapt.log" || echo "adapt failed after hour $i" >&2
+    echo "{\"hour\": $i, \"verdicts\": $(wc -l < "$OUT/adapt/verdicts.jsonl" 2>/dev/null || echo 0)}" >> "$OUT/jobs.jsonl"
+  fi
+done
 sleep 3
 kill $SERVER; wait $SERVER 2>/dev/null || true
-
-echo "== adapt" >&2
-"$BIN/tpose-train" adapt --log "$OUT/log" --served "$OUT/serving.onnx" --out "$OUT/adapt" --promote \
-  > "$OUT/verdict.json" 2> "$OUT/adapt.log"
 
 echo "== held-out ATC persons and ETH/UCY's test scenes" >&2
 ATC=(--data "$DATA/atc" --format atc --dt 0.4 --val-fraction 0.2 --part val --obs 8 --pred 12 --json)
@@ -43,5 +60,5 @@ ETH=(--dt 0.4 --obs 8 --pred 12 --json --site eth-ucy --site-part test)
 "$BIN/tpose-train" eval "${ETH[@]}" --predictor cv --samples 0 > "$OUT/eth-cv.json"
 "$BIN/tpose-train" eval "${ETH[@]}" --predictor models/default-eth-ucy.onnx --samples 20 > "$OUT/eth-before.json"
 "$BIN/tpose-train" eval "${ETH[@]}" --predictor "$OUT/serving.onnx" --samples 20 > "$OUT/eth-after.json"
-"$PY" models/site_loop_report.py "$OUT" > "$RES/results.md"
+"$PY" models/site_loop_report.py "$OUT" "$RES" > "$RES/results.md"
 cat "$RES/results.md"

@@ -223,7 +223,7 @@ impl<W: Write + Seek> PredictionsBag<W> {
     }
 
     /// Writes one message of a Foxglove SDK schema (protobuf) on `topic`, its schema the SDK's.
-    fn write_protobuf<M: foxglove::Encode>(
+    pub fn write_protobuf<M: foxglove::Encode>(
         &mut self,
         topic: &str,
         log_time: u64,

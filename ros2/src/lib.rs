@@ -14,6 +14,7 @@
 //! - [`grid`]: the server's steps (on its Δt grid) moved onto the message's `stamp + i · dt`.
 //! - [`cloud`]: the people's predicted 2σ regions as a PointCloud2 (Nav2's obstacle layer).
 //! - [`scene`]: the people as a `foxglove.SceneUpdate` beside the ROS 2 topics of a bag.
+//! - [`log_scene`]: a deployment log's frames answered again, as a Foxglove scene file.
 
 #![forbid(unsafe_code)]
 
@@ -25,6 +26,8 @@ pub mod cloud;
 #[cfg(feature = "client")]
 pub mod config;
 pub mod grid;
+#[cfg(feature = "client")]
+pub mod log_scene;
 pub mod markers;
 pub mod msg;
 pub mod names;

@@ -37,6 +37,17 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// A tpose deployment log (folder or file) as a Foxglove scene: every logged stream's
+    /// frames answered again by the server, each answer a foxglove.SceneUpdate on /tpose/scene.
+    Scene {
+        log: PathBuf,
+        /// The MCAP file to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// The scene's coordinate frame (the frame the robot's tracker sent its poses in).
+        #[arg(long, default_value = "map")]
+        frame_id: String,
+    },
 }
 
 fn key_value(s: &str) -> Result<(String, String), String> {
@@ -101,6 +112,13 @@ fn main_result(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             let report = rt.block_on(tpose_ros2::replay::replay(&cfg, &input, &topic, &out))?;
             println!("{}", serde_json::to_string(&report)?);
             eprintln!("predictions: {}", out.display());
+        }
+        Command::Scene { log, out, frame_id } => {
+            let report = rt.block_on(tpose_ros2::log_scene::log_scene(
+                &cfg, &log, &out, &frame_id,
+            ))?;
+            println!("{}", serde_json::to_string(&report)?);
+            eprintln!("scene: {}", out.display());
         }
     }
     Ok(())

@@ -6,8 +6,8 @@
 //! How it keeps what the model knew: **rehearsal** (experience replay; Rolnick et al. 2019,
 //! Chaudhry et al. 2019: a share of the old tasks' data mixed into every epoch is the simplest
 //! continual-learning method that holds up against regularisers such as EWC) of the served
-//! model's own training data, `--replay-ratio` poses of it per pose of the log (1: an even
-//! mix), with the fine-tune's small steps and **early stopping on a joint validation set** (the
+//! model's own training data, `--replay-ratio` poses of it per pose of the log (3 by default),
+//! with the fine-tune's small steps and **early stopping on a joint validation set** (the
 //! log's held-out persons and the served model's own validation parts), which keeps the epoch
 //! that is best on both: the regulariser is the selection, not a penalty in the loss.
 //!
@@ -56,8 +56,11 @@ pub struct AdaptArgs {
     /// Tracks the log's training part must have gained since the last candidate.
     #[arg(long, default_value_t = 50)]
     min_new_tracks: usize,
-    /// Poses of the served model's training data rehearsed per pose of the log's.
-    #[arg(long, default_value_t = 1.0)]
+    /// Poses of the served model's training data rehearsed per pose of the log's. 3 was chosen
+    /// on validation parts: fine-tuning `default-eth-ucy.onnx` on ATC's 11 hours of log lost
+    /// 5.4 % on ETH/UCY's val part at 1 and 1.7 % at 3, and gained 25 % and 22 % on the log's
+    /// recent part.
+    #[arg(long, default_value_t = 3.0)]
     replay_ratio: f64,
     /// Relative ADE gain on the log's recent part a candidate needs (0.02: 2 %).
     #[arg(long, default_value_t = 0.02)]
