@@ -24,12 +24,13 @@ cargo build --release --locked --bin tpose-server --bin tpose-train
 BIN="$CARGO_TARGET_DIR/release"
 PY="$(tests/py/venv.sh)"
 rm -rf "$OUT" && mkdir -p "$OUT/metrics" "$RES"
+echo "JOB_EVERY=$JOB_EVERY ADAPT_FLAGS=\"${ADAPT_FLAGS:-}\" SHADOW_MIN=${SHADOW_MIN:-20000} models/site-loop.sh" > "$OUT/settings.txt"
 cp models/default-eth-ucy.onnx "$OUT/serving.onnx"
 PORT=$((20000 + RANDOM % 20000)); MPORT=$((PORT + 1))
 "$BIN/tpose-server" --listen "127.0.0.1:$PORT" --metrics-listen "127.0.0.1:$MPORT" \
   --model "default=$OUT/serving.onnx" --set "log.dir=$OUT/log" --set log.queue=65536 \
   --set models_watch_s=1 --set "shadow.candidate=$OUT/adapt/passed.onnx" \
-  --set "shadow.min_outcomes=${SHADOW_MIN:-20000}" --set shadow.max_share=1 2> "$OUT/server.log" &
+  --set "shadow.min_outcomes=${SHADOW_MIN:-20000}" --set shadow.max_share=1 > "$OUT/server.log" 2>&1 &
 SERVER=$!
 trap 'kill $SERVER 2>/dev/null || true' EXIT
 until "$BIN/tpose-server" healthcheck "127.0.0.1:$PORT" 2>/dev/null; do sleep 0.2; done

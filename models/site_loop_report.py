@@ -85,6 +85,9 @@ def main(out, res):
         verdicts = [json.loads(line) for line in open(vpath)]
     jobs = [json.loads(line) for line in open(os.path.join(out, "jobs.jsonl"))] if os.path.exists(os.path.join(out, "jobs.jsonl")) else []
     print("# The site loop on ATC, end to end: results of `models/site-loop.sh`\n")
+    settings = os.path.join(out, "settings.txt")
+    if os.path.exists(settings):
+        print(f"Run as `{open(settings).read().strip()}`.\n")
     print(f"A server on `models/default-eth-ucy.onnx` (log, online correction and shadow on); ATC's "
           f"{len(replay)} training hours replayed in time order by a real client (mean mode, 12 steps), "
           f"the job (`tpose-train adapt`, no `--promote`) after each hour it was scheduled; the shadow "
