@@ -1,6 +1,9 @@
 """Replays ATC hours through a running tpose server as a robot's tracker would stream them.
 
-Usage: atc_replay.py HOST:PORT ATC_FILE... [--hold-out 0.2] [--pace X]
+Usage: atc_replay.py HOST:PORT ATC_FILE... [--hold-out 0.2] [--pace X] [--t0 T]
+
+An ETH/UCY text file (`.txt`) replays the same way, its frames (25 a second) from time T: the
+people of another site, for a site that changes.
 
 One Track stream per file (hour), each frame sent after the answer to the one before (the wall
 clock compressed; the frames keep ATC's own unix stamps). ATC's rows are 1 Hz per person but not
@@ -33,7 +36,34 @@ def fnv1a(s):
     return h
 
 
-def frames(path, hold_out):
+def eth_ucy_frames(path, hold_out, t0):
+    """An ETH/UCY text file (`frame person x y`, 25 frames a second) as frames from time `t0`;
+    no yaw (the server takes it from the motion)."""
+    stem = os.path.splitext(os.path.basename(path))[0]
+    rows, last = {}, {}
+    cut = int(hold_out * 10000)
+    with open(path) as f:
+        for line in f:
+            v = line.split()
+            if len(v) != 4:
+                continue
+            t, person, x, y = t0 + float(v[0]) / 25.0, v[1].split(".")[0], float(v[2]), float(v[3])
+            tid = f"{stem}#{person}"
+            if fnv1a(tid) % 10000 < cut:
+                continue
+            b = round(t * 10)
+            rows.setdefault(b, {}).setdefault(tid, (x, y, None))
+            last[tid] = b
+    ends = {}
+    for tid, b in last.items():
+        ends.setdefault(b + 1, []).append(tid)
+    keys = sorted(set(rows) | set(ends))
+    return [(k / 10.0, rows.get(k, {}), ends.get(k, [])) for k in keys]
+
+
+def frames(path, hold_out, t0=0.0):
+    if path.endswith(".txt"):
+        return eth_ucy_frames(path, hold_out, t0)
     stem = os.path.splitext(os.path.basename(path))[0]
     rows, last = {}, {}
     cut = int(hold_out * 10000)
@@ -93,8 +123,8 @@ def score(predictions, series):
     return served, cv, n
 
 
-def replay(stub, path, hold_out, pace):
-    fr = frames(path, hold_out)
+def replay(stub, path, hold_out, pace, t0=0.0):
+    fr = frames(path, hold_out, t0)
     series = {}
     for stamp, poses, _ in fr:
         for tid, (x, y, _a) in poses.items():
@@ -116,7 +146,10 @@ def replay(stub, path, hold_out, pace):
                 req.options.samples = 1
                 req.options.mode = pb.ROLLOUT_MODE_MEAN
             for tid, (x, y, a) in poses.items():
-                req.poses.add(track_id=tid, x=x, y=y, yaw=a)
+                if a is None:
+                    req.poses.add(track_id=tid, x=x, y=y)
+                else:
+                    req.poses.add(track_id=tid, x=x, y=y, yaw=a)
             got["poses"] += len(poses)
             yield req
             answered.wait()
@@ -147,7 +180,7 @@ def replay(stub, path, hold_out, pace):
 
 def main():
     args = sys.argv[1:]
-    opt = {"--hold-out": 0.2, "--pace": 0.0}
+    opt = {"--hold-out": 0.2, "--pace": 0.0, "--t0": 0.0}
     for k in opt:
         if k in args:
             i = args.index(k)
@@ -156,7 +189,7 @@ def main():
     addr, files = args[0], args[1:]
     stub = rpc.PredictorStub(grpc.insecure_channel(addr))
     for f in files:
-        print(json.dumps(replay(stub, f, opt["--hold-out"], opt["--pace"])), flush=True)
+        print(json.dumps(replay(stub, f, opt["--hold-out"], opt["--pace"], opt["--t0"])), flush=True)
 
 
 if __name__ == "__main__":

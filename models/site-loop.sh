@@ -10,6 +10,9 @@
 #
 # Usage: models/site-loop.sh [OUT]   (default target/site-loop; results in models/site-loop/)
 #   JOB_EVERY (1), ADAPT_FLAGS (extra flags of adapt), SHADOW_MIN (shadow.min_outcomes, 20000).
+#   SWITCH=N: the site changes after hour N: ETH/UCY's six test scenes replace the later hours
+#   (each a stream, its clock going on from ATC's), and results go to models/site-loop/switch.md
+#   (those people replayed, no held-out scores at the end).
 # The replay asks mean rollouts (one row a step), so the shadow's mean rollout costs as much as
 # the served one: shadow.max_share is 1 here (the default 0.25 is for sampled requests).
 set -euo pipefail
@@ -24,7 +27,8 @@ cargo build --release --locked --bin tpose-server --bin tpose-train
 BIN="$CARGO_TARGET_DIR/release"
 PY="$(tests/py/venv.sh)"
 rm -rf "$OUT" && mkdir -p "$OUT/metrics" "$RES"
-echo "JOB_EVERY=$JOB_EVERY ADAPT_FLAGS=\"${ADAPT_FLAGS:-}\" SHADOW_MIN=${SHADOW_MIN:-20000} models/site-loop.sh" > "$OUT/settings.txt"
+SWITCH="${SWITCH:-}"
+echo "JOB_EVERY=$JOB_EVERY ADAPT_FLAGS=\"${ADAPT_FLAGS:-}\" SHADOW_MIN=${SHADOW_MIN:-20000}${SWITCH:+ SWITCH=$SWITCH} models/site-loop.sh" > "$OUT/settings.txt"
 cp models/default-eth-ucy.onnx "$OUT/serving.onnx"
 PORT=$((20000 + RANDOM % 20000)); MPORT=$((PORT + 1))
 "$BIN/tpose-server" --listen "127.0.0.1:$PORT" --metrics-listen "127.0.0.1:$MPORT" \
@@ -34,11 +38,16 @@ PORT=$((20000 + RANDOM % 20000)); MPORT=$((PORT + 1))
 SERVER=$!
 trap 'kill $SERVER 2>/dev/null || true' EXIT
 until "$BIN/tpose-server" healthcheck "127.0.0.1:$PORT" 2>/dev/null; do sleep 0.2; done
+HOURS=$(ls "$DATA"/atc/atc-1024-*_train.csv | sort -t- -k3 -n)
+if [ -n "$SWITCH" ]; then
+  HOURS="$(echo "$HOURS" | head -n "$SWITCH") $(ls "$DATA"/eth-ucy/*/test/*.txt)"
+fi
+T0=$(head -1 "$(echo "$HOURS" | head -1)" | cut -d, -f1)
 i=0
-for f in $(ls "$DATA"/atc/atc-1024-*_train.csv | sort -t- -k3 -n); do
+for f in $HOURS; do
   i=$((i + 1))
   echo "== hour $i: $(basename "$f")" >&2
-  "$PY" models/atc_replay.py "127.0.0.1:$PORT" "$f" >> "$OUT/replay.jsonl"
+  "$PY" models/atc_replay.py "127.0.0.1:$PORT" "$f" --t0 "$(python3 -c "print($T0 + 3600 * $i)")" >> "$OUT/replay.jsonl"
   sleep 2
   curl -s "127.0.0.1:$MPORT/metrics" > "$OUT/metrics/after-$i.txt"
   if [ $((i % JOB_EVERY)) -eq 0 ]; then
@@ -51,6 +60,11 @@ for f in $(ls "$DATA"/atc/atc-1024-*_train.csv | sort -t- -k3 -n); do
 done
 sleep 3
 kill $SERVER; wait $SERVER 2>/dev/null || true
+if [ -n "$SWITCH" ]; then
+  "$PY" models/site_loop_report.py "$OUT" "$RES" switch > "$RES/switch.md"
+  cat "$RES/switch.md"
+  exit 0
+fi
 
 echo "== held-out ATC persons and ETH/UCY's test scenes" >&2
 ATC=(--data "$DATA/atc" --format atc --dt 0.4 --val-fraction 0.2 --part val --obs 8 --pred 12 --json)

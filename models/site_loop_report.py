@@ -3,7 +3,8 @@ constant velocity's (the server's own metrics and the replaying client's indepen
 the shadow's scores and the server's decisions, the job's verdicts; at the end the served model
 against the starting one on the held-out ATC persons and ETH/UCY's test scenes; and a figure.
 
-Usage: site_loop_report.py OUT RESULTS_DIR > RESULTS_DIR/results.md  (writes live-error.svg)
+Usage: site_loop_report.py OUT RESULTS_DIR [switch] > RESULTS_DIR/results.md  (writes
+live-error.svg; with `switch`, the run where the site changes: switch.svg, no held-out scores)
 """
 import json
 import os
@@ -77,7 +78,7 @@ def svg(points, marks, path):
     open(path, "w").write("\n".join(parts))
 
 
-def main(out, res):
+def main(out, res, switch=False):
     replay = [json.loads(line) for line in open(os.path.join(out, "replay.jsonl"))]
     verdicts = []
     vpath = os.path.join(out, "adapt", "verdicts.jsonl")
@@ -94,8 +95,8 @@ def main(out, res):
           f"promotes. Live errors are means over every scored step of the hour: the server's own "
           f"metrics (served mean, after the online correction) and the client's scoring of the answers "
           f"against the people's rows.\n")
-    print("| hour | predictions | versions answering | live error served / cv (server) | ÷ cv | client: served / cv | shadow pairs: served / shadow | decisions | job after the hour |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| hour | people | predictions | versions answering | live error served / cv (server) | ÷ cv | client: served / cv | shadow pairs: served / shadow | decisions | job after the hour |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     prev, prev_dec = {k: 0.0 for k in ("served", "cv", "n", "sh_n", "sh_served", "sh_shadow")}, {}
     points, marks = [], []
     vi = 0
@@ -122,12 +123,15 @@ def main(out, res):
         c = (f"{r['client_error_m']:.3f} / {r['client_cv_error_m']:.3f}" if r.get("client_scored") else "-")
         ratio = f"{served / cv:.3f}" if served and cv else "-"
         sv = f"{served:.3f} / {cv:.3f}" if served is not None else "-"
-        print(f"| {i} | {r['predicted']} | {', '.join(r['versions'])} | {sv} | {ratio} | {c} | {sh} | "
+        print(f"| {i} | {r['file']} | {r['predicted']} | {', '.join(r['versions'])} | {sv} | {ratio} | {c} | {sh} | "
               f"{', '.join(f'{k} {v:.0f}' for k, v in new.items()) or '-'} | {job} |")
         points.append((i, served, cv))
         prev, prev_dec = t, dec
-    svg(points, marks, os.path.join(res, "live-error.svg"))
-    print("\n![live error per hour, served against constant velocity, decisions marked](live-error.svg)\n")
+    figure = "switch.svg" if switch else "live-error.svg"
+    svg(points, marks, os.path.join(res, figure))
+    print(f"\n![live error per hour, served against constant velocity, decisions marked]({figure})\n")
+    if switch:
+        return
     print("At the end, the model served against the one the server started on:\n")
     print("| people | predictor | ADE | FDE | ÷ constant velocity | in 1σ % | in 2σ % |")
     print("|---|---|---|---|---|---|---|")
@@ -141,4 +145,4 @@ def main(out, res):
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2])
+    main(sys.argv[1], sys.argv[2], len(sys.argv) > 3 and sys.argv[3] == "switch")

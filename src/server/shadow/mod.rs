@@ -106,7 +106,7 @@ pub struct Pair {
 pub struct Shadow {
     pub settings: ShadowSettings,
     run: ArcSwapOption<ShadowRun>,
-    /// Candidate versions already run (decided or rejected): not loaded again.
+    /// (served version, candidate version) pairs already run or rejected: not loaded again.
     seen: Mutex<HashSet<String>>,
     /// One promotion or rollback at a time.
     acting: Mutex<()>,
@@ -182,12 +182,18 @@ impl Shadow {
         let Some(served) = self.served(registry) else {
             return;
         };
-        if self.current().is_some_and(|r| !r.decided()) {
+        // A run still deciding against the version that serves goes on; one whose served
+        // version was replaced meanwhile (a reload from outside) is stale and gives way.
+        if self
+            .current()
+            .is_some_and(|r| !r.decided() && r.incumbent == served.version)
+        {
             return;
         }
         let Ok(bytes) = read(path) else { return };
         let version = version_of(&bytes);
-        if version == *served.version || !lock(&self.seen).insert(version.clone()) {
+        let pair = format!("{}:{version}", served.version);
+        if version == *served.version || !lock(&self.seen).insert(pair) {
             return;
         }
         match load(&served.name, path, &bytes, served) {
