@@ -85,16 +85,22 @@ def main(out, res, switch=False):
     if os.path.exists(vpath):
         verdicts = [json.loads(line) for line in open(vpath)]
     jobs = [json.loads(line) for line in open(os.path.join(out, "jobs.jsonl"))] if os.path.exists(os.path.join(out, "jobs.jsonl")) else []
-    print("# The site loop on ATC, end to end: results of `models/site-loop.sh`\n")
+    if switch:
+        print("# The site loop when the site changes: results of `models/site-loop.sh` with SWITCH\n")
+    else:
+        print("# The site loop on ATC, end to end: results of `models/site-loop.sh`\n")
     settings = os.path.join(out, "settings.txt")
     if os.path.exists(settings):
         print(f"Run as `{open(settings).read().strip()}`.\n")
-    print(f"A server on `models/default-eth-ucy.onnx` (log, online correction and shadow on); ATC's "
-          f"{len(replay)} training hours replayed in time order by a real client (mean mode, 12 steps), "
+    people = ("ATC's training hours in time order, then ETH/UCY's test scenes (each a stream, its clock "
+              "going on from ATC's)" if switch else "ATC's training hours in time order")
+    print(f"A server on `models/default-eth-ucy.onnx` (log, online correction and shadow on); "
+          f"{len(replay)} streams of people replayed by a real client (mean mode, 12 steps): {people}; "
           f"the job (`tpose-train adapt`, no `--promote`) after each hour it was scheduled; the shadow "
           f"promotes. Live errors are means over every scored step of the hour: the server's own "
-          f"metrics (served mean, after the online correction) and the client's scoring of the answers "
-          f"against the people's rows.\n")
+          f"metrics (served mean, after the online correction; constant velocity from the grid poses) "
+          f"and the client's scoring of the answers against the people's own rows (constant velocity "
+          f"from their last two rows).\n")
     print("| hour | people | predictions | versions answering | live error served / cv (server) | ÷ cv | client: served / cv | shadow pairs: served / shadow | decisions | job after the hour |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     prev, prev_dec = {k: 0.0 for k in ("served", "cv", "n", "sh_n", "sh_served", "sh_shadow")}, {}
