@@ -36,6 +36,16 @@ def fnv1a(s):
     return h
 
 
+def as_frames(rows, last):
+    """Rows bucketed by 0.1 s (`{bucket: {tid: pose}}`) as frames, each track ended in the frame
+    after its last row."""
+    ends = {}
+    for tid, b in last.items():
+        ends.setdefault(b + 1, []).append(tid)
+    keys = sorted(set(rows) | set(ends))
+    return [(k / 10.0, rows.get(k, {}), ends.get(k, [])) for k in keys]
+
+
 def eth_ucy_frames(path, hold_out, t0):
     """An ETH/UCY text file (`frame person x y`, 25 frames a second) as frames from time `t0`;
     no yaw (the server takes it from the motion)."""
@@ -54,11 +64,7 @@ def eth_ucy_frames(path, hold_out, t0):
             b = round(t * 10)
             rows.setdefault(b, {}).setdefault(tid, (x, y, None))
             last[tid] = b
-    ends = {}
-    for tid, b in last.items():
-        ends.setdefault(b + 1, []).append(tid)
-    keys = sorted(set(rows) | set(ends))
-    return [(k / 10.0, rows.get(k, {}), ends.get(k, [])) for k in keys]
+    return as_frames(rows, last)
 
 
 def frames(path, hold_out, t0=0.0):
@@ -81,11 +87,7 @@ def frames(path, hold_out, t0=0.0):
             if tid not in per:  # one pose per person per frame
                 per[tid] = (x, y, angle)
             last[tid] = b
-    ends = {}
-    for tid, b in last.items():
-        ends.setdefault(b + 1, []).append(tid)
-    keys = sorted(set(rows) | set(ends))
-    return [(k / 10.0, rows.get(k, {}), ends.get(k, [])) for k in keys]
+    return as_frames(rows, last)
 
 
 def at(series, t):

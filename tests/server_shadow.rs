@@ -9,10 +9,9 @@
 
 mod common;
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use common::server::{config, start, stream, zara1};
+use common::server::{config, start, stream};
 use tpose::server::config::ModelEntry;
 use tpose_api as api;
 
@@ -22,32 +21,6 @@ fn model(name: &str) -> PathBuf {
 
 fn version(path: &Path) -> String {
     tpose::server::registry::version_of(&std::fs::read(path).unwrap())
-}
-
-/// zara1's people as a tracker sends them: one frame per time, every person seen then.
-fn frames() -> Vec<api::TrackRequest> {
-    let mut by_time: BTreeMap<i64, Vec<api::Observation>> = BTreeMap::new();
-    for t in zara1() {
-        for p in &t.poses {
-            by_time
-                .entry((p.t * 1000.0).round() as i64)
-                .or_default()
-                .push(api::Observation {
-                    track_id: t.id.clone(),
-                    x: p.x,
-                    y: p.y,
-                    ..Default::default()
-                });
-        }
-    }
-    by_time
-        .into_iter()
-        .map(|(ms, poses)| api::TrackRequest {
-            stamp: ms as f64 / 1000.0,
-            poses,
-            ..Default::default()
-        })
-        .collect()
 }
 
 /// The versions the answers' predictions came from, in order of the frames.
@@ -119,7 +92,7 @@ async fn a_better_candidate_is_promoted_under_an_open_stream_and_audited() {
     );
     assert_eq!(sh.served_version, v_served);
 
-    let answers = stream(&mut c, frames()).await;
+    let answers = stream(&mut c, tpose_testkit::zara1_frames()).await;
     let seen = versions(&answers);
     let first_new = seen.iter().position(|v| *v == v_cand);
     assert_eq!(seen.first(), Some(&v_served));
@@ -182,7 +155,7 @@ async fn a_worse_candidate_is_rejected_and_never_answers() {
     let v_served = version(&served);
     let server = start(cfg).await;
     let mut c = server.client().await;
-    let answers = stream(&mut c, frames()).await;
+    let answers = stream(&mut c, tpose_testkit::zara1_frames()).await;
     assert!(versions(&answers).iter().all(|v| *v == v_served));
     assert_eq!(version(&served), v_served);
     let m = server.state.metrics.render();

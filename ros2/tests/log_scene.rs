@@ -15,7 +15,6 @@ use tpose::server::config::{ModelEntry, ServerConfig};
 use tpose::server::registry::Registry;
 use tpose::server::state::AppState;
 use tpose_api as api;
-use tpose_core::data::{Format, LoadOptions, load};
 use tpose_ros2::config::BridgeConfig;
 use tpose_testkit::{python_venv, repo_root};
 
@@ -51,31 +50,7 @@ async fn start(
 
 /// zara1's first `n` frames: every person seen at a time in one request.
 fn frames(n: usize) -> Vec<api::TrackRequest> {
-    let path = tpose_testkit::data_root().join("eth-ucy/zara1/test/crowds_zara01.txt");
-    let ds = load(&path, Some(Format::EthUcy), &LoadOptions::default()).unwrap();
-    let mut by_time: BTreeMap<i64, Vec<api::Observation>> = BTreeMap::new();
-    for t in &ds.tracks {
-        for p in &t.poses {
-            by_time
-                .entry((p.t * 1000.0).round() as i64)
-                .or_default()
-                .push(api::Observation {
-                    track_id: t.id.clone(),
-                    x: p.x,
-                    y: p.y,
-                    ..Default::default()
-                });
-        }
-    }
-    by_time
-        .into_iter()
-        .take(n)
-        .map(|(ms, poses)| api::TrackRequest {
-            stamp: ms as f64 / 1000.0,
-            poses,
-            ..Default::default()
-        })
-        .collect()
+    tpose_testkit::zara1_frames().into_iter().take(n).collect()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

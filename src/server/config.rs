@@ -368,31 +368,8 @@ impl Validate for ServerConfig {
         self.quotas.validate()?;
         self.log.validate()?;
         self.online.validate(&tokens)?;
-        self.shadow.validate(&tokens)?;
-        if self.shadow.candidate.is_some() {
-            let name = if self.shadow.model.is_empty() {
-                self.default_model_name()
-            } else {
-                &self.shadow.model
-            };
-            match self.models.iter().find(|m| m.name == name) {
-                None => {
-                    return Err(Error::invalid(
-                        "shadow.model",
-                        format!("`{name}` is not among models"),
-                    ));
-                }
-                Some(m) if m.path.is_none() => {
-                    return Err(Error::invalid(
-                        "shadow.model",
-                        format!(
-                            "`{name}` is built in: a shadow replaces a model file (give it a path)"
-                        ),
-                    ));
-                }
-                Some(_) => {}
-            }
-        }
+        self.shadow
+            .validate(&tokens, &self.models, self.default_model_name())?;
         if let Err(e) = tpose_core::model::kernels::Kernels::parse(&self.kernels) {
             return Err(Error::invalid("kernels", e.to_string()));
         }

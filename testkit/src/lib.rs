@@ -103,3 +103,35 @@ pub fn python_venv() -> String {
     );
     String::from_utf8_lossy(&out.stdout).trim().to_string()
 }
+
+/// zara1's test people as a tracker sends them: one frame per time, every person seen then
+/// (no yaw: the server takes it from the motion).
+pub fn zara1_frames() -> Vec<tpose_api::TrackRequest> {
+    use tpose_core::data::{Format, LoadOptions, load};
+    let path = data_root().join("eth-ucy/zara1/test/crowds_zara01.txt");
+    let ds = load(&path, Some(Format::EthUcy), &LoadOptions::default())
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut by_time: std::collections::BTreeMap<i64, Vec<tpose_api::Observation>> =
+        Default::default();
+    for t in &ds.tracks {
+        for p in &t.poses {
+            by_time
+                .entry((p.t * 1000.0).round() as i64)
+                .or_default()
+                .push(tpose_api::Observation {
+                    track_id: t.id.clone(),
+                    x: p.x,
+                    y: p.y,
+                    ..Default::default()
+                });
+        }
+    }
+    by_time
+        .into_iter()
+        .map(|(ms, poses)| tpose_api::TrackRequest {
+            stamp: ms as f64 / 1000.0,
+            poses,
+            ..Default::default()
+        })
+        .collect()
+}

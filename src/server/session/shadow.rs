@@ -39,23 +39,24 @@ pub(super) fn shadow_frame(
         .iter()
         .filter_map(|&j| {
             let t = &jobs[j].track;
-            let ring: Vec<Pose> = t.ring.iter().copied().collect();
             let current = t.shadow.as_ref().filter(|sh| {
-                sh.version == *version && ring.first().is_some_and(|p| p.t <= sh.last_t + 1e-9)
+                sh.version == *version && t.ring.front().is_some_and(|p| p.t <= sh.last_t + 1e-9)
             });
             match current {
                 Some(sh) => Some(Need {
                     job: j,
                     start: Some(sh.warm.clone()),
-                    feed: ring
-                        .into_iter()
+                    feed: t
+                        .ring
+                        .iter()
                         .filter(|p| p.t > sh.last_t + 1e-9)
+                        .copied()
                         .collect(),
                 }),
-                None => (ring.len() >= spec.min_history()).then_some(Need {
+                None => (t.ring.len() >= spec.min_history()).then_some(Need {
                     job: j,
                     start: None,
-                    feed: ring,
+                    feed: t.ring.iter().copied().collect(),
                 }),
             }
         })

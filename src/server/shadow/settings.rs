@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 use tpose_config::{Error, Result, check};
 
 use crate::server::auth::Tokens;
+use crate::server::config::ModelEntry;
 
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(default)]
@@ -63,7 +64,9 @@ impl Default for ShadowSettings {
 }
 
 impl ShadowSettings {
-    pub fn validate(&self, tokens: &Tokens) -> Result<()> {
+    /// Checks every value, the clients against `tokens`, and that the shadowed model (of
+    /// `models`, `default` when none is named) is served from a file a promotion can replace.
+    pub fn validate(&self, tokens: &Tokens, models: &[ModelEntry], default: &str) -> Result<()> {
         if self
             .candidate
             .as_ref()
@@ -101,6 +104,24 @@ impl ShadowSettings {
                 format!("names `{c}`, which is no configured client"),
             ));
         }
-        Ok(())
+        if self.candidate.is_none() {
+            return Ok(());
+        }
+        let name = if self.model.is_empty() {
+            default
+        } else {
+            &self.model
+        };
+        match models.iter().find(|m| m.name == name) {
+            None => Err(Error::invalid(
+                "shadow.model",
+                format!("`{name}` is not among models"),
+            )),
+            Some(m) if m.path.is_none() => Err(Error::invalid(
+                "shadow.model",
+                format!("`{name}` is built in: a shadow replaces a model file (give it a path)"),
+            )),
+            Some(_) => Ok(()),
+        }
     }
 }

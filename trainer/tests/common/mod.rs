@@ -11,7 +11,6 @@ use tpose::server::config::{ModelEntry, ServerConfig};
 use tpose::server::registry::Registry;
 use tpose::server::state::AppState;
 use tpose_api as api;
-use tpose_core::data::{Format, LoadOptions, load};
 
 pub fn train_bin() -> &'static str {
     env!("CARGO_BIN_EXE_tpose-train")
@@ -52,33 +51,7 @@ pub async fn client(
     panic!("no server at {addr}")
 }
 
-/// zara1's frames (every track's poses grouped by time).
-pub fn zara1_frames() -> Vec<api::TrackRequest> {
-    let path = tpose_testkit::data_root().join("eth-ucy/zara1/test/crowds_zara01.txt");
-    let ds = load(&path, Some(Format::EthUcy), &LoadOptions::default()).unwrap();
-    let mut by_time: std::collections::BTreeMap<i64, Vec<api::Observation>> = Default::default();
-    for t in &ds.tracks {
-        for p in &t.poses {
-            by_time
-                .entry((p.t * 1000.0).round() as i64)
-                .or_default()
-                .push(api::Observation {
-                    track_id: t.id.clone(),
-                    x: p.x,
-                    y: p.y,
-                    ..Default::default()
-                });
-        }
-    }
-    by_time
-        .into_iter()
-        .map(|(ms, poses)| api::TrackRequest {
-            stamp: ms as f64 / 1000.0,
-            poses,
-            ..Default::default()
-        })
-        .collect()
-}
+pub use tpose_testkit::zara1_frames;
 
 pub fn run(args: &[&str]) -> std::process::Output {
     Command::new(train_bin()).args(args).output().unwrap()
