@@ -19,8 +19,7 @@ use crate::msg::{
 use crate::session::{InputFrame, Session};
 
 /// A pedestrian's shape for planners: a cylinder 0.5 m across, 1.7 m tall.
-pub const PERSON_DIAMETER_M: f64 = 0.5;
-pub const PERSON_HEIGHT_M: f64 = 1.7;
+pub use tpose_scene::{PERSON_DIAMETER_M, PERSON_HEIGHT_M};
 
 /// The outputs of one answered frame.
 #[derive(Debug, Clone, Default, PartialEq)]

@@ -12,7 +12,7 @@ use tpose_api as api;
 use crate::bag::PredictionsBag;
 use crate::config::BridgeConfig;
 use crate::msg::Time;
-use crate::scene::{Person, SCENE_TOPIC, scene};
+use crate::scene::{SCENE_TOPIC, people, scene};
 use crate::{Error, Result};
 
 /// What a conversion did.
@@ -24,28 +24,6 @@ pub struct LogSceneReport {
     /// Tracks answered with an error (warming up included), and frames the server refused.
     pub track_errors: usize,
     pub frame_errors: usize,
-}
-
-/// The people of one answered frame: each predicted pose with its steps.
-pub fn people<'a>(req: &'a api::TrackRequest, answer: &'a api::TrackResponse) -> Vec<Person<'a>> {
-    let poses: BTreeMap<&str, &api::Observation> =
-        req.poses.iter().map(|o| (o.track_id.as_str(), o)).collect();
-    answer
-        .results
-        .iter()
-        .filter_map(|r| match (&r.result, poses.get(r.track_id.as_str())) {
-            (Some(api::track_result::Result::Prediction(p)), Some(o)) => Some(Person {
-                track_id: &r.track_id,
-                x: o.x,
-                y: o.y,
-                yaw: o
-                    .yaw
-                    .unwrap_or_else(|| p.steps.first().map_or(0.0, |s| s.yaw)),
-                steps: &p.steps,
-            }),
-            _ => None,
-        })
-        .collect()
 }
 
 /// Converts the log at `log` (a folder or file) into `out`, the scene in `frame_id`.

@@ -7,9 +7,6 @@ use crate::answer::track_number;
 use crate::msg::output::{ADD, LINE_STRIP, Marker, MarkerArray};
 use crate::msg::{ColorRgba, Header, Point, Pose, Vector3};
 
-/// Points on each region ellipse.
-const ELLIPSE_POINTS: usize = 24;
-
 /// The mean path as a line, and each step's 1σ and 2σ region as an ellipse.
 pub fn markers(
     m: &mut MarkerArray,
@@ -70,49 +67,13 @@ pub fn markers(
 
 /// The ellipse `(p − mean)ᵀ cov⁻¹ (p − mean) = r²`, closed.
 pub fn ellipse(s: &api::PredictedStep, r: f64) -> Vec<Point> {
-    ellipse_points(s, r, ELLIPSE_POINTS)
+    ellipse_points(s, r, tpose_scene::ELLIPSE_POINTS)
 }
 
 /// `n` points evenly spaced in angle around that ellipse, and the first again (closed).
 pub fn ellipse_points(s: &api::PredictedStep, r: f64, n: usize) -> Vec<Point> {
-    let (a, b, c) = (s.cov_xx, s.cov_xy, s.cov_yy);
-    let mid = (a + c) / 2.0;
-    let d = (((a - c) / 2.0).powi(2) + b * b).sqrt();
-    let (l1, l2) = ((mid + d).max(0.0), (mid - d).max(0.0));
-    let theta = 0.5 * (2.0 * b).atan2(a - c);
-    let (st, ct) = theta.sin_cos();
-    (0..=n)
-        .map(|i| {
-            let phi = std::f64::consts::TAU * i as f64 / n.max(1) as f64;
-            let (u, v) = (r * l1.sqrt() * phi.cos(), r * l2.sqrt() * phi.sin());
-            Point {
-                x: s.x + ct * u - st * v,
-                y: s.y + st * u + ct * v,
-                z: 0.0,
-            }
-        })
+    tpose_scene::ellipse_points(s, r, n)
+        .into_iter()
+        .map(|(x, y)| Point { x, y, z: 0.0 })
         .collect()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn ellipse_points_lie_at_the_stated_mahalanobis_radius() {
-        let s = api::PredictedStep {
-            x: 1.0,
-            y: -2.0,
-            cov_xx: 0.3,
-            cov_xy: 0.1,
-            cov_yy: 0.05,
-            ..Default::default()
-        };
-        let det = s.cov_xx * s.cov_yy - s.cov_xy * s.cov_xy;
-        for p in ellipse(&s, 2.0) {
-            let (dx, dy) = (p.x - s.x, p.y - s.y);
-            let m2 = (s.cov_yy * dx * dx - 2.0 * s.cov_xy * dx * dy + s.cov_xx * dy * dy) / det;
-            assert!((m2.sqrt() - 2.0).abs() < 1e-9, "{}", m2.sqrt());
-        }
-    }
 }

@@ -152,6 +152,9 @@ pub struct ServerConfig {
     /// A candidate model scored in shadow, promoted and rolled back by live numbers
     /// (`super::shadow`); off without `shadow.candidate`.
     pub shadow: super::shadow::ShadowSettings,
+    /// The live view, a Foxglove WebSocket server of every session's scene (`super::live_view`);
+    /// off by default.
+    pub foxglove: super::live_view::LiveViewSettings,
 }
 
 impl Default for ServerConfig {
@@ -189,6 +192,7 @@ impl Default for ServerConfig {
             kernels: "auto".into(),
             online: super::online::OnlineSettings::default(),
             shadow: super::shadow::ShadowSettings::default(),
+            foxglove: super::live_view::LiveViewSettings::default(),
         }
     }
 }
@@ -370,6 +374,7 @@ impl Validate for ServerConfig {
         self.online.validate(&tokens)?;
         self.shadow
             .validate(&tokens, &self.models, self.default_model_name())?;
+        self.foxglove.validate(&tokens, &self.auth.admin_clients)?;
         if let Err(e) = tpose_core::model::kernels::Kernels::parse(&self.kernels) {
             return Err(Error::invalid("kernels", e.to_string()));
         }

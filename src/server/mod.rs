@@ -11,6 +11,7 @@ pub mod builtin;
 pub mod config;
 pub mod error;
 mod http;
+pub mod live_view;
 pub mod metrics;
 pub mod online;
 pub mod options;
@@ -161,6 +162,18 @@ pub async fn serve(
             })?;
         http_port.spawn(http::serve_http(l, state.metrics.clone()));
     }
+    // Bound before SERVING, so that a port in use fails the start, not a later viewer.
+    let live = match &state.live {
+        Some(v) => Some(
+            v.start(
+                &state.replica,
+                state.admission.tokens.clone(),
+                state.cfg.auth.admin_clients.clone(),
+            )
+            .await?,
+        ),
+        None => None,
+    };
     set_health(
         &health,
         &state.metrics,
@@ -246,6 +259,7 @@ pub async fn serve(
             Ok(())
         }
     };
+    drop(live);
     let s = state.clone();
     let _ = tokio::task::spawn_blocking(move || save_online(&s)).await;
     // The log's queued frames are written and its file closed with its summary.

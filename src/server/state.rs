@@ -37,6 +37,8 @@ pub struct AppState {
     pub online: Option<super::online::Online>,
     /// A candidate scored beside a served model (`[shadow]`), when configured.
     pub shadow: Option<super::shadow::Shadow>,
+    /// The live view (`[foxglove]`), when on; `serve` binds it.
+    pub live: Option<super::live_view::LiveView>,
 }
 
 /// Identity, the server-wide permits and the clients' quotas.
@@ -122,6 +124,7 @@ impl AppState {
             log,
             online,
             shadow,
+            live: super::live_view::LiveView::new(&cfg.foxglove),
             models,
             admission: Admission {
                 tokens,

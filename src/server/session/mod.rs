@@ -74,6 +74,8 @@ pub struct Session {
     /// Cancelled when the stream ends (or the shutdown grace is over): a frame in the model
     /// stops at its next part.
     cancel: tokio_util::sync::CancellationToken,
+    /// This session's channel of the live view, when it is on.
+    scene: Option<crate::server::live_view::SessionScene>,
 }
 
 /// A pose of the frame that passed validation, with what the model must see.
@@ -98,9 +100,12 @@ impl Session {
         let defaults = Options::defaults(&state.cfg, &state.registry());
         let cancel = state.stop.abandon.child_token();
         let scope = state.online.as_ref().map(|o| o.scope_of(&client.name));
+        let id = format!("{:032x}", rand::random::<u128>());
+        let scene = state.live.as_ref().map(|v| v.session(&id, &client.name));
         Session {
             scope,
-            id: format!("{:032x}", rand::random::<u128>()),
+            scene,
+            id,
             client,
             state,
             tracks: HashMap::new(),
@@ -159,6 +164,9 @@ impl Session {
         });
         self.set_tracks_gauge(before);
         log_errors(&resp);
+        if let Some(scene) = &self.scene {
+            scene.publish(&req, &resp, received);
+        }
         if let Some(log) = &self.state.log {
             let (model, model_version) = answered_by
                 .map(|m: Arc<ServedModel>| (m.name.clone(), m.version.to_string()))
