@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
-# Installs (once) the Debian packages the tests run: nginx, prometheus, iproute2 (ip).
-# Usage: tests/deploy/need.sh COMMAND... (nginx, prometheus, promtool, ip); prints nothing on success.
+# Installs (once) the Debian packages the tests run: nginx, prometheus, iproute2 (ip), nodejs and npm.
+# Usage: tests/deploy/need.sh COMMAND... (nginx, prometheus, promtool, ip, node, npm); prints nothing on success.
 # Tests run in parallel: one install at a time (a lock), and what another test installed
 # meanwhile is not installed again.
 set -euo pipefail
-declare -A pkg=([nginx]=nginx [prometheus]=prometheus [promtool]=prometheus [ip]=iproute2)
+declare -A pkg=([nginx]=nginx [prometheus]=prometheus [promtool]=prometheus [ip]=iproute2 [node]=nodejs [npm]=npm)
 missing() {
   local m=()
   for c in "$@"; do
