@@ -3,7 +3,9 @@
 //! the served model is scored beside it, promoted by itself under the open stream (the file
 //! written over the served one, the stream answering with the new version without ending),
 //! and the decision is in the metrics, GetModelInfo and the deployment log's decisions
-//! channel; a worse candidate is rejected and never answers anyone.
+//! channel; a worse candidate is rejected and never answers anyone; and a promoted model that
+//! turns out worse than the one it replaced (the tracker starts sending yaw 0, which the promoted
+//! model reads and the replaced one does not) is rolled back by itself, audited the same way.
 // Tests may unwrap: a panic is how a test fails (clippy.toml covers #[test] bodies only).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -165,4 +167,61 @@ async fn a_worse_candidate_is_rejected_and_never_answers() {
     );
     assert!(!m.contains(r#"decision="promoted""#), "{m}");
     server.stop().await;
+}
+
+/// zara1's frames as a tracker that estimates no orientation but sends 0 for it (instead of
+/// leaving it out) reports them: the real positions, every yaw 0.
+fn with_yaw_zero(frames: Vec<api::TrackRequest>) -> Vec<api::TrackRequest> {
+    frames
+        .into_iter()
+        .map(|mut f| {
+            for o in &mut f.poses {
+                o.yaw = Some(0.0);
+            }
+            f
+        })
+        .collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_promoted_model_worse_than_the_one_it_replaced_is_rolled_back_by_itself() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mut cfg, served, cand) = shadowed(dir.path(), "lcas-2d.onnx", "default.onnx");
+    cfg.shadow.rollback_outcomes = 50_000;
+    let (v_old, v_new) = (version(&served), version(&cand));
+    let server = start(cfg).await;
+    let mut c = server.client().await;
+    // Zara1's people as they are: the default (which reads the yaw) is promoted over the 2-D
+    // L-CAS model, as in the test above.
+    let first = stream(&mut c, tpose_testkit::zara1_frames()).await;
+    assert_eq!(versions(&first).last(), Some(&v_new), "promoted");
+    // Then the site's tracker sends yaw 0 for everyone: the promoted model reads it and is
+    // worse, the replaced one (positions only) is not, and the server puts it back under the
+    // open stream.
+    let second = stream(&mut c, with_yaw_zero(tpose_testkit::zara1_frames())).await;
+    let seen = versions(&second);
+    let back = seen
+        .iter()
+        .position(|v| *v == v_old)
+        .unwrap_or_else(|| panic!("never rolled back: {seen:?}"));
+    assert!(seen[..back].iter().all(|v| *v == v_new), "{seen:?}");
+    assert!(seen[back..].iter().all(|v| *v == v_old), "{seen:?}");
+    assert_eq!(version(&served), v_old, "the served file is the old one's again");
+    let m = server.state.metrics.render();
+    assert!(
+        m.contains(r#"tpose_shadow_decisions_total{decision="rolled_back",model="default"} 1"#),
+        "{m}"
+    );
+    server.stop().await;
+    let logged = logged_decisions(&dir.path().join("log"));
+    let rollback = logged
+        .iter()
+        .find(|d| d["decision"] == "rolled_back")
+        .unwrap_or_else(|| panic!("{logged:?}"));
+    assert_eq!(rollback["served_version"], v_new.as_str());
+    assert_eq!(rollback["shadow_version"], v_old.as_str());
+    assert!(
+        rollback["shadow_error_m"].as_f64().unwrap() < rollback["served_error_m"].as_f64().unwrap(),
+        "{rollback}"
+    );
 }
