@@ -14,7 +14,8 @@
 #   (each a stream, its clock going on from ATC's), and results go to models/site-loop/switch.md
 #   (those people replayed, no held-out scores at the end).
 # The replay asks mean rollouts (one row a step), so the shadow's mean rollout costs as much as
-# the served one: shadow.max_share is 1 here (the default 0.25 is for sampled requests).
+# the served one, and the replay is time compressed: shadow.max_share is 1 here (all the cores
+# the served work leaves; the default 0.25 is for a server that must keep most of them).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DATA="${TPOSE_DATA:-../shared/data}"

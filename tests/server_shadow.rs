@@ -206,7 +206,11 @@ async fn a_promoted_model_worse_than_the_one_it_replaced_is_rolled_back_by_itsel
         .unwrap_or_else(|| panic!("never rolled back: {seen:?}"));
     assert!(seen[..back].iter().all(|v| *v == v_new), "{seen:?}");
     assert!(seen[back..].iter().all(|v| *v == v_old), "{seen:?}");
-    assert_eq!(version(&served), v_old, "the served file is the old one's again");
+    assert_eq!(
+        version(&served),
+        v_old,
+        "the served file is the old one's again"
+    );
     let m = server.state.metrics.render();
     assert!(
         m.contains(r#"tpose_shadow_decisions_total{decision="rolled_back",model="default"} 1"#),
@@ -224,4 +228,31 @@ async fn a_promoted_model_worse_than_the_one_it_replaced_is_rolled_back_by_itsel
         rollback["shadow_error_m"].as_f64().unwrap() < rollback["served_error_m"].as_f64().unwrap(),
         "{rollback}"
     );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_shadow_with_no_share_of_the_cores_runs_nothing_and_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mut cfg, served, _) = shadowed(dir.path(), "lcas-2d.onnx", "default.onnx");
+    cfg.shadow.max_share = 0.0;
+    let v_served = version(&served);
+    let server = start(cfg).await;
+    let mut c = server.client().await;
+    let answers = stream(&mut c, tpose_testkit::zara1_frames()).await;
+    assert!(
+        versions(&answers).iter().all(|v| *v == v_served),
+        "never promoted"
+    );
+    let m = server.state.metrics.render();
+    let skipped: f64 = m
+        .lines()
+        .filter(|l| l.starts_with("tpose_shadow_skipped_total{") && l.contains(r#"reason="share""#))
+        .filter_map(|l| l.rsplit(" ").next()?.parse::<f64>().ok())
+        .sum();
+    assert!(skipped > 100.0, "{m}");
+    assert!(
+        !m.contains("tpose_shadow_outcomes_total{"),
+        "no pair scored: {m}"
+    );
+    server.stop().await;
 }

@@ -116,7 +116,7 @@ impl AppState {
             None
         };
         let online = super::online::Online::start(&cfg.online)?;
-        let shadow = super::shadow::Shadow::new(&cfg.shadow);
+        let shadow = super::shadow::Shadow::new(&cfg.shadow, cfg.inference_threads);
         if let Some(s) = &shadow {
             s.refresh(&models.current());
         }

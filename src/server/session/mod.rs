@@ -377,7 +377,7 @@ impl Session {
                         let busy = self.state.compute.cores.waiting() > 0;
                         shadow::shadow_frame(
                             &run,
-                            &sh.settings,
+                            &sh.budget,
                             busy,
                             &mut jobs,
                             &ready,

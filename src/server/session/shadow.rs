@@ -2,13 +2,15 @@
 //! grid poses fed, or the whole ring after a gap or a new shadow version), then one mean
 //! rollout per track on the shadow model, kept beside the served prediction for scoring. It
 //! runs on the frame's own thread, outside the clients' turns, and only when no other work
-//! waits for the cores and it adds at most `max_share` of the frame's rows; otherwise the
-//! frame runs none (counted) and the tracks' shadow states are dropped, to be rebuilt.
+//! waits for the cores and the shadow's share of them (`shadow.max_share`, a token bucket of
+//! core-seconds: `crate::server::shadow::budget`) is not spent; otherwise the frame runs none
+//! (counted) and the tracks' shadow states are dropped, to be rebuilt.
 
 use super::Job;
 use crate::server::metrics::Metrics;
 use crate::server::options::Options;
-use crate::server::shadow::{ShadowRun, ShadowSettings};
+use crate::server::shadow::ShadowRun;
+use crate::server::shadow::budget::CoreBudget;
 use crate::server::track::ShadowTrack;
 use tpose_core::forecast::Forecast;
 use tpose_core::pose::Pose;
@@ -26,7 +28,7 @@ struct Need {
 /// Runs the shadow's work for the jobs of `ready` (tracks just predicted), if it may.
 pub(super) fn shadow_frame(
     run: &ShadowRun,
-    s: &ShadowSettings,
+    budget: &CoreBudget,
     busy: bool,
     jobs: &mut [Job],
     ready: &[usize],
@@ -61,11 +63,10 @@ pub(super) fn shadow_frame(
             }
         })
         .collect();
-    let rows: usize = needs.iter().map(|n| n.feed.len() + opts.horizon).sum();
-    let served_rows = ready.len() * opts.horizon * (opts.mode.trajectories() + 1);
+    let started = std::time::Instant::now();
     let skip = if busy {
         Some("busy")
-    } else if rows as f64 > s.max_share * served_rows as f64 {
+    } else if !budget.allows(started) {
         Some("share")
     } else {
         None
@@ -81,6 +82,8 @@ pub(super) fn shadow_frame(
         }
         return;
     }
+    // Charged whatever happens below, errors included.
+    let _charge = Charge { budget, started };
     let step = &*run.model.step;
     // Tracks whose shadow has seen every pose already keep their state as it is.
     let (fed, kept): (Vec<Need>, Vec<Need>) = needs
@@ -127,5 +130,18 @@ pub(super) fn shadow_frame(
             warm: w,
             last_t: last.t,
         }));
+    }
+}
+
+/// Charges the shadow's budget the thread time since `started` when dropped.
+struct Charge<'a> {
+    budget: &'a CoreBudget,
+    started: std::time::Instant,
+}
+
+impl Drop for Charge<'_> {
+    fn drop(&mut self) {
+        self.budget
+            .charge(self.started.elapsed(), std::time::Instant::now());
     }
 }

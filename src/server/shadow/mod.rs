@@ -18,6 +18,7 @@
 //!
 //! [`Pending::attach_shadow`]: tpose_core::online::pending::Pending::attach_shadow
 
+pub mod budget;
 pub mod metrics;
 mod promote;
 pub mod settings;
@@ -105,6 +106,8 @@ pub struct Pair {
 #[derive(Debug)]
 pub struct Shadow {
     pub settings: ShadowSettings,
+    /// Its share of the cores (`shadow.max_share`).
+    pub budget: budget::CoreBudget,
     run: ArcSwapOption<ShadowRun>,
     /// (served version, candidate version) pairs already run or rejected: not loaded again.
     seen: Mutex<HashSet<String>>,
@@ -145,10 +148,11 @@ impl ShadowRun {
 
 impl Shadow {
     /// The shadow of `settings` (None without a candidate file).
-    pub fn new(settings: &ShadowSettings) -> Option<Shadow> {
+    pub fn new(settings: &ShadowSettings, cores: usize) -> Option<Shadow> {
         settings.candidate.as_ref()?;
         Some(Shadow {
             settings: settings.clone(),
+            budget: budget::CoreBudget::new(settings.max_share, cores, std::time::Instant::now()),
             run: ArcSwapOption::empty(),
             seen: Mutex::new(HashSet::new()),
             acting: Mutex::new(()),

@@ -18,9 +18,9 @@ pub struct ShadowSettings {
     pub candidate: Option<PathBuf>,
     /// The served model it shadows (empty: the default model); it must be served from a file.
     pub model: String,
-    /// The most model rows a frame's shadow work (its feed and one mean rollout per track) may
-    /// add, as a share of the frame's own; past it, or while other work waits for the cores,
-    /// the frame runs none (counted in `tpose_shadow_skipped_total`).
+    /// The share of the cores (`inference_threads`) the shadow's work may take, over time (a
+    /// token bucket of core-seconds, `super::budget`); past it, or while other work waits for
+    /// the cores, a frame runs none (counted in `tpose_shadow_skipped_total`).
     pub max_share: f64,
     /// Paired outcomes (a predicted step scored for both) before a decision.
     pub min_outcomes: u64,
