@@ -40,7 +40,7 @@ def realized(path):
 def main():
     out, site = sys.argv[1], sys.argv[2]
     rows = [("constant velocity", "cv"), ("default (ETH/UCY)", "default"),
-            ("fine-tuned on the log (atc-adapted)", "finetuned"), ("from scratch on the log", "scratch")]
+            ("the job's candidate (atc-adapted)", "finetuned"), ("from scratch on the log", "scratch")]
     lines = ["| predictor | " + " | ".join(f"{0.4 * (k + 1):.1f} s" for k in STEPS)
              + " | ADE | FDE | in 1σ % | in 2σ % |", "|---" * (len(STEPS) + 5) + "|"]
     evals = {}
@@ -57,9 +57,12 @@ def main():
         curve.append((h, r["ade"], r["fde"]))
     replay = [json.loads(l) for l in open(os.path.join(out, "replay.jsonl"))]
     promote = [json.loads(l) for l in open(os.path.join(out, "replay-promote.jsonl"))]
-    compares = {m: load(os.path.join(out, f"compare-{m}.json")) for m in ("finetuned", "scratch")}
+    verdicts = {h: load(os.path.join(out, f"verdict{'' if h is None else f'-{h}h'}.json")) for h in (1, 2, 4, None)}
+    verdict = verdicts[None]
+    compares = {"adapt (the job's candidate)": verdict["site"],
+                "scratch": load(os.path.join(out, "compare-scratch.json"))}
     hours = len(replay)
-    text = ["# ATC site adaptation: results of `models/site-adapt.sh`", "",
+    text = ["# ATC site adaptation: results of `models/site-adapt.sh` (one turn of `tpose-train adapt`)", "",
             f"Replayed: {hours} ATC hours, {sum(r['frames'] for r in replay)} frames, "
             f"{sum(r['poses'] for r in replay)} poses, {sum(r['errors'] for r in replay)} errors; "
             "the persons held out (a fifth, by the loaders' hash) not replayed.", "",
@@ -74,7 +77,14 @@ def main():
         text.append(f"| {m} | {c['windows']} | {c['current']['ade']:.3f} | {c['candidate']['ade']:.3f} | "
                     f"{100 * c['ade_gain']:.1f} % | {c['current']['calibration_error_points']:.1f} / "
                     f"{c['candidate']['calibration_error_points']:.1f} | {'replace' if c['replace'] else 'keep'} |")
-    text += ["", "**Learning curve** (fine-tuned on the log's first H hours; held-out persons): "
+    old = verdict["old_sites"]
+    text += ["", f"**The job's gates** (`tpose-train adapt`, {verdict['log_tracks']} logged tracks, "
+             f"{verdict['rehearsed_tracks']} of the served model's own rehearsed): the log's recent 20 % above; "
+             f"its own validation parts ({old['data']}): ADE {old['candidate_ade']:.3f} against the served "
+             f"{old['served_ade']:.3f} m (at most {100 * old['forget_margin']:.0f} % worse allowed). "
+             f"Verdict: {'passed' if verdict['passed'] else 'rejected'}; per hours of log: "
+             + ", ".join(f"{h} h {'passed' if verdicts[h]['passed'] else 'rejected'}" for h in (1, 2, 4)) + "."]
+    text += ["", "**Learning curve** (the job on the log's first H hours; held-out persons): "
              + ", ".join(f"{'all' if h is None else h} h: ADE {a:.3f} FDE {f:.3f}" for h, a, f in curve), "",
              "![learning curve](learning-curve.svg)", "",
              "**Promotion under an open stream**: versions the stream answered with: "
@@ -107,7 +117,7 @@ def main():
     for t in range(0, 6):
         y = hi * t / 5
         svg.append(f'<text x="{pad - 32}" y="{Y(y) + 4}">{y:.2f}</text>')
-    for col, idx, label in [("#1f77b4", 1, "ADE fine-tuned"), ("#d62728", 2, "FDE fine-tuned")]:
+    for col, idx, label in [("#1f77b4", 1, "ADE adapted"), ("#d62728", 2, "FDE adapted")]:
         pts = " ".join(f"{X(x):.1f},{Y(c[idx]):.1f}" for x, c in zip(xs, curve))
         svg.append(f'<polyline points="{pts}" fill="none" stroke="{col}" stroke-width="2"/>')
         svg.append(f'<text x="{w - pad - 110}" y="{Y(curve[-1][idx]) - 6}" fill="{col}">{label}</text>')
