@@ -2,7 +2,8 @@
 # the repository's root): podman and its tools, a containers.conf this machine's root can use,
 # and the two stand-in base images the Dockerfiles name (the registry is unreachable here):
 # debian:bookworm-slim from debootstrap, rust:1.95-slim-bookworm from debootstrap plus this
-# machine's rustup toolchain, laid out as in the official image.
+# machine's rustup toolchain, laid out as in the official image. Then `build_image DOCKERFILE
+# IMAGE LOG` builds one of them in Docker format with this machine's crates, offline.
 step "packages: podman buildah runc debootstrap"
 need=()
 for c in podman buildah runc debootstrap fuse-overlayfs; do command -v "$c" >/dev/null || need+=("$c"); done
@@ -57,3 +58,16 @@ if ! podman image exists "$rust"; then
     - "$rust" >/dev/null
 fi
 
+
+# Builds DOCKERFILE as IMAGE (Docker format: OCI drops HEALTHCHECK), the crates read offline from
+# this machine's registry (overlay-mounted: nothing leaks back); its output in LOG.
+build_image() {
+  local dockerfile=$1 image=$2 log=$3 t0
+  printf '[net]\noffline = true\n' > "$work/cargo-offline.toml"
+  t0=$(date +%s)
+  podman build --pull=never --format docker -f "$dockerfile" -t "$image" \
+    -v "$HOME/.cargo/registry:/usr/local/cargo/registry:O" \
+    -v "$work/cargo-offline.toml:/usr/local/cargo/config.toml:ro" \
+    . > "$log" 2>&1 || { tail -40 "$log"; exit 1; }
+  echo "built in $(( $(date +%s) - t0 )) s"
+}

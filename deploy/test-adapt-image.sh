@@ -20,13 +20,7 @@ step() { echo "== $*"; }
 . deploy/image-bases.sh
 
 step "build deploy/adapt.Dockerfile (offline crates from ~/.cargo/registry)"
-printf '[net]\noffline = true\n' > "$work/cargo-offline.toml"
-t0=$(date +%s)
-podman build --pull=never --format docker -f deploy/adapt.Dockerfile -t "$image" \
-  -v "$HOME/.cargo/registry:/usr/local/cargo/registry:O" \
-  -v "$work/cargo-offline.toml:/usr/local/cargo/config.toml:ro" \
-  . > "$work/adapt-build.log" 2>&1 || { tail -40 "$work/adapt-build.log"; exit 1; }
-echo "built in $(( $(date +%s) - t0 )) s"
+build_image deploy/adapt.Dockerfile "$image" "$work/adapt-build.log"
 size=$(podman image inspect "$image" --format '{{.Size}}')
 echo "image $image: $(( size / 1000000 )) MB"
 

@@ -147,17 +147,7 @@ fn check_scene(scene: &Value, req: &api::TrackRequest, answer: &api::TrackRespon
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn an_independent_foxglove_viewer_sees_the_answers_and_the_gate_admits_admins_only() {
-    let node_modules = {
-        let out = Command::new(common::repo_root().join("tests/node/npm.sh"))
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "npm: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        String::from_utf8_lossy(&out.stdout).trim().to_string()
-    };
+    let node_modules = tpose_testkit::node_modules();
     let mut cfg = common::server::config();
     cfg.auth.clients = vec![
         ClientToken {

@@ -104,6 +104,20 @@ pub fn python_venv() -> String {
     String::from_utf8_lossy(&out.stdout).trim().to_string()
 }
 
+/// The `node_modules` folder of the tests' node packages (`tests/node/`), installed by
+/// `tests/node/npm.sh` when missing (one installer at a time).
+pub fn node_modules() -> String {
+    let out = std::process::Command::new(repo_root().join("tests/node/npm.sh"))
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        out.status.success(),
+        "npm: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).trim().to_string()
+}
+
 /// zara1's test people as a tracker sends them: one frame per time, every person seen then
 /// (no yaw: the server takes it from the motion).
 pub fn zara1_frames() -> Vec<tpose_api::TrackRequest> {
