@@ -5,7 +5,8 @@
 //!    answer came: latency from send to reply, p50 / p99.
 //! 2. A robot's frame: one stream of 20 tracks, 20 samples × 12 steps, back to back on an idle
 //!    server, p50 / p99, beside the model steps the frame needs (one step of 20 rows to take
-//!    the observation in, 11 of 400 rows to roll out), timed alone in the same run on the
+//!    the observation in, 11 of 420 rows to roll out: 20 samples and, with the online
+//!    correction on as by default, each track's mean), timed alone in the same run on the
 //!    server's two cores as the server splits them: what the rest of the server costs.
 //! 3. N tracks at 2.5 Hz (streams of 10 tracks, each stream sending a frame every 400 ms, at
 //!    spread phases) replaying real ETH/UCY tracks, for 10 s per level ([`tpose_load`]):
@@ -46,6 +47,8 @@ static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() {
     let mut cfg = ServerConfig::default();
+    // The correction rolls each track's mean out beside its samples: one row more per track.
+    let mean_row = cfg.online.enabled;
     cfg.models.truncate(1);
     cfg.models[0].path = Some(model_path());
     cfg.metrics_listen = String::new();
@@ -135,7 +138,7 @@ async fn main() {
     // 2. A robot's frame beside its model steps.
     let robot = run(spec(1, 20, 0.0, 6.0), tracks.clone()).await;
     if let Some(model) = &served_step {
-        let steps = frame_steps_ms(&**model, 20, 20, 12);
+        let steps = frame_steps_ms(&**model, 20, 20 + usize::from(mean_row), 12);
         println!(
             "| a robot's frame, 20 tracks × 20 samples × 12 steps | frames | p50 (ms) | p99 (ms) |\n|---|---|---|---|"
         );
@@ -174,14 +177,14 @@ async fn main() {
     println!("\nsustained with p99 < 100 ms: {sustained} tracks at 2.5 Hz");
 }
 
-/// The model steps of one frame of `tracks` tracks × `samples` samples × `horizon` steps, as the
+/// The model steps of one frame of `tracks` tracks × `per_track` rows × `horizon` steps, as the
 /// server runs them (one step of `tracks` rows from zero state, then `horizon - 1` of
-/// `tracks × samples` rows on the state the previous step wrote), on two cores split as the
+/// `tracks × per_track` rows on the state the previous step wrote), on two cores split as the
 /// server splits them: median and p99 (ms) of 200 frames.
 fn frame_steps_ms(
     model: &dyn tpose_core::model::StepModel,
     tracks: usize,
-    samples: usize,
+    per_track: usize,
     horizon: usize,
 ) -> (f64, f64) {
     use tpose_core::model::{SplitStep, StepModel, Unscheduled};
@@ -197,7 +200,7 @@ fn frame_steps_ms(
         cores: &Unscheduled { threads: 2 },
     };
     let (f, l, h) = (model.input_dim(), model.layers(), model.hidden());
-    let rows = tracks * samples;
+    let rows = tracks * per_track;
     let (x_in, x_roll) = (vec![0.1f32; tracks * f], vec![0.1f32; rows * f]);
     let (zero_in, zero_roll) = (vec![0.0f32; l * tracks * h], vec![0.0f32; l * rows * h]);
     let Ok(first) = split.step(&x_roll, rows, &zero_roll, &zero_roll) else {
