@@ -15,6 +15,8 @@ export TPOSE_DATA="${TPOSE_DATA:-$(cd .. && pwd)/shared/data}"
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$PWD/target}"
 raw=benches/results/raw
 mkdir -p "$raw"
+# The tree as it is before this run rewrites its own results (tracked files under raw/).
+commit="$(git rev-parse --short HEAD)$(git diff --quiet HEAD -- . ':!benches/results' || echo ' (modified)')"
 step() { echo "== $*" >&2; }
 
 step "build"
@@ -117,7 +119,7 @@ mem peer "$peer_pid" "http://127.0.0.1:$pp" >> "$raw/mem.jsonl"
 step "table"
 {
   echo "machine: $(lscpu | sed -n 's/^Model name: *//p'), $(nproc) cores, $(free -g | awk '/^Mem/ {print $2}') GiB; $(date -u +%Y-%m-%d)"
-  echo "commit: $(git rev-parse --short HEAD)$(git diff --quiet || echo ' (modified)')"
+  echo "commit: $commit"
 } > "$raw/machine.txt"
 "$py" benches/report.py "$raw" > benches/results/README.md
 cat benches/results/README.md
