@@ -6,8 +6,9 @@
 //! 2. A robot's frame: one stream of 20 tracks, 20 samples × 12 steps, back to back on an idle
 //!    server, p50 / p99, beside the model steps the frame needs (one step of 20 rows to take
 //!    the observation in, 11 of 420 rows to roll out: 20 samples and, with the online
-//!    correction on as by default, each track's mean), timed alone in the same run on the
-//!    server's two cores as the server splits them: what the rest of the server costs.
+//!    correction on as by default, each track's mean), timed alone on the server's two cores
+//!    as the server splits them: what the rest of the server costs. The two take turns in
+//!    pairs of short blocks; the ratio is the median of the pairs'.
 //! 3. N tracks at 2.5 Hz (streams of 10 tracks, each stream sending a frame every 400 ms, at
 //!    spread phases) replaying real ETH/UCY tracks, for 10 s per level ([`tpose_load`]):
 //!    p50 / p95 / p99 latency per frame; the largest N with p99 < 100 ms, no errors and every
@@ -22,6 +23,9 @@ use tpose::server::config::ServerConfig;
 use tpose::server::registry::Registry;
 use tpose::server::state::AppState;
 use tpose_load::{LoadSpec, quantile, replay_tracks, run};
+
+/// Pairs of blocks (1.5 s of a robot's frames, 40 frames of their model steps alone).
+const ROBOT_PAIRS: usize = 10;
 
 /// The model to serve: `$TPOSE_BENCH_MODEL`, or the shipped default.
 fn model_path() -> std::path::PathBuf {
@@ -135,25 +139,53 @@ async fn main() {
         "| 20 samples × 12 steps | {} | {:.2} | {:.2} |\n",
         one.frames, one.p50_ms, one.p99_ms
     );
-    // 2. A robot's frame beside its model steps.
-    let robot = run(spec(1, 20, 0.0, 6.0), tracks.clone()).await;
+    // 2. A robot's frame beside its model steps, in pairs of short blocks taking turns (the
+    // served block first in every other pair): this machine's speed swings by up to 1.5× within
+    // seconds, and the two blocks of a pair see the same moods. The ratio is the median of the
+    // pairs' ratios.
     if let Some(model) = &served_step {
-        let steps = frame_steps_ms(&**model, 20, 20 + usize::from(mean_row), 12);
+        let per_track = 20 + usize::from(mean_row);
+        let (mut served_p50, mut served_p99, mut steps_p50, mut steps_p99) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut ratio_p50, mut ratio_p99, mut frames) = (Vec::new(), Vec::new(), 0);
+        for pair in 0..ROBOT_PAIRS {
+            let steps_first = pair % 2 == 1;
+            let early = steps_first.then(|| frame_steps_ms(&**model, 20, per_track, 12, 40));
+            let robot = run(spec(1, 20, 0.0, 1.5), tracks.clone()).await;
+            let steps = early.unwrap_or_else(|| frame_steps_ms(&**model, 20, per_track, 12, 40));
+            frames += robot.frames;
+            served_p50.push(robot.p50_ms);
+            served_p99.push(robot.p99_ms);
+            steps_p50.push(steps.0);
+            steps_p99.push(steps.1);
+            ratio_p50.push(robot.p50_ms / steps.0);
+            ratio_p99.push(robot.p99_ms / steps.0);
+        }
+        let med = |v: &mut Vec<f64>| quantile(v, 0.5);
+        let quartiles = |v: &mut Vec<f64>| (quantile(v, 0.25), quantile(v, 0.75));
         println!(
-            "| a robot's frame, 20 tracks × 20 samples × 12 steps | frames | p50 (ms) | p99 (ms) |\n|---|---|---|---|"
+            "| a robot's frame, 20 tracks × 20 samples × 12 steps ({ROBOT_PAIRS} pairs of blocks) | frames | p50 (ms) | p99 (ms) |\n|---|---|---|---|"
         );
         println!(
-            "| served | {} | {:.2} | {:.2} |",
-            robot.frames, robot.p50_ms, robot.p99_ms
+            "| served (median of the blocks) | {frames} | {:.2} | {:.2} |",
+            med(&mut served_p50),
+            med(&mut served_p99)
         );
         println!(
-            "| its model steps alone, split over 2 cores | 200 | {:.2} | {:.2} |",
-            steps.0, steps.1
+            "| its model steps alone, split over 2 cores (median of the blocks) | {} | {:.2} | {:.2} |",
+            40 * ROBOT_PAIRS,
+            med(&mut steps_p50),
+            med(&mut steps_p99)
         );
+        let (q50, q99) = (quartiles(&mut ratio_p50), quartiles(&mut ratio_p99));
         println!(
-            "| served ÷ model steps | | {:.2} | {:.2} |\n",
-            robot.p50_ms / steps.0,
-            robot.p99_ms / steps.0
+            "| served ÷ model steps' p50: median of the pairs (quartiles) | | {:.2} ({:.2}-{:.2}) | {:.2} ({:.2}-{:.2}) |\n",
+            med(&mut ratio_p50),
+            q50.0,
+            q50.1,
+            med(&mut ratio_p99),
+            q99.0,
+            q99.1
         );
     }
     // 3. Load levels: streams of 10 tracks at 2.5 Hz, spread phases.
@@ -180,12 +212,13 @@ async fn main() {
 /// The model steps of one frame of `tracks` tracks × `per_track` rows × `horizon` steps, as the
 /// server runs them (one step of `tracks` rows from zero state, then `horizon - 1` of
 /// `tracks × per_track` rows on the state the previous step wrote), on two cores split as the
-/// server splits them: median and p99 (ms) of 200 frames.
+/// server splits them: median and p99 (ms) of `frames` frames.
 fn frame_steps_ms(
     model: &dyn tpose_core::model::StepModel,
     tracks: usize,
     per_track: usize,
     horizon: usize,
+    frames: usize,
 ) -> (f64, f64) {
     use tpose_core::model::{SplitStep, StepModel, Unscheduled};
     let Ok(pool) = rayon::ThreadPoolBuilder::new().num_threads(1).build() else {
@@ -206,7 +239,7 @@ fn frame_steps_ms(
     let Ok(first) = split.step(&x_roll, rows, &zero_roll, &zero_roll) else {
         return (f64::NAN, f64::NAN);
     };
-    let mut t: Vec<f64> = (0..200)
+    let mut t: Vec<f64> = (0..frames)
         .map(|_| {
             let t0 = Instant::now();
             let _ = split.step(&x_in, tracks, &zero_in, &zero_in);
