@@ -103,7 +103,7 @@ pub(super) fn check_frame(
 /// What admitting a frame's poses reads of its session.
 pub(super) struct Admission<'a> {
     pub cfg: &'a ServerConfig,
-    pub tracks: &'a HashMap<String, TrackState>,
+    pub tracks: &'a HashMap<String, Box<TrackState>>,
     pub client: &'a ClientUsage,
 }
 
@@ -172,7 +172,7 @@ impl Admission<'_> {
                     );
                     continue;
                 }
-                Some(t) => t.clone(),
+                Some(t) => (**t).clone(),
                 None => {
                     let limit = cfg.limits.max_tracks_per_session;
                     if !self.tracks.contains_key(&o.track_id)

@@ -68,7 +68,9 @@ pub struct Session {
     client: Arc<ClientUsage>,
     /// The scope of the online correction it learns in and is served from (None: off).
     scope: Option<Arc<str>>,
-    tracks: HashMap<String, TrackState>,
+    /// Boxed: a map's table holds up to twice as many buckets as tracks, and each regrowth
+    /// leaves the old table with the allocator; at 544 B a track inline that was 2-3 KiB a track.
+    tracks: HashMap<String, Box<TrackState>>,
     defaults: Options,
     frames: u64,
     /// Cancelled when the stream ends (or the shutdown grace is over): a frame in the model
@@ -411,7 +413,7 @@ impl Session {
                     ),
                 )));
             }
-            self.tracks.insert(job.id, job.track);
+            self.tracks.insert(job.id, Box::new(job.track));
         }
     }
 
