@@ -3,7 +3,8 @@
 # and the two stand-in base images the Dockerfiles name (the registry is unreachable here):
 # debian:bookworm-slim from debootstrap, rust:1.95-slim-bookworm from debootstrap plus this
 # machine's rustup toolchain, laid out as in the official image. Then `build_image DOCKERFILE
-# IMAGE LOG` builds one of them in Docker format with this machine's crates, offline.
+# IMAGE LOG` builds one of them in Docker format with this machine's crates, offline, and sets
+# `size` (bytes).
 step "packages: podman buildah runc debootstrap"
 need=()
 for c in podman buildah runc debootstrap fuse-overlayfs; do command -v "$c" >/dev/null || need+=("$c"); done
@@ -70,4 +71,6 @@ build_image() {
     -v "$work/cargo-offline.toml:/usr/local/cargo/config.toml:ro" \
     . > "$log" 2>&1 || { tail -40 "$log"; exit 1; }
   echo "built in $(( $(date +%s) - t0 )) s"
+  size=$(podman image inspect "$image" --format '{{.Size}}')
+  echo "image $image: $(( size / 1000000 )) MB"
 }

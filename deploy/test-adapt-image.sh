@@ -21,8 +21,6 @@ step() { echo "== $*"; }
 
 step "build deploy/adapt.Dockerfile (offline crates from ~/.cargo/registry)"
 build_image deploy/adapt.Dockerfile "$image" "$work/adapt-build.log"
-size=$(podman image inspect "$image" --format '{{.Size}}')
-echo "image $image: $(( size / 1000000 )) MB"
 
 vols="$work/adapt-volumes"
 rm -rf "$vols" && mkdir -p "$vols/models" "$vols/log"

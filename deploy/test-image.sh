@@ -26,8 +26,6 @@ step() { echo "== $*"; }
 
 step "build deploy/Dockerfile (offline crates from ~/.cargo/registry)"
 build_image deploy/Dockerfile "$image" "$work/build.log"
-size=$(podman image inspect "$image" --format '{{.Size}}')
-echo "image $image: $(( size / 1000000 )) MB"
 
 port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
 step "run: podman run -p 127.0.0.1:$port:50051"

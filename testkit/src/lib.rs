@@ -93,26 +93,23 @@ impl Drop for Killer {
 /// The Python of the test virtual environment (grpcio, onnxruntime, grpcurl beside it), made by
 /// `tests/py/venv.sh` when missing (one maker at a time: it takes a lock).
 pub fn python_venv() -> String {
-    let out = std::process::Command::new(repo_root().join("tests/py/venv.sh"))
-        .output()
-        .unwrap_or_else(|e| panic!("{e}"));
-    assert!(
-        out.status.success(),
-        "venv: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).trim().to_string()
+    installed("tests/py/venv.sh", "venv")
 }
 
 /// The `node_modules` folder of the tests' node packages (`tests/node/`), installed by
 /// `tests/node/npm.sh` when missing (one installer at a time).
 pub fn node_modules() -> String {
-    let out = std::process::Command::new(repo_root().join("tests/node/npm.sh"))
+    installed("tests/node/npm.sh", "npm")
+}
+
+/// Runs the repo's installer `script` and returns the path it prints.
+fn installed(script: &str, what: &str) -> String {
+    let out = std::process::Command::new(repo_root().join(script))
         .output()
         .unwrap_or_else(|e| panic!("{e}"));
     assert!(
         out.status.success(),
-        "npm: {}",
+        "{what}: {}",
         String::from_utf8_lossy(&out.stderr)
     );
     String::from_utf8_lossy(&out.stdout).trim().to_string()
