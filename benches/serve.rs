@@ -3,12 +3,13 @@
 //! 0. The model step alone at batch 1, 20, 200, 1000.
 //! 1. One track, 20 samples × 12 steps, one frame per 0.4 s grid step sent as soon as the last
 //!    answer came: latency from send to reply, p50 / p99.
-//! 2. A robot's frame: one stream of 20 tracks, 20 samples × 12 steps, back to back on an idle
-//!    server, p50 / p99, beside the model steps the frame needs (one step of 20 rows to take
+//! 2. A robot's frame: one stream of 20 tracks, 20 samples × 12 steps, on an idle server, back
+//!    to back and at a robot's 10 Hz (the cores idle between frames), p50 / p99, beside the model steps the frame needs (one step of 20 rows to take
 //!    the observation in, 11 of 420 rows to roll out: 20 samples and, with the online
 //!    correction on as by default, each track's mean), timed alone on the server's two cores
-//!    as the server splits them: what the rest of the server costs. The two take turns in
-//!    pairs of short blocks; the ratio is the median of the pairs'.
+//!    as the server splits them, back to back and at the same 10 Hz: what the rest of the
+//!    server costs. The two take turns in pairs of short blocks; the ratio is the median of the
+//!    pairs'.
 //! 3. N tracks at 2.5 Hz (streams of 10 tracks, each stream sending a frame every 400 ms, at
 //!    spread phases) replaying real ETH/UCY tracks, for 10 s per level ([`tpose_load`]):
 //!    p50 / p95 / p99 latency per frame; the largest N with p99 < 100 ms, no errors and every
@@ -24,8 +25,11 @@ use tpose::server::registry::Registry;
 use tpose::server::state::AppState;
 use tpose_load::{LoadSpec, quantile, replay_tracks, run};
 
-/// Pairs of blocks (1.5 s of a robot's frames, 40 frames of their model steps alone).
+/// Pairs of blocks (1.5 s of a robot's frames back to back, 3 s at [`ROBOT_HZ`]; 40 frames of
+/// their model steps alone back to back, 20 at [`ROBOT_HZ`]).
 const ROBOT_PAIRS: usize = 10;
+/// A planner's rate for the paced blocks.
+const ROBOT_HZ: f64 = 10.0;
 
 /// The model to serve: `$TPOSE_BENCH_MODEL`, or the shipped default.
 fn model_path() -> std::path::PathBuf {
@@ -145,48 +149,81 @@ async fn main() {
     // pairs' ratios.
     if let Some(model) = &served_step {
         let per_track = 20 + usize::from(mean_row);
-        let (mut served_p50, mut served_p99, mut steps_p50, mut steps_p99) =
-            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        let (mut ratio_p50, mut ratio_p99, mut frames) = (Vec::new(), Vec::new(), 0);
+        // Back to back, and at a robot's own rate (the cores idle between its frames, and
+        // waking them is part of what a robot waits for).
+        let mut served: [Blocks; 3] = Default::default();
+        let mut steps_p: [(Vec<f64>, Vec<f64>); 2] = Default::default();
         for pair in 0..ROBOT_PAIRS {
             let steps_first = pair % 2 == 1;
-            let early = steps_first.then(|| frame_steps_ms(&**model, 20, per_track, 12, 40));
-            let robot = run(spec(1, 20, 0.0, 1.5), tracks.clone()).await;
-            let steps = early.unwrap_or_else(|| frame_steps_ms(&**model, 20, per_track, 12, 40));
-            frames += robot.frames;
-            served_p50.push(robot.p50_ms);
-            served_p99.push(robot.p99_ms);
-            steps_p50.push(steps.0);
-            steps_p99.push(steps.1);
-            ratio_p50.push(robot.p50_ms / steps.0);
-            ratio_p99.push(robot.p99_ms / steps.0);
+            let steps_of = || {
+                let paced = Duration::from_secs_f64(1.0 / ROBOT_HZ);
+                [
+                    frame_steps_ms(&**model, 20, per_track, 12, 40, None),
+                    frame_steps_ms(&**model, 20, per_track, 12, 20, Some(paced)),
+                ]
+            };
+            let early = steps_first.then(steps_of);
+            let robot = [
+                run(spec(1, 20, 0.0, 1.5), tracks.clone()).await,
+                run(spec(1, 20, ROBOT_HZ, 3.0), tracks.clone()).await,
+            ];
+            let steps = early.unwrap_or_else(steps_of);
+            for (s, (p50, p99)) in steps_p.iter_mut().zip(steps) {
+                s.0.push(p50);
+                s.1.push(p99);
+            }
+            // Both served kinds against the steps back to back (the model's cost), and the paced
+            // frames also against the steps at the same pace (the cores idle between them too).
+            let against = [(0, 0), (1, 0), (1, 1)];
+            for (b, &(r, st)) in served.iter_mut().zip(&against) {
+                b.frames += robot[r].frames;
+                b.p50.push(robot[r].p50_ms);
+                b.p99.push(robot[r].p99_ms);
+                b.ratio_p50.push(robot[r].p50_ms / steps[st].0);
+                b.ratio_p99.push(robot[r].p99_ms / steps[st].0);
+            }
         }
         let med = |v: &mut Vec<f64>| quantile(v, 0.5);
-        let quartiles = |v: &mut Vec<f64>| (quantile(v, 0.25), quantile(v, 0.75));
+        let quartiles = |v: &mut Vec<f64>| {
+            let (a, b) = (quantile(v, 0.25), quantile(v, 0.75));
+            format!("{:.2} ({a:.2}-{b:.2})", quantile(v, 0.5))
+        };
         println!(
             "| a robot's frame, 20 tracks × 20 samples × 12 steps ({ROBOT_PAIRS} pairs of blocks) | frames | p50 (ms) | p99 (ms) |\n|---|---|---|---|"
         );
-        println!(
-            "| served (median of the blocks) | {frames} | {:.2} | {:.2} |",
-            med(&mut served_p50),
-            med(&mut served_p99)
-        );
-        println!(
-            "| its model steps alone, split over 2 cores (median of the blocks) | {} | {:.2} | {:.2} |",
-            40 * ROBOT_PAIRS,
-            med(&mut steps_p50),
-            med(&mut steps_p99)
-        );
-        let (q50, q99) = (quartiles(&mut ratio_p50), quartiles(&mut ratio_p99));
-        println!(
-            "| served ÷ model steps' p50: median of the pairs (quartiles) | | {:.2} ({:.2}-{:.2}) | {:.2} ({:.2}-{:.2}) |\n",
-            med(&mut ratio_p50),
-            q50.0,
-            q50.1,
-            med(&mut ratio_p99),
-            q99.0,
-            q99.1
-        );
+        let hz = format!("at {ROBOT_HZ} Hz");
+        for (b, name) in served.iter_mut().zip(["back to back", &hz]) {
+            println!(
+                "| served {name} (median of the blocks) | {} | {:.2} | {:.2} |",
+                b.frames,
+                med(&mut b.p50),
+                med(&mut b.p99)
+            );
+        }
+        for ((p50, p99), (name, n)) in steps_p
+            .iter_mut()
+            .zip([("back to back", 40), (hz.as_str(), 20)])
+        {
+            println!(
+                "| its model steps alone {name}, split over 2 cores (median of the blocks) | {} | {:.2} | {:.2} |",
+                n * ROBOT_PAIRS,
+                med(p50),
+                med(p99)
+            );
+        }
+        let names = [
+            "served back to back ÷ model steps back to back".to_string(),
+            format!("served {hz} ÷ model steps back to back"),
+            format!("served {hz} ÷ model steps {hz}"),
+        ];
+        for (b, name) in served.iter_mut().zip(names) {
+            println!(
+                "| {name}, of the p50: median of the pairs (quartiles) | | {} | {} |",
+                quartiles(&mut b.ratio_p50),
+                quartiles(&mut b.ratio_p99)
+            );
+        }
+        println!();
     }
     // 3. Load levels: streams of 10 tracks at 2.5 Hz, spread phases.
     println!(
@@ -209,6 +246,16 @@ async fn main() {
     println!("\nsustained with p99 < 100 ms: {sustained} tracks at 2.5 Hz");
 }
 
+/// One kind of served block's frames, p50s and p99s, and their ratios to the paired steps'.
+#[derive(Default)]
+struct Blocks {
+    frames: usize,
+    p50: Vec<f64>,
+    p99: Vec<f64>,
+    ratio_p50: Vec<f64>,
+    ratio_p99: Vec<f64>,
+}
+
 /// The model steps of one frame of `tracks` tracks × `per_track` rows × `horizon` steps, as the
 /// server runs them (one step of `tracks` rows from zero state, then `horizon - 1` of
 /// `tracks × per_track` rows on the state the previous step wrote), on two cores split as the
@@ -219,9 +266,11 @@ fn frame_steps_ms(
     per_track: usize,
     horizon: usize,
     frames: usize,
+    pace: Option<Duration>,
 ) -> (f64, f64) {
-    use tpose_core::model::{SplitStep, StepModel, Unscheduled};
-    let Ok(pool) = rayon::ThreadPoolBuilder::new().num_threads(1).build() else {
+    use tpose_core::model::{SplitStep, StepModel, StepPool, Unscheduled};
+    // The server's pool on its default config: two cores, pinned where they are the machine's.
+    let Ok(pool) = StepPool::new(2, ServerConfig::default().pin_threads) else {
         return (f64::NAN, f64::NAN);
     };
     let layers = model.layers().max(1);
@@ -241,6 +290,9 @@ fn frame_steps_ms(
     };
     let mut t: Vec<f64> = (0..frames)
         .map(|_| {
+            if let Some(p) = pace {
+                std::thread::sleep(p);
+            }
             let t0 = Instant::now();
             let _ = split.step(&x_in, tracks, &zero_in, &zero_in);
             for _ in 1..horizon {

@@ -133,6 +133,10 @@ pub struct ServerConfig {
     /// another core costs about what half a step does (a VM whose idle vCPUs sleep in the
     /// host), it only adds hand-overs: turn it off there.
     pub split_steps: bool,
+    /// Pin the threads that take split parts, one to a core, where the process may run on
+    /// exactly `inference_threads` CPUs (`tpose_core::model::StepPool`: woken unpinned on a VM,
+    /// the second half of a step ran after the first on the same vCPU).
+    pub pin_threads: bool,
     /// Roll out frames that are ready together in one batch, across clients, each billed its
     /// rows (`batch.rs`).
     pub batch_rollouts: bool,
@@ -184,6 +188,7 @@ impl Default for ServerConfig {
             // limited to 2 CPUs gets 2 on a larger host).
             inference_threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
             split_steps: true,
+            pin_threads: true,
             batch_rollouts: true,
             compress_answers: false,
             shutdown_grace_s: 5.0,
@@ -457,5 +462,8 @@ mod tests {
         assert!(cfg.split_steps);
         let whole = ServerConfig::load(None, &[("split_steps".into(), "false".into())]);
         assert_eq!(whole.map(|c| c.split_steps).ok(), Some(false));
+        assert!(cfg.pin_threads);
+        let floating = ServerConfig::load(None, &[("pin_threads".into(), "false".into())]);
+        assert_eq!(floating.map(|c| c.pin_threads).ok(), Some(false));
     }
 }

@@ -15,6 +15,7 @@ use super::quota::QuotaBook;
 use super::registry::Registry;
 use super::reload::Models;
 use super::schedule::FairCores;
+use tpose_core::model::StepPool;
 
 /// Shared server state, by concern.
 #[derive(Debug)]
@@ -61,8 +62,8 @@ pub struct Compute {
     pub cores: FairCores,
     /// The rollouts of a client's frames that are ready together, batched.
     pub batcher: Batcher,
-    /// The threads besides a frame's own that take parts of its steps while others are idle.
-    pub pool: rayon::ThreadPool,
+    /// The threads that take parts of a frame's steps while cores are idle.
+    pub pool: StepPool,
 }
 
 /// Shutdown, in two stages.
@@ -97,11 +98,8 @@ impl AppState {
         } else {
             cfg.replica_id.clone()
         };
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(cfg.inference_threads.saturating_sub(1).max(1))
-            .thread_name(|i| format!("tpose-infer-{i}"))
-            .build()
-            .map_err(|e| Error::Internal(format!("inference threads: {e}")))?;
+        let pool = StepPool::new(cfg.inference_threads, cfg.pin_threads)
+            .map_err(|e| Error::Internal(e.to_string()))?;
         let tokens = Arc::new(cfg.auth.tokens()?);
         let metrics = Arc::new(Metrics::new());
         let models = Models::new(registry, &metrics);

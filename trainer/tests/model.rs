@@ -13,7 +13,8 @@ use tpose_core::features::{FeatureSpec, PositionMode, Variant};
 use tpose_core::model::init_weights;
 use tpose_core::model::{
     BatchState, EXACT_BATCHES, LstmWeights, META_VERSION, ModelMeta, SplitStep, StepModel,
-    StepOutput, TractModel, Unscheduled, ValidationMetrics, WHOLE_PRODUCTS_BELOW, onnx_bytes,
+    StepOutput, StepPool, TractModel, Unscheduled, ValidationMetrics, WHOLE_PRODUCTS_BELOW,
+    onnx_bytes,
 };
 use tpose_train::TPoseNet;
 
@@ -132,10 +133,8 @@ fn trainer_reference_and_tract_agree_on_real_inputs() {
             .all(|p| p[2] > 0.0 && p[3] > 0.0 && p[4].abs() < 1.0)
     );
     // Split by rows over threads (3 uneven parts): the same rows, in the same order.
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(3)
-        .build()
-        .unwrap();
+    // Three floating threads and the caller (the cores that pin would be the machine's).
+    let pool = StepPool::new(4, false).unwrap();
     let split = SplitStep {
         inner: &tract,
         pool: &pool,

@@ -7,6 +7,7 @@
 use std::borrow::Cow;
 
 use super::PARAMS;
+use super::pool::{Part, StepPool};
 use super::step::{BatchState, StepModel, StepOutput};
 use crate::error::{Error, Result};
 
@@ -36,10 +37,10 @@ impl Cores for Unscheduled {
 }
 
 /// A [`StepModel`] that splits each call's rows into parts of at least `min_rows` and at most
-/// `max_rows` rows, on up to `cores.idle() + 1` threads: the calling thread and `pool`.
+/// `max_rows` rows, on up to `cores.idle() + 1` threads: the calling thread and `pool`'s.
 pub struct SplitStep<'a, M: StepModel + ?Sized> {
     pub inner: &'a M,
-    pub pool: &'a rayon::ThreadPool,
+    pub pool: &'a StepPool,
     /// Fewer rows than this per part cost more in hand-over than they save.
     pub min_rows: usize,
     /// The most rows a part holds a core for (`usize::MAX`: parts only for idle threads).
@@ -53,7 +54,7 @@ pub struct SplitStep<'a, M: StepModel + ?Sized> {
 impl<M: StepModel + ?Sized> std::fmt::Debug for SplitStep<'_, M> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("SplitStep")
-            .field("pool_threads", &self.pool.current_num_threads())
+            .field("part_threads", &self.pool.part_threads())
             .field("min_rows", &self.min_rows)
             .field("max_rows", &self.max_rows)
             .finish()
@@ -125,11 +126,7 @@ impl<M: StepModel + ?Sized> SplitStep<'_, M> {
     /// Threads, and parts (at least one per thread, none over `max_rows`).
     fn plan(&self, batch: usize) -> (usize, usize) {
         let idle = self.cores.idle() + 1;
-        let threads = parts(
-            batch,
-            idle.min(self.pool.current_num_threads() + 1),
-            self.min_rows,
-        );
+        let threads = parts(batch, idle.min(self.pool.part_threads()), self.min_rows);
         (threads, threads.max(batch.div_ceil(self.max_rows.max(1))))
     }
 
@@ -191,12 +188,10 @@ impl<M: StepModel + ?Sized> SplitStep<'_, M> {
         };
         let mut lanes = lanes.into_iter();
         let own = lanes.next().unwrap_or_default();
-        self.pool.in_place_scope(|s| {
-            for lane in lanes {
-                s.spawn(move |_| take(lane));
-            }
-            take(own);
-        });
+        let others = lanes
+            .map(|lane| -> Part<'_> { Box::new(move || take(lane)) })
+            .collect();
+        self.pool.run(Box::new(move || take(own)), others);
         let outs = outs
             .into_iter()
             .map(|o| o.unwrap_or_else(|| Err(Error::Inference("a step part did not run".into()))))
