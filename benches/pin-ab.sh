@@ -16,7 +16,8 @@ for round in 1 2 3; do
     for _ in $(seq 50); do $B/tpose-server healthcheck 127.0.0.1:50572 2>/dev/null && break; sleep 0.2; done
     for rate in 0 2.5 10; do
       r=$($B/tpose-load --addr http://127.0.0.1:50572 --streams 1 --tracks 20 --rate $rate --seconds 8 --json)
-      echo "pin_threads=$pin|robot at $rate Hz|$r" | tee -a "$raw"
+      at="at $rate Hz"; [ "$rate" = 0 ] && at="back to back"
+      echo "pin_threads=$pin|robot $at|$r" | tee -a "$raw"
     done
     r=$($B/tpose-load --addr http://127.0.0.1:50572 --streams 60 --tracks 10 --rate 2.5 --seconds 8 --json)
     echo "pin_threads=$pin|600 tracks at 2.5 Hz|$r" | tee -a "$raw"
@@ -34,7 +35,7 @@ cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.start
 commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
 print(f"`benches/pin-ab.sh` on {cpu}, {len(open('/proc/cpuinfo').read().split('processor')) - 1} CPUs, at {commit}: "
       "the server with `pin_threads` on (the default) and off, alternating, 3 rounds of 8 s per row; "
-      "medians of the rounds' p50 / p99 (ms), rate 0 meaning back to back.\n")
+      "medians of the rounds' p50 / p99 (ms).\n")
 print("| load | pinned p50 / p99 | floating p50 / p99 | pinned ÷ floating (p50) | errors |")
 print("|---|---|---|---|---|")
 loads = []

@@ -6,7 +6,8 @@
 //! threads of the cores the caller is *not* on. Why: on 2 vCPUs of a KVM guest, a floating
 //! thread woken while the other vCPU idled was placed on the caller's own vCPU (Linux passes
 //! over a CPU the host has descheduled), so a frame's two halves ran one after the other: a
-//! robot's frame at 20 Hz took 12.6 ms where the halves on two pinned cores took 8. Elsewhere
+//! robot's frame at 10 Hz took 13.3 ms (p50) where pinned threads took 8.6
+//! (`benches/results/pin-ab.md`). Elsewhere
 //! (a CPU quota among many visible CPUs, where a pinned thread could not leave a neighbour's
 //! busy core) `cores - 1` threads float.
 
