@@ -56,7 +56,7 @@ impl StepPool {
             Ok(StepPool { pools, cpus })
         } else {
             Ok(StepPool {
-                pools: vec![build(cores - 1, None, 0)?],
+                pools: vec![build((cores - 1).max(1), None, 0)?],
                 cpus: Vec::new(),
             })
         }
@@ -182,6 +182,9 @@ mod tests {
                 };
                 pool.run(part(), (0..4).map(|_| part()).collect());
                 assert_eq!(ran.load(Ordering::Acquire), 5, "pin {pin}, cores {cores}");
+                // One core: the caller alone takes parts (the pool's one thread idles).
+                let want = if cores == 1 { 2 } else { cores };
+                assert_eq!(pool.part_threads(), want, "pin {pin}, cores {cores}");
             }
         }
     }
