@@ -4,12 +4,12 @@
 //! 1. One track, 20 samples × 12 steps, one frame per 0.4 s grid step sent as soon as the last
 //!    answer came: latency from send to reply, p50 / p99.
 //! 2. A robot's frame: one stream of 20 tracks, 20 samples × 12 steps, on an idle server, back
-//!    to back and at a robot's 10 Hz (the cores idle between frames), p50 / p99, beside the model steps the frame needs (one step of 20 rows to take
-//!    the observation in, 11 of 420 rows to roll out: 20 samples and, with the online
-//!    correction on as by default, each track's mean), timed alone on the server's two cores
-//!    as the server splits them, back to back and at the same 10 Hz: what the rest of the
-//!    server costs. The two take turns in pairs of short blocks; the ratio is the median of the
-//!    pairs'.
+//!    to back and at a robot's 10 Hz (the cores idle between frames), p50 / p99, beside the
+//!    model steps the frame needs (one step of 20 rows to take the observation in, 11 of 420
+//!    rows to roll out: 20 samples and, with the online correction on as by default, each
+//!    track's mean), timed alone on the server's two cores as the server splits them, back to
+//!    back and at the same 10 Hz: what the rest of the server costs. The two take turns in
+//!    pairs of short blocks; the ratio is the median of the pairs'.
 //! 3. N tracks at 2.5 Hz (streams of 10 tracks, each stream sending a frame every 400 ms, at
 //!    spread phases) replaying real ETH/UCY tracks, for 10 s per level ([`tpose_load`]):
 //!    p50 / p95 / p99 latency per frame; the largest N with p99 < 100 ms, no errors and every
@@ -23,6 +23,7 @@ use std::time::{Duration, Instant};
 use tpose::server::config::ServerConfig;
 use tpose::server::registry::Registry;
 use tpose::server::state::AppState;
+use tpose_core::model::StepPool;
 use tpose_load::{LoadSpec, quantile, replay_tracks, run};
 
 /// Pairs of blocks (1.5 s of a robot's frames back to back, 3 s at [`ROBOT_HZ`]; 40 frames of
@@ -147,43 +148,43 @@ async fn main() {
     // served block first in every other pair): this machine's speed swings by up to 1.5× within
     // seconds, and the two blocks of a pair see the same moods. The ratio is the median of the
     // pairs' ratios.
-    if let Some(model) = &served_step {
+    // The server's pool on its default config: two cores, pinned where they are the machine's.
+    let pool = StepPool::new(2, ServerConfig::default().pin_threads);
+    if let (Some(model), Ok(pool)) = (&served_step, &pool) {
         let per_track = 20 + usize::from(mean_row);
+        let paced = Duration::from_secs_f64(1.0 / ROBOT_HZ);
+        let steps_of = || {
+            [
+                frame_steps_ms(&**model, pool, (20, per_track, 12), 40, None),
+                frame_steps_ms(&**model, pool, (20, per_track, 12), 20, Some(paced)),
+            ]
+        };
         // Back to back, and at a robot's own rate (the cores idle between its frames, and
-        // waking them is part of what a robot waits for).
-        let mut served: [Blocks; 3] = Default::default();
-        let mut steps_p: [(Vec<f64>, Vec<f64>); 2] = Default::default();
+        // waking them is part of what a robot waits for); the model steps the same two ways.
+        let mut served: [Blocks; 2] = Default::default();
+        let mut steps: [Blocks; 2] = Default::default();
+        // Served ÷ steps at p50 and p99 for (served kind, steps kind): both kinds against the
+        // steps back to back (the model's cost), the paced frames also against the paced steps.
+        const AGAINST: [(usize, usize); 3] = [(0, 0), (1, 0), (1, 1)];
+        let mut ratios: [(Vec<f64>, Vec<f64>); 3] = Default::default();
         for pair in 0..ROBOT_PAIRS {
-            let steps_first = pair % 2 == 1;
-            let steps_of = || {
-                let paced = Duration::from_secs_f64(1.0 / ROBOT_HZ);
-                [
-                    frame_steps_ms(&**model, 20, per_track, 12, 40, None),
-                    frame_steps_ms(&**model, 20, per_track, 12, 20, Some(paced)),
-                ]
-            };
-            let early = steps_first.then(steps_of);
+            let early = (pair % 2 == 1).then(steps_of);
             let robot = [
                 run(spec(1, 20, 0.0, 1.5), tracks.clone()).await,
                 run(spec(1, 20, ROBOT_HZ, 3.0), tracks.clone()).await,
             ];
-            let steps = early.unwrap_or_else(steps_of);
-            for (s, (p50, p99)) in steps_p.iter_mut().zip(steps) {
-                s.0.push(p50);
-                s.1.push(p99);
+            let timed = early.unwrap_or_else(steps_of);
+            for (b, r) in served.iter_mut().zip(&robot) {
+                b.add(r.frames, r.p50_ms, r.p99_ms);
             }
-            // Both served kinds against the steps back to back (the model's cost), and the paced
-            // frames also against the steps at the same pace (the cores idle between them too).
-            let against = [(0, 0), (1, 0), (1, 1)];
-            for (b, &(r, st)) in served.iter_mut().zip(&against) {
-                b.frames += robot[r].frames;
-                b.p50.push(robot[r].p50_ms);
-                b.p99.push(robot[r].p99_ms);
-                b.ratio_p50.push(robot[r].p50_ms / steps[st].0);
-                b.ratio_p99.push(robot[r].p99_ms / steps[st].0);
+            for ((b, t), n) in steps.iter_mut().zip(&timed).zip([40, 20]) {
+                b.add(n, t.0, t.1);
+            }
+            for ((p50, p99), &(r, st)) in ratios.iter_mut().zip(&AGAINST) {
+                p50.push(robot[r].p50_ms / timed[st].0);
+                p99.push(robot[r].p99_ms / timed[st].0);
             }
         }
-        let med = |v: &mut Vec<f64>| quantile(v, 0.5);
         let quartiles = |v: &mut Vec<f64>| {
             let (a, b) = (quantile(v, 0.25), quantile(v, 0.75));
             format!("{:.2} ({a:.2}-{b:.2})", quantile(v, 0.5))
@@ -192,35 +193,20 @@ async fn main() {
             "| a robot's frame, 20 tracks × 20 samples × 12 steps ({ROBOT_PAIRS} pairs of blocks) | frames | p50 (ms) | p99 (ms) |\n|---|---|---|---|"
         );
         let hz = format!("at {ROBOT_HZ} Hz");
-        for (b, name) in served.iter_mut().zip(["back to back", &hz]) {
-            println!(
-                "| served {name} (median of the blocks) | {} | {:.2} | {:.2} |",
-                b.frames,
-                med(&mut b.p50),
-                med(&mut b.p99)
-            );
+        let kinds = ["back to back", hz.as_str()];
+        for (b, name) in served.iter_mut().zip(kinds) {
+            b.print(&format!("served {name}"));
         }
-        for ((p50, p99), (name, n)) in steps_p
-            .iter_mut()
-            .zip([("back to back", 40), (hz.as_str(), 20)])
-        {
-            println!(
-                "| its model steps alone {name}, split over 2 cores (median of the blocks) | {} | {:.2} | {:.2} |",
-                n * ROBOT_PAIRS,
-                med(p50),
-                med(p99)
-            );
+        for (b, name) in steps.iter_mut().zip(kinds) {
+            b.print(&format!("its model steps alone {name}, split over 2 cores"));
         }
-        let names = [
-            "served back to back ÷ model steps back to back".to_string(),
-            format!("served {hz} ÷ model steps back to back"),
-            format!("served {hz} ÷ model steps {hz}"),
-        ];
-        for (b, name) in served.iter_mut().zip(names) {
+        for ((p50, p99), &(r, st)) in ratios.iter_mut().zip(&AGAINST) {
             println!(
-                "| {name}, of the p50: median of the pairs (quartiles) | | {} | {} |",
-                quartiles(&mut b.ratio_p50),
-                quartiles(&mut b.ratio_p99)
+                "| served {} ÷ model steps {}, of the p50: median of the pairs (quartiles) | | {} | {} |",
+                kinds[r],
+                kinds[st],
+                quartiles(p50),
+                quartiles(p99)
             );
         }
         println!();
@@ -246,37 +232,49 @@ async fn main() {
     println!("\nsustained with p99 < 100 ms: {sustained} tracks at 2.5 Hz");
 }
 
-/// One kind of served block's frames, p50s and p99s, and their ratios to the paired steps'.
+/// One kind of block's frames, and the p50s and p99s of its blocks.
 #[derive(Default)]
 struct Blocks {
     frames: usize,
     p50: Vec<f64>,
     p99: Vec<f64>,
-    ratio_p50: Vec<f64>,
-    ratio_p99: Vec<f64>,
+}
+
+impl Blocks {
+    fn add(&mut self, frames: usize, p50: f64, p99: f64) {
+        self.frames += frames;
+        self.p50.push(p50);
+        self.p99.push(p99);
+    }
+
+    /// A table row: the frames, and the median of the blocks' p50s and p99s.
+    fn print(&mut self, name: &str) {
+        println!(
+            "| {name} (median of the blocks) | {} | {:.2} | {:.2} |",
+            self.frames,
+            quantile(&mut self.p50, 0.5),
+            quantile(&mut self.p99, 0.5)
+        );
+    }
 }
 
 /// The model steps of one frame of `tracks` tracks × `per_track` rows × `horizon` steps, as the
 /// server runs them (one step of `tracks` rows from zero state, then `horizon - 1` of
-/// `tracks × per_track` rows on the state the previous step wrote), on two cores split as the
-/// server splits them: median and p99 (ms) of `frames` frames.
+/// `tracks × per_track` rows on the state the previous step wrote), on two cores of `pool`
+/// split as the server splits them, each frame after `pace` of idling: median and p99 (ms) of
+/// `frames` frames.
 fn frame_steps_ms(
     model: &dyn tpose_core::model::StepModel,
-    tracks: usize,
-    per_track: usize,
-    horizon: usize,
+    pool: &StepPool,
+    (tracks, per_track, horizon): (usize, usize, usize),
     frames: usize,
     pace: Option<Duration>,
 ) -> (f64, f64) {
-    use tpose_core::model::{SplitStep, StepModel, StepPool, Unscheduled};
-    // The server's pool on its default config: two cores, pinned where they are the machine's.
-    let Ok(pool) = StepPool::new(2, ServerConfig::default().pin_threads) else {
-        return (f64::NAN, f64::NAN);
-    };
+    use tpose_core::model::{SplitStep, StepModel, Unscheduled};
     let layers = model.layers().max(1);
     let split = SplitStep {
         inner: model,
-        pool: &pool,
+        pool,
         min_rows: tpose::server::session::MIN_ROWS_PER_THREAD.div_ceil(layers),
         max_rows: (tpose::server::schedule::MAX_ROWS_PER_TURN / layers).max(1),
         cores: &Unscheduled { threads: 2 },

@@ -18,10 +18,11 @@ pub type Part<'s> = Box<dyn FnOnce() + Send + 's>;
 
 /// Threads for the parts of split steps.
 #[derive(Debug)]
-pub struct StepPool {
-    /// Pinned: one pool of one thread per CPU of `cpus`; floating: one pool.
-    pools: Vec<rayon::ThreadPool>,
-    cpus: Vec<usize>,
+pub enum StepPool {
+    /// One pool of one thread per CPU, each pinned to the CPU beside it.
+    Pinned(Vec<(usize, rayon::ThreadPool)>),
+    /// One pool of `cores - 1` threads the OS places.
+    Floating(rayon::ThreadPool),
 }
 
 impl StepPool {
@@ -29,11 +30,6 @@ impl StepPool {
     /// exactly that many CPUs.
     pub fn new(cores: usize, pin: bool) -> Result<Self> {
         let cores = cores.max(1);
-        let cpus = if pin && cores > 1 {
-            affinity::allowed()
-        } else {
-            Vec::new()
-        };
         let build = |threads: usize, cpu: Option<usize>, name: usize| {
             rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
@@ -47,62 +43,56 @@ impl StepPool {
                 .build()
                 .map_err(|e| Error::Inference(format!("inference threads: {e}")))
         };
+        let cpus = if pin && cores > 1 {
+            affinity::allowed()
+        } else {
+            Vec::new()
+        };
         if cpus.len() == cores {
             let pools = cpus
-                .iter()
+                .into_iter()
                 .enumerate()
-                .map(|(i, &cpu)| build(1, Some(cpu), i))
+                .map(|(i, cpu)| Ok((cpu, build(1, Some(cpu), i)?)))
                 .collect::<Result<_>>()?;
-            Ok(StepPool { pools, cpus })
+            Ok(StepPool::Pinned(pools))
         } else {
-            Ok(StepPool {
-                pools: vec![build((cores - 1).max(1), None, 0)?],
-                cpus: Vec::new(),
-            })
+            Ok(StepPool::Floating(build((cores - 1).max(1), None, 0)?))
         }
     }
 
     /// Whether the threads are pinned, one to a core.
     pub fn pinned(&self) -> bool {
-        !self.cpus.is_empty()
+        matches!(self, StepPool::Pinned(_))
     }
 
     /// Threads that take parts of one step: the caller, and the pool's others.
     pub fn part_threads(&self) -> usize {
-        if self.pinned() {
-            self.pools.len()
-        } else {
-            self.pools
-                .iter()
-                .map(|p| p.current_num_threads())
-                .sum::<usize>()
-                + 1
+        match self {
+            StepPool::Pinned(pools) => pools.len(),
+            StepPool::Floating(pool) => pool.current_num_threads() + 1,
         }
     }
 
     /// Runs `own` on this thread and each of `others` on a thread of the pool (pinned: of a
     /// core this thread is not on); returns once all have run.
     pub fn run<'s>(&self, own: Part<'s>, others: Vec<Part<'s>>) {
-        if !self.pinned() {
-            if let Some(pool) = self.pools.first() {
-                pool.in_place_scope(|s| {
-                    for part in others {
-                        s.spawn(move |_| part());
-                    }
-                    own();
-                });
+        match self {
+            StepPool::Floating(pool) => pool.in_place_scope(|s| {
+                for part in others {
+                    s.spawn(move |_| part());
+                }
+                own();
+            }),
+            StepPool::Pinned(pools) => {
+                let here = affinity::current();
+                let away: Vec<&rayon::ThreadPool> = pools
+                    .iter()
+                    .filter(|(cpu, _)| Some(*cpu) != here)
+                    .map(|(_, p)| p)
+                    .collect();
+                on_pools(&away, others, own);
             }
-            return;
         }
-        let here = affinity::current();
-        let away: Vec<&rayon::ThreadPool> = self
-            .cpus
-            .iter()
-            .zip(&self.pools)
-            .filter(|(cpu, _)| Some(**cpu) != here)
-            .map(|(_, p)| p)
-            .collect();
-        on_pools(&away, others, own);
     }
 }
 
