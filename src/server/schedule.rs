@@ -4,6 +4,12 @@
 //! client that sends worst-case frames as fast as it can so delays another by the parts in
 //! progress, not by its frames; a client that comes back after a pause starts level with the
 //! others instead of with the credit of its pause.
+//!
+//! While other clients have frames in the model, a client runs at most its share of the cores
+//! at once (`cores − others`, at least one): a client with many frames in flight cannot hold
+//! every core while another's frame is between two of its steps, so that frame's next part
+//! finds a core instead of waiting out a turn on each of its steps. Alone, a client may use
+//! every core.
 
 use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
@@ -40,6 +46,9 @@ struct Book {
     clock: u64,
     next_ticket: u64,
     waiting: usize,
+    /// Clients with a frame in the model now.
+    active: usize,
+    cores: usize,
     clients: HashMap<Arc<str>, Account>,
 }
 
@@ -49,6 +58,8 @@ struct Account {
     /// Rows served to this client (in the clock's terms).
     served: u64,
     running: usize,
+    /// Frames of this client in the model now (not those waiting aside for a batch's leader).
+    frames: usize,
     /// Tickets in order, each with what wakes its waiter: a core that comes free wakes the one
     /// part it goes to, not every waiter (waking all cost more than the model under load).
     waiting: VecDeque<(u64, Arc<Condvar>)>,
@@ -59,9 +70,35 @@ impl Book {
     fn next(&self) -> Option<(u64, &Arc<Condvar>)> {
         self.clients
             .values()
+            .filter(|a| a.running < self.share(a))
             .filter_map(|a| a.waiting.front().map(|(t, cv)| ((a.served, *t), cv)))
             .min_by_key(|(key, _)| *key)
             .map(|((_, t), cv)| (t, cv))
+    }
+
+    /// The most parts `a` may run at once: every core alone, else the cores less one for each
+    /// other client with a frame in the model, at least one.
+    fn share(&self, a: &Account) -> usize {
+        let others = self.active.saturating_sub(usize::from(a.frames > 0));
+        self.cores.saturating_sub(others).max(1)
+    }
+
+    /// Counts a frame of `client` into (`+1`) or out of the model, and wakes the part a
+    /// core now goes to (a client's share grows when another's frame leaves).
+    fn count_frame(&mut self, client: &Arc<str>, into: bool) {
+        let a = self.clients.entry(client.clone()).or_default();
+        let was = a.frames > 0;
+        a.frames = if into {
+            a.frames + 1
+        } else {
+            a.frames.saturating_sub(1)
+        };
+        match (was, a.frames > 0) {
+            (false, true) => self.active += 1,
+            (true, false) => self.active = self.active.saturating_sub(1),
+            _ => {}
+        }
+        self.wake_next();
     }
 
     /// Whether `ticket` is the one a free core goes to now.
@@ -110,6 +147,7 @@ impl FairCores {
             cores,
             book: Mutex::new(Book {
                 free: cores,
+                cores,
                 ..Book::default()
             }),
             frames: AtomicUsize::new(0),
@@ -119,6 +157,7 @@ impl FairCores {
     /// The cores as one frame of `client` sees them, counted in until it drops.
     pub fn frame(&self, client: Arc<str>, cancel: CancellationToken) -> ClientCores<'_> {
         self.frames.fetch_add(1, Ordering::AcqRel);
+        self.lock().count_frame(&client, true);
         ClientCores {
             cores: self,
             client,
@@ -242,7 +281,8 @@ impl ClientCores<'_> {
     /// for another frame's work).
     pub fn aside(&self) -> Aside<'_> {
         self.cores.frames.fetch_sub(1, Ordering::AcqRel);
-        Aside(self.cores)
+        self.cores.lock().count_frame(&self.client, false);
+        Aside(self)
     }
 
     pub fn is_cancelled(&self) -> bool {
@@ -270,17 +310,19 @@ impl ClientCores<'_> {
 
 /// A frame counted out of the frames in the model ([`ClientCores::aside`]).
 #[derive(Debug)]
-pub struct Aside<'a>(&'a FairCores);
+pub struct Aside<'a>(&'a ClientCores<'a>);
 
 impl Drop for Aside<'_> {
     fn drop(&mut self) {
-        self.0.frames.fetch_add(1, Ordering::AcqRel);
+        self.0.cores.frames.fetch_add(1, Ordering::AcqRel);
+        self.0.cores.lock().count_frame(&self.0.client, true);
     }
 }
 
 impl Drop for ClientCores<'_> {
     fn drop(&mut self) {
         self.cores.frames.fetch_sub(1, Ordering::AcqRel);
+        self.cores.lock().count_frame(&self.client, false);
     }
 }
 
@@ -343,6 +385,44 @@ mod tests {
             "{order:?}"
         );
         assert_eq!(order.len(), 4);
+    }
+
+    #[test]
+    fn a_client_keeps_to_its_share_while_another_has_a_frame_in() {
+        // Two cores. While `light` has a frame in the model (between its steps, asking for
+        // nothing), `heavy` runs one part at a time; once that frame leaves, two.
+        let cores = Arc::new(FairCores::new(2));
+        let heavy: Arc<str> = "heavy".into();
+        let never = CancellationToken::new();
+        let light = cores.frame("light".into(), CancellationToken::new());
+        let first = cores.take(&heavy, 10, &never);
+        assert!(first.is_some());
+        let second = {
+            let (shared, heavy) = (cores.clone(), heavy.clone());
+            std::thread::spawn(move || {
+                let held = shared.take(&heavy, 10, &CancellationToken::new());
+                let free = shared.lock().free;
+                (held.is_some(), free)
+            })
+        };
+        while cores.lock().waiting == 0 {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        std::thread::sleep(Duration::from_millis(30));
+        assert_eq!(
+            cores.lock().free,
+            1,
+            "a core is kept for the light client's frame"
+        );
+        assert_eq!(cores.lock().waiting, 1);
+        drop(light);
+        let r = second.join().ok();
+        assert_eq!(
+            r,
+            Some((true, 0)),
+            "alone, the heavy client takes both cores"
+        );
+        drop(first);
     }
 
     #[test]
