@@ -143,13 +143,19 @@ impl OnlineBook {
             class: POOLED_CLASS,
             ..key
         };
+        // What the step would serve now, before this outcome moves it: the class cell
+        // judges it (Cell::update_scales_judged).
+        let (lo, hi) = (cfg.min_scale, cfg.max_scale);
+        let now = |k: &CellKey| cells.get(k).map_or([1.0; 2], |c| c.served().scale);
+        let (p, c) = (now(&pooled), now(&key));
+        let judged = [0, 1].map(|i| (p[i] * c[i]).clamp(lo, hi));
         for (key, whole) in [(pooled, false), (key, true)] {
             if !cells.contains_key(&key) && cells.len() < MAX_CELLS {
                 cells.insert(key, Cell::new(&cfg));
             }
             if let Some(c) = cells.get_mut(&key) {
                 if whole {
-                    c.update(outcome, &cfg);
+                    c.update(outcome, &cfg, judged);
                 } else {
                     c.update_scales(outcome, &cfg);
                 }
@@ -286,4 +292,67 @@ pub struct CellEntry {
     pub key: CellKey,
     #[serde(flatten)]
     pub cell: Cell,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// Two speed classes whose truths spread 0.5 and 2.5 times as wide as the model thinks,
+    /// each outcome learnt 24 predictions late: each class's share inside its served regions
+    /// reaches the levels, the step's pooled scale and the classes' own between them.
+    #[test]
+    fn each_speed_class_reaches_the_levels_with_late_outcomes() {
+        let cfg = OnlineConfig::default();
+        let mut book = OnlineBook::new(cfg, 4);
+        let version: Arc<str> = "v".into();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let spreads = [0.5, 2.5];
+        // The 39.3 % and 86.5 % radii of a 2-D standard normal.
+        let fitted = [1.0, 2.0];
+        let mut late = VecDeque::new();
+        let (mut inside, mut counted) = ([[0u32; 2]; 2], [0u32; 2]);
+        for i in 0..40_000usize {
+            let class = (i % 2) as u8;
+            let served = book.served("a", &version, (ModeKind::Sampled, class), 1)[0];
+            // |z| of a 2-D normal of this spread: Rayleigh.
+            let u: f64 = rng.random::<f64>().max(1e-300);
+            let distance = spreads[usize::from(class)] * (-2.0 * u.ln()).sqrt();
+            let outcome = Outcome {
+                step: 0,
+                truth: [0.0; 2],
+                served: [0.0; 2],
+                means: [[0.0; 2]; 3],
+                distance,
+                fitted,
+                scale: served.scale,
+                errors: [0.0; 4],
+                unit_area: 1.0,
+                shadow: None,
+            };
+            late.push_back((class, outcome));
+            if late.len() > 24
+                && let Some((c, o)) = late.pop_front()
+            {
+                book.learn_at("a", &version, (ModeKind::Sampled, c), &o);
+                if i >= 20_000 {
+                    let c = usize::from(c);
+                    counted[c] += 1;
+                    for (k, n) in inside[c].iter_mut().enumerate() {
+                        *n += u32::from(o.inside(k));
+                    }
+                }
+            }
+        }
+        for (c, inside) in inside.iter().enumerate() {
+            for (k, level) in cfg.levels().into_iter().enumerate() {
+                let share = f64::from(inside[k]) / f64::from(counted[c]);
+                assert!(
+                    (share - level).abs() < 0.02,
+                    "class {c}, region {k}: {share} against {level}"
+                );
+            }
+        }
+    }
 }

@@ -54,9 +54,10 @@ impl Cell {
         }
     }
 
-    /// Learns from one outcome of a prediction this cell (or its earlier self) served.
-    pub fn update(&mut self, o: &Outcome, cfg: &OnlineConfig) {
-        self.update_scales(o, cfg);
+    /// Learns from one outcome of a prediction this cell (or its earlier self) served, its
+    /// scales judged at `judged` (see [`Cell::update_scales_judged`]).
+    pub fn update(&mut self, o: &Outcome, cfg: &OnlineConfig, judged: [f64; 2]) {
+        self.update_scales_judged(o, cfg, judged);
         self.weights.update(
             [o.errors[1], o.errors[2], o.errors[3]],
             (cfg.weight_rate, cfg.weight_share, cfg.loss_scale_m),
@@ -68,16 +69,27 @@ impl Cell {
 
     /// Only the regions' scales (and the counts): a step's pooled cell
     /// ([`super::book::POOLED_CLASS`]). Each tracker steps on whether the truth fell inside
-    /// the region as *served* (its scale times the other's), so each is a quantile tracker of
-    /// the served scale's misses, and the guarantee of [`super::calibration`] holds for the
-    /// product while both stay inside their bounds.
+    /// the region as *served* (its scale times the class's), so it is a quantile tracker of
+    /// the served scale's misses and the guarantee of [`super::calibration`] holds for what
+    /// was served, whatever the class cells do within their bounds.
     pub fn update_scales(&mut self, o: &Outcome, cfg: &OnlineConfig) {
+        self.update_scales_judged(o, cfg, o.scale);
+    }
+
+    /// The scales stepped on whether the truth fell inside the region of scale `judged`.
+    /// A class cell judges the scale its step would serve now (its own times the pooled
+    /// cell's), not the one served seconds ago: with 12 steps of delay, outcomes judged on a
+    /// stale served scale overshoot a class whose share the pooled cell has already moved.
+    /// Each class tracker is then the quantile tracker of its residual score against the
+    /// current pooled scale; its iterate stays bounded, and the served-coverage bound rests
+    /// on the pooled cell.
+    fn update_scales_judged(&mut self, o: &Outcome, cfg: &OnlineConfig, judged: [f64; 2]) {
         let bounds = (cfg.min_scale, cfg.max_scale);
         for (i, level) in cfg.levels().into_iter().enumerate() {
             self.regions[i].update(
                 o.distance,
                 o.fitted[i],
-                o.scale[i],
+                judged[i],
                 level,
                 cfg.scale_step(self.outcomes),
                 bounds,
