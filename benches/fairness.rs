@@ -12,6 +12,9 @@
 //! 2. 200 streams × 5 tracks beside 20 streams × 50 tracks (1000 tracks either way) at 2.5 Hz,
 //!    20 samples × 12 steps, 10 s each: frames and predictions per second against those offered.
 //!
+//! Each client runs on its own runtime, as two programs would (they share the machine's cores
+//! with the server, as the load generator always does here).
+//!
 //! Prints a markdown table. Reads `$TPOSE_DATA` (default `../shared/data`).
 
 use std::process::{Command, Stdio};
@@ -70,6 +73,29 @@ fn spec(
         tokens: vec![token.to_string()],
         reconnect: false,
     }
+}
+
+/// A load run as another program would: on its own thread and runtime. On the robot's runtime
+/// the hostile client's decoding of its 1000-track answers held the workers that the robot's
+/// answers waited for, and the robot's latency measured the two clients' shared queue, not the
+/// server.
+fn elsewhere(
+    spec: LoadSpec,
+    tracks: Arc<Vec<Vec<tpose_core::pose::Pose>>>,
+) -> std::thread::JoinHandle<LoadReport> {
+    std::thread::spawn(move || {
+        match tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()
+        {
+            Ok(rt) => rt.block_on(run(spec, tracks)),
+            Err(e) => {
+                eprintln!("the hostile client's runtime: {e}");
+                LoadReport::default()
+            }
+        }
+    })
 }
 
 fn row(label: &str, r: &LoadReport) -> String {
@@ -139,15 +165,12 @@ async fn main() {
         ("beside the hostile client", ROBOT),
         ("under the hostile's token (one client)", HOSTILE),
     ] {
-        let hostile = tokio::spawn(run(
-            spec(&addr, HOSTILE, 4, 1000, 0.0, 26.0),
-            tracks.clone(),
-        ));
+        let hostile = elsewhere(spec(&addr, HOSTILE, 4, 1000, 0.0, 26.0), tracks.clone());
         // The hostile streams are warm (their tracks past warming up) before the robot starts.
         tokio::time::sleep(Duration::from_secs(3)).await;
         let robot = run(spec(&addr, token, 1, 20, 2.5, 20.0), tracks.clone()).await;
         println!("{}", row(label, &robot));
-        let h = hostile.await.unwrap_or_default();
+        let h = hostile.join().unwrap_or_default();
         println!(
             "| … the hostile client meanwhile: 4 streams × 1000 tracks back to back | {} | {:.1} | {:.1} | {:.1} | {} |",
             h.frames,
