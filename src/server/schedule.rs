@@ -156,14 +156,24 @@ impl FairCores {
 
     /// The cores as one frame of `client` sees them, counted in until it drops.
     pub fn frame(&self, client: Arc<str>, cancel: CancellationToken) -> ClientCores<'_> {
-        self.frames.fetch_add(1, Ordering::AcqRel);
-        self.lock().count_frame(&client, true);
+        self.count_frame(&client, true);
         ClientCores {
             cores: self,
             client,
             cancel,
             charged: AtomicU64::new(0),
         }
+    }
+
+    /// Counts a frame of `client` into (`true`) or out of the model: in the frames that say
+    /// whether steps split, and in the client's share.
+    fn count_frame(&self, client: &Arc<str>, into: bool) {
+        if into {
+            self.frames.fetch_add(1, Ordering::AcqRel);
+        } else {
+            self.frames.fetch_sub(1, Ordering::AcqRel);
+        }
+        self.lock().count_frame(client, into);
     }
 
     /// Moves `rows` already served to `from` onto `to`'s account (a batch's leader billing
@@ -280,8 +290,7 @@ impl ClientCores<'_> {
     /// Counts this frame out of the frames in the model until the guard drops (while it waits
     /// for another frame's work).
     pub fn aside(&self) -> Aside<'_> {
-        self.cores.frames.fetch_sub(1, Ordering::AcqRel);
-        self.cores.lock().count_frame(&self.client, false);
+        self.cores.count_frame(&self.client, false);
         Aside(self)
     }
 
@@ -314,15 +323,13 @@ pub struct Aside<'a>(&'a ClientCores<'a>);
 
 impl Drop for Aside<'_> {
     fn drop(&mut self) {
-        self.0.cores.frames.fetch_add(1, Ordering::AcqRel);
-        self.0.cores.lock().count_frame(&self.0.client, true);
+        self.0.cores.count_frame(&self.0.client, true);
     }
 }
 
 impl Drop for ClientCores<'_> {
     fn drop(&mut self) {
-        self.cores.frames.fetch_sub(1, Ordering::AcqRel);
-        self.cores.lock().count_frame(&self.client, false);
+        self.cores.count_frame(&self.client, false);
     }
 }
 

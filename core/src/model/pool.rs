@@ -60,11 +60,6 @@ impl StepPool {
         }
     }
 
-    /// Whether the threads are pinned, one to a core.
-    pub fn pinned(&self) -> bool {
-        matches!(self, StepPool::Pinned(_))
-    }
-
     /// Threads that take parts of one step: the caller, and the pool's others.
     pub fn part_threads(&self) -> usize {
         match self {

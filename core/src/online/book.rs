@@ -27,6 +27,19 @@ pub const POOLED_CLASS: u8 = u8::MAX;
 /// The snapshot format this code writes and reads.
 pub const SNAPSHOT_FORMAT: u32 = 1;
 
+/// What `key`'s cell serves (a fresh cell's prior if it is not made), its scales times its
+/// step's pooled cell's within the bounds.
+fn step_served(cfg: &OnlineConfig, cells: Option<&HashMap<CellKey, Cell>>, key: CellKey) -> Served {
+    let at = |class| cells.and_then(|c| c.get(&CellKey { class, ..key }));
+    let mut served = at(key.class).map_or_else(|| Cell::new(cfg).served(), Cell::served);
+    if let Some(pooled) = at(POOLED_CLASS) {
+        for (s, p) in served.scale.iter_mut().zip(pooled.served().scale) {
+            *s = (*s * p).clamp(cfg.min_scale, cfg.max_scale);
+        }
+    }
+    served
+}
+
 /// Where a cell sits within a scope's model version.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub struct CellKey {
@@ -94,19 +107,10 @@ impl OnlineBook {
             .get(scope)
             .and_then(|s| s.versions.iter().find(|(v, _)| &**v == version))
             .map(|(_, c)| c);
-        let fresh = Cell::new(&self.cfg).served();
-        let (lo, hi) = (self.cfg.min_scale, self.cfg.max_scale);
         (0..steps)
             .map(|h| {
                 let step = h.min(u16::MAX as usize) as u16;
-                let at = |class| cells.and_then(|c| c.get(&CellKey { mode, step, class }));
-                let mut served = at(class).map_or(fresh, Cell::served);
-                if let Some(pooled) = at(POOLED_CLASS) {
-                    for (s, p) in served.scale.iter_mut().zip(pooled.served().scale) {
-                        *s = (*s * p).clamp(lo, hi);
-                    }
-                }
-                served
+                step_served(&self.cfg, cells, CellKey { mode, step, class })
             })
             .collect()
     }
@@ -145,10 +149,7 @@ impl OnlineBook {
         };
         // What the step would serve now, before this outcome moves it: the class cell
         // judges it (Cell::update_scales_judged).
-        let (lo, hi) = (cfg.min_scale, cfg.max_scale);
-        let now = |k: &CellKey| cells.get(k).map_or([1.0; 2], |c| c.served().scale);
-        let (p, c) = (now(&pooled), now(&key));
-        let judged = [0, 1].map(|i| (p[i] * c[i]).clamp(lo, hi));
+        let judged = step_served(&cfg, Some(cells), key).scale;
         for (key, whole) in [(pooled, false), (key, true)] {
             if !cells.contains_key(&key) && cells.len() < MAX_CELLS {
                 cells.insert(key, Cell::new(&cfg));
