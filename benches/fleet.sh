@@ -6,11 +6,15 @@
 # (default: this tree's), each run in turn with both shapes, ROUNDS times alternating.
 #
 # Usage: benches/fleet.sh [SECONDS]  (default 20) → a markdown table on stdout
+#   TRACKS: the total (default 2000; the fleet is TRACKS / 5 clients, one client TRACKS / 100 streams)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export TPOSE_DATA="${TPOSE_DATA:-../shared/data}"
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-target}"
 secs="${1:-20}"
+tracks="${TRACKS:-2000}"
+clients=$((tracks / 5))
+streams=$((tracks / 100))
 cargo build --release --locked --bin tpose-server --bin tpose-load >&2
 bin="$CARGO_TARGET_DIR/release"
 servers="${SERVERS:-$bin/tpose-server}"
@@ -18,10 +22,10 @@ rounds="${ROUNDS:-1}"
 work=$(mktemp -d)
 pid=""
 trap '[ -n "$pid" ] && kill "$pid" 2>/dev/null; rm -rf "$work"' EXIT
-python3 - "$work" <<'PY'
+python3 - "$work" "$clients" <<'PY'
 import hashlib, secrets, sys
 d = sys.argv[1]
-tokens = [secrets.token_hex(16) for _ in range(400)]
+tokens = [secrets.token_hex(16) for _ in range(int(sys.argv[2]))]
 open(f"{d}/tokens.txt", "w").write("\n".join(tokens) + "\n")
 with open(f"{d}/clients.toml", "w") as f:
     for i, t in enumerate(tokens):
@@ -37,10 +41,10 @@ for r in $(seq "$rounds"); do
     pid=$!
     for _ in $(seq 100); do "$bin/tpose-server" healthcheck "127.0.0.1:$port" 2>/dev/null && break; sleep 0.2; done
     label="$(basename "$s") r$r"
-    "$bin/tpose-load" --addr "http://127.0.0.1:$port" --clients 400 --tokens-file "$work/tokens.txt" \
-      --streams 400 --tracks 5 --rate 2.5 --seconds "$secs" --label "$label | 400 clients × 1 × 5" | tail -n 1
+    "$bin/tpose-load" --addr "http://127.0.0.1:$port" --clients "$clients" --tokens-file "$work/tokens.txt" \
+      --streams "$clients" --tracks 5 --rate 2.5 --seconds "$secs" --label "$label | $clients clients × 1 × 5" | tail -n 1
     "$bin/tpose-load" --addr "http://127.0.0.1:$port" --token "$(head -n 1 "$work/tokens.txt")" \
-      --streams 20 --tracks 100 --rate 2.5 --seconds "$secs" --label "$label | 1 client × 20 × 100" | tail -n 1
+      --streams "$streams" --tracks 100 --rate 2.5 --seconds "$secs" --label "$label | 1 client × $streams × 100" | tail -n 1
     kill "$pid"; wait "$pid" 2>/dev/null || true
     pid=""
   done

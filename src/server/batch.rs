@@ -160,7 +160,7 @@ impl Batcher {
         if leader {
             let finish = Finish(&batch);
             // Others join while this frame waits for its client's turn on a core.
-            let turn = cores.run(0, &mut || {});
+            let turn = cores.run_held(0, &mut || {});
             lock(&self.open).retain(|(_, b)| !Arc::ptr_eq(b, &batch));
             let (warm, seeds, members) = {
                 let mut inner = lock(&batch.inner);

@@ -10,9 +10,16 @@
 //! every core while another's frame is between two of its steps, so that frame's next part
 //! finds a core instead of waiting out a turn on each of its steps. Alone, a client may use
 //! every core.
+//!
+//! A frame's thread keeps the core of its last part for the work that follows (the rollout's
+//! bookkeeping between steps, the answer) until it asks for its next part or waits for another
+//! frame: every frame's work, not only its model's, runs on the cores this book hands out, so
+//! no more threads than cores compete for the CPUs, and a robot's frame does not share its
+//! core with the bookkeeping of another client's frames (which the OS would interleave with
+//! it, at a cost the turns never saw).
 
 use std::collections::{HashMap, VecDeque};
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::Duration;
 
@@ -68,12 +75,17 @@ struct Account {
 impl Book {
     /// The part a free core goes to next: the front ticket of the client served least.
     fn next(&self) -> Option<(u64, &Arc<Condvar>)> {
+        self.front().map(|(t, cv, _)| (t, cv))
+    }
+
+    /// [`Book::next`], with whose part it is.
+    fn front(&self) -> Option<(u64, &Arc<Condvar>, &Arc<str>)> {
         self.clients
-            .values()
-            .filter(|a| a.running < self.share(a))
-            .filter_map(|a| a.waiting.front().map(|(t, cv)| ((a.served, *t), cv)))
-            .min_by_key(|(key, _)| *key)
-            .map(|((_, t), cv)| (t, cv))
+            .iter()
+            .filter(|(_, a)| a.running < self.share(a))
+            .filter_map(|(c, a)| a.waiting.front().map(|(t, cv)| ((a.served, *t), cv, c)))
+            .min_by_key(|(key, ..)| *key)
+            .map(|((_, t), cv, c)| (t, cv, c))
     }
 
     /// The most parts `a` may run at once: every core alone, else the cores less one for each
@@ -99,6 +111,12 @@ impl Book {
             _ => {}
         }
         self.wake_next();
+    }
+
+    /// Whether a part of a client other than `client` waits for a core it would get now were
+    /// one free.
+    fn others_wait(&self, client: &str) -> bool {
+        self.free == 0 && self.front().is_some_and(|(.., c)| &**c != client)
     }
 
     /// Whether `ticket` is the one a free core goes to now.
@@ -129,14 +147,16 @@ struct Held<'a> {
     client: &'a Arc<str>,
 }
 
+impl Held<'_> {
+    /// The core stays taken past this guard: [`FairCores::give_back`] returns it.
+    fn keep(self) {
+        std::mem::forget(self);
+    }
+}
+
 impl Drop for Held<'_> {
     fn drop(&mut self) {
-        let mut book = self.cores.lock();
-        book.free += 1;
-        if let Some(a) = book.clients.get_mut(&**self.client) {
-            a.running = a.running.saturating_sub(1);
-        }
-        book.wake_next();
+        self.cores.give_back(self.client);
     }
 }
 
@@ -162,6 +182,7 @@ impl FairCores {
             client,
             cancel,
             charged: AtomicU64::new(0),
+            holds: AtomicBool::new(false),
         }
     }
 
@@ -268,6 +289,16 @@ impl FairCores {
         })
     }
 
+    /// Gives a core of `client`'s back and wakes the part it goes to.
+    fn give_back(&self, client: &str) {
+        let mut book = self.lock();
+        book.free += 1;
+        if let Some(a) = book.clients.get_mut(client) {
+            a.running = a.running.saturating_sub(1);
+        }
+        book.wake_next();
+    }
+
     /// Cores that no frame in the model has (the caller's own frame counted in).
     fn idle(&self) -> usize {
         self.cores
@@ -284,14 +315,41 @@ pub struct ClientCores<'a> {
     cancel: CancellationToken,
     /// Rows this frame's turns have charged its client so far.
     charged: AtomicU64,
+    /// Whether the frame keeps a core between its parts ([`Cores::run_held`]).
+    holds: AtomicBool,
 }
 
 impl ClientCores<'_> {
     /// Counts this frame out of the frames in the model until the guard drops (while it waits
     /// for another frame's work).
     pub fn aside(&self) -> Aside<'_> {
+        self.release();
         self.cores.count_frame(&self.client, false);
         Aside(self)
+    }
+
+    /// Gives back the core this frame keeps, if it keeps one.
+    fn release(&self) {
+        if self.holds.swap(false, Ordering::AcqRel) {
+            self.cores.give_back(&self.client);
+        }
+    }
+
+    /// Takes a turn on a core for `rows` and runs `work` on it; `keep`: the core stays the
+    /// frame's afterwards. The core kept before is given back first, so a frame never waits
+    /// while it keeps one.
+    fn turn(&self, rows: usize, work: &mut dyn FnMut(), keep: bool) -> Result<()> {
+        self.release();
+        let Some(held) = self.cores.take(&self.client, rows, &self.cancel) else {
+            return Err(Error::Cancelled("the stream ended".into()));
+        };
+        self.charged.fetch_add(rows as u64, Ordering::AcqRel);
+        work();
+        if keep {
+            held.keep();
+            self.holds.store(true, Ordering::Release);
+        }
+        Ok(())
     }
 
     pub fn is_cancelled(&self) -> bool {
@@ -322,25 +380,37 @@ impl ClientCores<'_> {
 pub struct Aside<'a>(&'a ClientCores<'a>);
 
 impl Drop for Aside<'_> {
+    /// Back in the model, the frame takes a core for what it does next with the rollouts (a
+    /// stream that ended meanwhile takes none).
     fn drop(&mut self) {
         self.0.cores.count_frame(&self.0.client, true);
+        let _ = self.0.turn(0, &mut || {}, true);
     }
 }
 
 impl Drop for ClientCores<'_> {
     fn drop(&mut self) {
+        self.release();
         self.cores.count_frame(&self.client, false);
     }
 }
 
 impl Cores for ClientCores<'_> {
     fn run(&self, rows: usize, work: &mut dyn FnMut()) -> Result<()> {
-        let Some(_held) = self.cores.take(&self.client, rows, &self.cancel) else {
-            return Err(Error::Cancelled("the stream ended".into()));
-        };
-        self.charged.fetch_add(rows as u64, Ordering::AcqRel);
-        work();
-        Ok(())
+        self.turn(rows, work, false)
+    }
+
+    fn run_held(&self, rows: usize, work: &mut dyn FnMut()) -> Result<()> {
+        self.turn(rows, work, true)
+    }
+
+    /// A frame that keeps a core gives it to another client's waiting part and queues for one
+    /// again: a long stretch of bookkeeping (a thousand tracks' answers) delays another client
+    /// by a piece of it, not by all of it.
+    fn checkpoint(&self) {
+        if self.holds.load(Ordering::Acquire) && self.cores.lock().others_wait(&self.client) {
+            let _ = self.turn(0, &mut || {}, true);
+        }
     }
 
     fn idle(&self) -> usize {
@@ -430,6 +500,96 @@ mod tests {
             "alone, the heavy client takes both cores"
         );
         drop(first);
+    }
+
+    #[test]
+    fn a_frame_keeps_its_core_between_held_parts_and_never_waits_on_it() {
+        // One core. A frame's held part keeps the core for what follows: another client's
+        // part waits until the frame asks for its next part, waits aside or ends. Asking again
+        // while it keeps the core does not wait on itself.
+        let cores = Arc::new(FairCores::new(1));
+        let (tx, rx) = std::sync::mpsc::channel();
+        let frame_side = {
+            let shared = cores.clone();
+            std::thread::spawn(move || {
+                let f = shared.frame("a".into(), CancellationToken::new());
+                let ok = f.run_held(10, &mut || {}).is_ok() && f.run_held(10, &mut || {}).is_ok();
+                let _ = tx.send((ok, shared.lock().free));
+                // Kept until the other client's part has been seen waiting.
+                while shared.waiting() == 0 {
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                std::thread::sleep(Duration::from_millis(20));
+                let still = shared.lock().free;
+                let aside = f.aside();
+                let _ = tx.send((true, still));
+                drop(aside);
+                let _ = tx.send((true, shared.lock().free));
+            })
+        };
+        let first = rx.recv_timeout(Duration::from_secs(10));
+        assert_eq!(
+            first.ok(),
+            Some((true, 0)),
+            "two held parts in a row, the core kept"
+        );
+        let b: Arc<str> = "b".into();
+        let other = cores.take(&b, 10, &CancellationToken::new());
+        assert!(
+            other.is_some(),
+            "the frame gives its core back when it waits aside"
+        );
+        let kept = rx.recv_timeout(Duration::from_secs(10));
+        assert_eq!(kept.ok(), Some((true, 0)), "kept while the frame worked on");
+        drop(other);
+        let back = rx.recv_timeout(Duration::from_secs(10));
+        assert_eq!(
+            back.ok(),
+            Some((true, 0)),
+            "back from aside, it takes a core again"
+        );
+        assert!(frame_side.join().is_ok());
+        assert_eq!(
+            cores.lock().free,
+            1,
+            "a frame that ends gives its core back"
+        );
+        assert_eq!(cores.lock().waiting, 0);
+    }
+
+    #[test]
+    fn a_checkpoint_gives_a_kept_core_to_another_clients_waiting_part() {
+        // One core kept by frame `a`. With nothing waiting, a checkpoint keeps it; with `b`'s
+        // part waiting, `b` runs at the checkpoint and `a` then has its core back.
+        let cores = Arc::new(FairCores::new(1));
+        let a = cores.frame("a".into(), CancellationToken::new());
+        assert!(a.run_held(10, &mut || {}).is_ok());
+        a.checkpoint();
+        assert_eq!(cores.lock().free, 0, "nobody waits: the core stays");
+        let ran = Arc::new(AtomicUsize::new(0));
+        let other = {
+            let (shared, ran) = (cores.clone(), ran.clone());
+            std::thread::spawn(move || {
+                let b = shared.frame("b".into(), CancellationToken::new());
+                b.run(10, &mut || {
+                    ran.fetch_add(1, Ordering::SeqCst);
+                })
+            })
+        };
+        while cores.waiting() == 0 {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        assert_eq!(
+            ran.load(Ordering::SeqCst),
+            0,
+            "b waits while a keeps the core"
+        );
+        a.checkpoint();
+        assert_eq!(ran.load(Ordering::SeqCst), 1, "b ran at a's checkpoint");
+        assert!(other.join().is_ok_and(|r| r.is_ok()));
+        assert_eq!(cores.lock().free, 0, "a keeps its core again");
+        drop(a);
+        assert_eq!(cores.lock().free, 1);
     }
 
     #[test]

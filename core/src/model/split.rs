@@ -18,6 +18,16 @@ pub trait Cores: Sync {
     fn run(&self, rows: usize, work: &mut dyn FnMut()) -> Result<()>;
     /// Cores that would take a part now besides the caller's own.
     fn idle(&self) -> usize;
+    /// As [`Cores::run`], and the core stays the caller's for the work that follows on this
+    /// thread (a rollout's bookkeeping between steps, its answer) until its next part, so
+    /// that whoever hands out the cores counts all of a caller's work, not only its model's.
+    /// Only for a caller that runs no other part meanwhile.
+    fn run_held(&self, rows: usize, work: &mut dyn FnMut()) -> Result<()> {
+        self.run(rows, work)
+    }
+    /// Between two pieces of the work that follows a held part (the caller holds no lock): the
+    /// core may go to a waiting part of another caller first. The default keeps it.
+    fn checkpoint(&self) {}
 }
 
 /// Every part at once, on up to `threads` threads (a caller alone on its cores).
@@ -99,6 +109,9 @@ impl<M: StepModel + ?Sized> StepModel for SplitStep<'_, M> {
     fn hidden(&self) -> usize {
         self.inner.hidden()
     }
+    fn checkpoint(&self) {
+        self.cores.checkpoint();
+    }
 
     fn step(&self, features: &[f32], batch: usize, h: &[f32], c: &[f32]) -> Result<StepOutput> {
         match self.plan(batch) {
@@ -135,7 +148,7 @@ impl<M: StepModel + ?Sized> SplitStep<'_, M> {
         let mut step = Some(step);
         let mut out = None;
         self.cores
-            .run(batch, &mut || out = step.take().map(|s| s()))?;
+            .run_held(batch, &mut || out = step.take().map(|s| s()))?;
         out.unwrap_or_else(|| Err(Error::Inference("the step did not run".into())))
     }
 
@@ -163,16 +176,25 @@ impl<M: StepModel + ?Sized> SplitStep<'_, M> {
         let bounds: Vec<(usize, usize)> = (0..n)
             .map(|p| (batch * p / n, batch * (p + 1) / n))
             .collect();
+        // On one thread, every part holds its core for what follows (see `Cores::run_held`);
+        // with parts on other threads too, none does (a core held while the caller waits for
+        // another thread's part could be the one that part waits for).
+        let held = threads == 1;
         let part = |(a, b): (usize, usize)| -> Result<StepOutput> {
             let mut out = None;
-            self.cores.run(b - a, &mut || {
+            let mut work = || {
                 out = Some(self.inner.step(
                     &features[a * f..b * f],
                     b - a,
                     &rows_of(h, l, batch, hd, a, b),
                     &rows_of(c, l, batch, hd, a, b),
                 ))
-            })?;
+            };
+            if held {
+                self.cores.run_held(b - a, &mut work)?;
+            } else {
+                self.cores.run(b - a, &mut work)?;
+            }
             out.unwrap_or_else(|| Err(Error::Inference("a step part did not run".into())))
         };
         // Thread t takes parts t, t + threads, …

@@ -108,4 +108,9 @@ pub trait StepModel: Send + Sync {
     fn state_len(&self) -> usize {
         self.layers() * self.hidden()
     }
+
+    /// A point between two pieces of the caller's own work, where it holds no lock: whoever
+    /// hands out the cores may give the caller's core to another client's waiting part here
+    /// ([`super::Cores::checkpoint`]). The default does nothing.
+    fn checkpoint(&self) {}
 }

@@ -111,6 +111,11 @@ pub fn rollout(
         .collect())
 }
 
+/// Rows of a step's bookkeeping between two [`StepModel::checkpoint`]s (about 0.3 ms on one
+/// core): a frame of a thousand tracks gives its core to another client's waiting part that
+/// often, not once a step.
+pub const CHECKPOINT_ROWS: usize = 1024;
+
 /// [`rollout`] with the accumulated model covariances.
 pub fn rollout_full(
     model: &dyn StepModel,
@@ -147,6 +152,9 @@ pub fn rollout_full(
     for step in 0..o.horizon {
         let mut x = Vec::with_capacity(n * f);
         for r in 0..n {
+            if r % CHECKPOINT_ROWS == CHECKPOINT_ROWS - 1 {
+                model.checkpoint();
+            }
             let [.., prev, cur] = *recent[r].as_slice() else {
                 return Err(Error::InvalidArgument(
                     "a warm state holds fewer than two poses".into(),

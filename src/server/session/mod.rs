@@ -27,7 +27,7 @@ use rollout::Rollout;
 use tpose_api as api;
 use tpose_api::error::Code;
 use tpose_core::error::Error;
-use tpose_core::model::SplitStep;
+use tpose_core::model::{Cores, SplitStep};
 use tpose_core::pose::Pose;
 use tpose_core::rollout::WarmState;
 
@@ -40,6 +40,10 @@ pub use tpose_core::rollout::prediction_seed;
 /// whole (split in the one-layer model, its p50 was 2.6 ms against 2.0, on an Intel Xeon with two
 /// cores); the three-layer model splits from 22 rows, two tracks' samples.
 pub const MIN_ROWS_PER_THREAD: usize = 32;
+
+/// Tracks scored or answered between two checkpoints of the frame's core (about 1.5 ms of a
+/// large frame's bookkeeping; [`tpose_core::model::Cores::checkpoint`]).
+const PIECE_TRACKS: usize = 64;
 
 /// The frame id an answer echoes: none for one over [`MAX_FRAME_ID_BYTES`].
 fn echoed(frame_id: &str) -> String {
@@ -329,12 +333,16 @@ impl Session {
             }
         };
         let online = self.state.online.as_ref().zip(self.scope.as_ref());
-        let pairs = feed::keep_grid(
-            &mut jobs,
-            self.state.cfg.ring_len,
-            &self.state.metrics,
-            online,
-        );
+        let mut pairs = Vec::new();
+        for piece in jobs.chunks_mut(PIECE_TRACKS) {
+            pairs.extend(feed::keep_grid(
+                piece,
+                self.state.cfg.ring_len,
+                &self.state.metrics,
+                online,
+            ));
+            cores.checkpoint();
+        }
         if let Some(sh) = &self.state.shadow {
             sh.apply(&self.state, &self.client.name, pairs);
         }
@@ -370,9 +378,12 @@ impl Session {
             };
             match rollout.run(model, opts, &warm, &ids) {
                 Ok(rolled) => {
-                    answer::answer(
-                        &mut jobs, &ready, &warm, rolled, model, opts, online, results,
-                    );
+                    let mut rolled = rolled.into_iter();
+                    for (ready, warm) in ready.chunks(PIECE_TRACKS).zip(warm.chunks(PIECE_TRACKS)) {
+                        let piece = rolled.by_ref().take(ready.len()).collect();
+                        answer::answer(&mut jobs, ready, warm, piece, model, opts, online, results);
+                        cores.checkpoint();
+                    }
                     if let Some(sh) = &self.state.shadow
                         && let Some(run) = sh.active_for(&model.name, &model.version)
                     {
