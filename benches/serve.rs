@@ -56,6 +56,10 @@ static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() {
     let mut cfg = ServerConfig::default();
+    // As the binary does, so that timings match.
+    if let Err(e) = tpose::server::process::huge_pages(cfg.huge_pages) {
+        eprintln!("huge_pages: not applied: {e}");
+    }
     // The correction rolls each track's mean out beside its samples: one row more per track.
     let mean_row = cfg.online.enabled;
     cfg.models.truncate(1);

@@ -8,8 +8,9 @@
 //! data sets or a deployment log), `tpose-load` (loadgen/) loads a server for the benchmarks.
 //!
 //! [`server`]: `serve(listener, state, shutdown)`, sessions, configuration, the model registry
-//! and its hot reload, live accuracy, metrics and their HTTP port. The binary `tpose-server` (`src/bin/`) is thin and chooses the
-//! allocator.
+//! and its hot reload, live accuracy, metrics and their HTTP port. The binary `tpose-server`
+//! (`src/bin/`) is thin: it chooses the allocator and sets the process's memory policy
+//! (`server::process`).
 #![forbid(unsafe_code)]
 
 pub mod server;

@@ -245,3 +245,33 @@ async fn no_value_of_any_key_panics_or_breaks_the_server() {
     );
     assert!(exits > 0 && serves > 0);
 }
+
+/// Whether transparent huge pages may back the memory of process `pid` (None: a kernel whose
+/// /proc does not say).
+fn huge_pages_allowed(pid: u32) -> Option<bool> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("THP_enabled:"))?;
+    Some(line.split_whitespace().nth(1)? == "1")
+}
+
+#[test]
+fn the_binary_keeps_huge_pages_off_unless_asked() {
+    for (set, want) in [(None, false), (Some("huge_pages=true"), true)] {
+        let addr = format!("127.0.0.1:{}", common::free_port());
+        let mut c = Command::new(env!("CARGO_BIN_EXE_tpose-server"));
+        c.args(["--listen", &addr, "--metrics-listen", ""])
+            .stderr(std::process::Stdio::null());
+        if let Some(s) = set {
+            c.args(["--set", s]);
+        }
+        let child = common::Killer(c.spawn().unwrap());
+        common::wait_serving(&addr);
+        let thp = std::path::Path::new("/sys/kernel/mm/transparent_hugepage").exists();
+        match huge_pages_allowed(child.0.id()) {
+            Some(got) if thp => assert_eq!(got, want, "{set:?}"),
+            // A kernel built without them reports 0 whatever the process asks.
+            Some(got) => assert!(!got),
+            None => eprintln!("this kernel's /proc does not report THP_enabled: not checked"),
+        }
+    }
+}

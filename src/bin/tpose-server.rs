@@ -226,6 +226,10 @@ async fn main() -> ExitCode {
             .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stdout()))
             .init();
     }
+    // Before the models load and the first frames allocate.
+    if let Err(e) = tpose::server::process::huge_pages(cfg.huge_pages) {
+        tracing::warn!("huge_pages = {}: not applied: {e}", cfg.huge_pages);
+    }
     let registry = match Registry::load(&cfg) {
         Ok(r) => r,
         Err(e) => {

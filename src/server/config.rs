@@ -151,6 +151,10 @@ pub struct ServerConfig {
     pub log_format: String,
     /// tract's kernels: auto | native | avx2 (`tpose_core::model::kernels`).
     pub kernels: String,
+    /// Let transparent huge pages back the process's memory (`process::huge_pages`, applied
+    /// by the binary). Off by default: in the fleet's shape (600 tracks as 120 clients) the
+    /// server's p99 read 0.6-0.7 s with them and 12-77 ms without (`benches/results/fleet.md`).
+    pub huge_pages: bool,
     /// The online correction from the server's own outcomes (`super::online`).
     pub online: super::online::OnlineSettings,
     /// A candidate model scored in shadow, promoted and rolled back by live numbers
@@ -195,6 +199,7 @@ impl Default for ServerConfig {
             models_watch_s: 0.0,
             log_format: "pretty".into(),
             kernels: "auto".into(),
+            huge_pages: false,
             online: super::online::OnlineSettings::default(),
             shadow: super::shadow::ShadowSettings::default(),
             foxglove: super::live_view::LiveViewSettings::default(),

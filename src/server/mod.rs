@@ -15,6 +15,7 @@ pub mod live_view;
 pub mod metrics;
 pub mod online;
 pub mod options;
+pub mod process;
 pub mod quota;
 pub mod registry;
 pub mod reload;

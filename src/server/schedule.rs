@@ -57,6 +57,9 @@ struct Book {
     active: usize,
     cores: usize,
     clients: HashMap<Arc<str>, Account>,
+    /// The clients with a part waiting, so that choosing the next part looks at those few
+    /// (at most one per thread of frames' work) and not at every client the server has seen.
+    queued: Vec<Arc<str>>,
 }
 
 /// One client's place in the queue.
@@ -80,12 +83,24 @@ impl Book {
 
     /// [`Book::next`], with whose part it is.
     fn front(&self) -> Option<(u64, &Arc<Condvar>, &Arc<str>)> {
-        self.clients
+        self.queued
             .iter()
+            .filter_map(|c| self.clients.get(c).map(|a| (c, a)))
             .filter(|(_, a)| a.running < self.share(a))
             .filter_map(|(c, a)| a.waiting.front().map(|(t, cv)| ((a.served, *t), cv, c)))
             .min_by_key(|(key, ..)| *key)
             .map(|((_, t), cv, c)| (t, cv, c))
+    }
+
+    /// Takes `client` off [`Book::queued`] once it has no part waiting.
+    fn dequeue_if_done(&mut self, client: &str) {
+        if self
+            .clients
+            .get(client)
+            .is_none_or(|a| a.waiting.is_empty())
+        {
+            self.queued.retain(|c| &**c != client);
+        }
     }
 
     /// The most parts `a` may run at once: every core alone, else the cores less one for each
@@ -137,6 +152,7 @@ impl Book {
         if let Some(a) = self.clients.get_mut(client) {
             a.waiting.retain(|(t, _)| *t != ticket);
         }
+        self.dequeue_if_done(client);
         self.waiting = self.waiting.saturating_sub(1);
     }
 }
@@ -257,10 +273,14 @@ impl FairCores {
         let clock = book.clock;
         let woken = Arc::new(Condvar::new());
         let account = book.clients.entry(client.clone()).or_default();
-        if account.waiting.is_empty() && account.running == 0 {
+        let first = account.waiting.is_empty();
+        if first && account.running == 0 {
             account.served = account.served.max(clock);
         }
         account.waiting.push_back((ticket, woken.clone()));
+        if first {
+            book.queued.push(client.clone());
+        }
         while !book.is_next(ticket) {
             if cancel.is_cancelled() {
                 book.withdraw(client, ticket);
@@ -281,6 +301,7 @@ impl FairCores {
         let start = account.served;
         account.served = start.saturating_add(rows as u64);
         book.clock = book.clock.max(start);
+        book.dequeue_if_done(client);
         // Another core may be free for the part behind this one.
         book.wake_next();
         Some(Held {
