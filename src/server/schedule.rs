@@ -32,8 +32,12 @@ use tpose_core::model::Cores;
 /// client holds a core that long at a time, where a well-behaved frame's step is 400 rows.
 pub const MAX_ROWS_PER_TURN: usize = 256;
 
-/// How often a part that waits for a core looks whether its stream has ended.
-const CANCEL_POLL: Duration = Duration::from_millis(10);
+/// How often a part that waits for a core looks whether its stream has ended. Every waiting
+/// part is a thread (a fleet of 200 robots under load: 200), so this sets a floor of wake-ups
+/// that take the book's lock: at 10 ms they were 20 000 a second, most of the server's context
+/// switches. A part also looks when its turn comes, so a cancelled one never runs; the poll
+/// only bounds how long an ended stream's part keeps its place in the queue.
+const CANCEL_POLL: Duration = Duration::from_millis(250);
 
 /// The cores, and who waits for them.
 #[derive(Debug)]
@@ -281,12 +285,15 @@ impl FairCores {
         if first {
             book.queued.push(client.clone());
         }
-        while !book.is_next(ticket) {
+        loop {
             if cancel.is_cancelled() {
                 book.withdraw(client, ticket);
                 // The part behind this one may now be next.
                 book.wake_next();
                 return None;
+            }
+            if book.is_next(ticket) {
+                break;
             }
             book = match woken.wait_timeout(book, CANCEL_POLL) {
                 Ok((b, _)) => b,
@@ -658,6 +665,36 @@ mod tests {
         assert_eq!(ran.load(Ordering::SeqCst), 0);
         drop(held);
         assert_eq!(cores.lock().free, 1, "nothing waits, the core is free");
+        assert_eq!(cores.lock().waiting, 0);
+    }
+
+    #[test]
+    fn a_part_cancelled_while_it_waits_does_not_run_when_its_turn_comes() {
+        let cores = Arc::new(FairCores::new(1));
+        let a: Arc<str> = "a".into();
+        let never = CancellationToken::new();
+        let held = cores.take(&a, 10, &never);
+        let cancel = CancellationToken::new();
+        let ran = Arc::new(AtomicUsize::new(0));
+        let t = {
+            let (shared, ran, cancel) = (cores.clone(), ran.clone(), cancel.clone());
+            std::thread::spawn(move || {
+                let c = shared.frame("b".into(), cancel);
+                c.run(10, &mut || {
+                    ran.fetch_add(1, Ordering::SeqCst);
+                })
+            })
+        };
+        while cores.lock().waiting == 0 {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        // The core comes free at once, well before the waiting part's next look at its stream.
+        cancel.cancel();
+        drop(held);
+        let r = t.join().map(|r| r.is_err());
+        assert_eq!(r.ok(), Some(true), "a cancelled part reports it");
+        assert_eq!(ran.load(Ordering::SeqCst), 0);
+        assert_eq!(cores.lock().free, 1);
         assert_eq!(cores.lock().waiting, 0);
     }
 }
