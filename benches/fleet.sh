@@ -7,6 +7,8 @@
 #
 # Usage: benches/fleet.sh [SECONDS]  (default 20) → a markdown table on stdout
 #   TRACKS: the total (default 2000; the fleet is TRACKS / 5 clients, one client TRACKS / 100 streams)
+#   SETTINGS: configurations to compare, each KEY=VALUE passed as `--set` to every server in turn
+#     ("-": none; default "-"), e.g. SETTINGS="huge_pages=true huge_pages=false"
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export TPOSE_DATA="${TPOSE_DATA:-../shared/data}"
@@ -19,6 +21,7 @@ cargo build --release --locked --bin tpose-server --bin tpose-load >&2
 bin="$CARGO_TARGET_DIR/release"
 servers="${SERVERS:-$bin/tpose-server}"
 rounds="${ROUNDS:-1}"
+settings="${SETTINGS:--}"
 work=$(mktemp -d)
 pid=""
 trap '[ -n "$pid" ] && kill "$pid" 2>/dev/null; rm -rf "$work"' EXIT
@@ -35,17 +38,18 @@ port=50591
 echo "| server | shape | tracks | streams | offered frames/s | frames/s | predictions/s | p50 (ms) | p95 (ms) | p99 (ms) | errors |"
 echo "|---|---|---|---|---|---|---|---|---|---|---|"
 for r in $(seq "$rounds"); do
-  for s in $servers; do
+  for s in $servers; do for set in $settings; do
+    extra=(); [ "$set" = - ] || extra=(--set "$set")
     "$s" --listen "127.0.0.1:$port" --metrics-listen "" --set "auth.tokens_file=$work/clients.toml" \
-      --set limits.max_sessions=1024 >/dev/null 2>&1 &
+      --set limits.max_sessions=1024 "${extra[@]}" >/dev/null 2>&1 &
     pid=$!
     for _ in $(seq 100); do "$bin/tpose-server" healthcheck "127.0.0.1:$port" 2>/dev/null && break; sleep 0.2; done
-    label="$(basename "$s") r$r"
+    label="$(basename "$s")${extra:+ $set} r$r"
     "$bin/tpose-load" --addr "http://127.0.0.1:$port" --clients "$clients" --tokens-file "$work/tokens.txt" \
       --streams "$clients" --tracks 5 --rate 2.5 --seconds "$secs" --label "$label | $clients clients × 1 × 5" | tail -n 1
     "$bin/tpose-load" --addr "http://127.0.0.1:$port" --token "$(head -n 1 "$work/tokens.txt")" \
       --streams "$streams" --tracks 100 --rate 2.5 --seconds "$secs" --label "$label | 1 client × $streams × 100" | tail -n 1
     kill "$pid"; wait "$pid" 2>/dev/null || true
     pid=""
-  done
+  done; done
 done
