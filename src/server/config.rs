@@ -153,7 +153,8 @@ pub struct ServerConfig {
     pub kernels: String,
     /// Let transparent huge pages back the process's memory (`process::huge_pages`, applied
     /// by the binary). Off by default: in the fleet's shape (600 tracks as 120 clients) the
-    /// server's p99 read 0.6-0.7 s with them and 12-77 ms without (`benches/results/fleet.md`).
+    /// server's p99 read 0.5-0.6 s with them and 7-66 ms without (`benches/results/fleet.md`);
+    /// with them, a robot beside a hostile client kept closer to its p99 alone (`fairness.md`).
     pub huge_pages: bool,
     /// The online correction from the server's own outcomes (`super::online`).
     pub online: super::online::OnlineSettings,
