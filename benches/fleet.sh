@@ -25,15 +25,7 @@ settings="${SETTINGS:--}"
 work=$(mktemp -d)
 pid=""
 trap '[ -n "$pid" ] && kill "$pid" 2>/dev/null; rm -rf "$work"' EXIT
-python3 - "$work" "$clients" <<'PY'
-import hashlib, secrets, sys
-d = sys.argv[1]
-tokens = [secrets.token_hex(16) for _ in range(int(sys.argv[2]))]
-open(f"{d}/tokens.txt", "w").write("\n".join(tokens) + "\n")
-with open(f"{d}/clients.toml", "w") as f:
-    for i, t in enumerate(tokens):
-        f.write(f'[[clients]]\nname = "robot-{i}"\nsha256 = "{hashlib.sha256(t.encode()).hexdigest()}"\n\n')
-PY
+python3 benches/clients.py "$work" "$clients"
 port=50591
 echo "| server | shape | tracks | streams | offered frames/s | frames/s | predictions/s | p50 (ms) | p95 (ms) | p99 (ms) | errors |"
 echo "|---|---|---|---|---|---|---|---|---|---|---|"

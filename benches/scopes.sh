@@ -3,9 +3,9 @@
 # memory), counted as an idle track is (benches/memory.sh): the RSS the real tpose-server
 # (default model, online correction on as by default) literally grows by when N more clients,
 # each with its own token and so its own scope, have streamed and left. Each client streams 5
-# tracks at 0.5 frames/s for SECS seconds (its outcomes learnt as the truth arrives); the RSS is read
-# once their tracks have expired (track_ttl_s = 3), after a warm-up fleet of W clients did the
-# same (what the first frames allocate once). The scopes held are the server's own gauge.
+# tracks at 0.5 frames/s for SECS seconds (its outcomes learnt as the truth arrives); the RSS
+# is read once their tracks have expired (track_ttl_s = 3), after a warm-up fleet of W clients
+# did the same (what the first frames allocate once). The scopes held are the server's gauge.
 #
 # Usage: benches/scopes.sh  → a markdown table on stdout
 #   N (default 500), W (default 100), SECS (default 12), ROUNDS (default 2)
@@ -19,16 +19,9 @@ n="${N:-500}"; w="${W:-100}"; secs="${SECS:-12}"; rounds="${ROUNDS:-2}"
 work=$(mktemp -d)
 pid=""
 trap '[ -n "$pid" ] && kill "$pid" 2>/dev/null; rm -rf "$work"' EXIT
-python3 - "$work" "$w" "$n" <<'PY'
-import hashlib, secrets, sys
-d, w, n = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
-tokens = [secrets.token_hex(16) for _ in range(w + n)]
-open(f"{d}/warm.txt", "w").write("\n".join(tokens[:w]) + "\n")
-open(f"{d}/more.txt", "w").write("\n".join(tokens[w:]) + "\n")
-with open(f"{d}/clients.toml", "w") as f:
-    for i, t in enumerate(tokens):
-        f.write(f'[[clients]]\nname = "robot-{i}"\nsha256 = "{hashlib.sha256(t.encode()).hexdigest()}"\n\n')
-PY
+python3 benches/clients.py "$work" $((w + n))
+head -n "$w" "$work/tokens.txt" > "$work/warm.txt"
+tail -n +$((w + 1)) "$work/tokens.txt" > "$work/more.txt"
 port=50595; mport=50596
 rss() { awk '/^VmRSS/ {print $2}' "/proc/$pid/status"; }
 scopes() { curl -s "127.0.0.1:$mport/metrics" | awk '$1 == "tpose_online_scopes" {print $2}'; }
